@@ -29,7 +29,7 @@ from typing import Sequence
 import casadi as ca
 
 MODES = ("auto", "never")
-FLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
+FLAGS = ("-O3", "-fPIC", "-shared", "-ffp-contract=off")
 CACHE_ENV = "FLEXLAB_CACHE_DIR"
 
 
