@@ -227,7 +227,8 @@ class SimConfig:
 
     T: float = 20.0  # [choice] horizon not printed in the paper [s]
     dt: float = 0.01  # output grid step [s]
-    integrator: str = "cvodes"  # cvodes | idas | dopri5 (compiled explicit RK, needs a C compiler)
+    # cvodes | idas (SUNDIALS via CasADi) | dopri5 | adams | bdf (compiled C drivers, need a C compiler)
+    integrator: str = "cvodes"
     # Linear solver of the integrator's Newton iterations (a CasADi linsol plugin):
     # "lapacklu" (dense LU, fastest on this 27-state loop), "csparse", "qr".
     linear_solver: str = "lapacklu"

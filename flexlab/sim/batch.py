@@ -22,13 +22,12 @@ trajectories):
     not guaranteed, and a run the adaptive solver gives up on (too much work
     on a plant that has lost tracking) may come out ``ok`` here.
 
-``dopri5``
-    ``Simulator.run``'s results with ``sim.integrator = dopri5``
-    (:mod:`flexlab.sim.dopri5`): each sample is one C call of the compiled
-    adaptive Dormand–Prince 5(4) (``sim.rtol``, ``sim.atol``), samples of a
-    block run on ``workers`` threads (the call releases the GIL), then each
-    gets its full SimResult (every signal, from the states) as in ``Simulator``.
-    Needs a C compiler.
+``dopri5``, ``adams``, ``bdf``
+    ``Simulator.run``'s results with that ``sim.integrator``: each sample is
+    one C call of the compiled adaptive integrator (:mod:`flexlab.sim.native`;
+    ``sim.rtol``, ``sim.atol``), samples of a block run on ``workers`` threads
+    (the call releases the GIL), then each gets its full SimResult (every
+    signal, from the states) as in ``Simulator``.  Needs a C compiler.
 
 Divergence is decided as in ``Simulator``: the first output sample that is
 non-finite or beyond ``sim.divergence_bound`` stops the run there.
@@ -53,7 +52,8 @@ from flexlab.sim.fastcall import BufferedCall
 from flexlab.sim.integrate import Simulator, output_grid
 from flexlab.sim.result import SimResult, Status, beyond_bound_message, first_divergence
 
-ENGINES = ("cvodes", "rk4", "dopri5")
+NATIVE_ENGINES = ("dopri5", "adams", "bdf")
+ENGINES = ("cvodes", "rk4", *NATIVE_ENGINES)
 Measure = Callable[[SimResult], dict]
 
 
@@ -68,8 +68,8 @@ class Batch:
     ``measure(result) -> dict`` turns each run into its record (default:
     :func:`flexlab.metrics.compute_metrics` with ``cfg``).  With ``rk4`` the
     result carries no states and only the signals ``y, yr, u, e1..e4`` — what
-    ``compute_metrics`` reads.  ``cvodes`` uses ``sim.integrator`` (cvodes or
-    idas; cvodes if the config says dopri5).  ``block`` samples are simulated per call
+    ``compute_metrics`` reads.  ``cvodes`` uses ``sim.integrator`` if it is a
+    SUNDIALS one (cvodes or idas), else cvodes.  ``block`` samples are simulated per call
     (the memory held at once: ``block`` x grid x 9 numbers).
     """
 
@@ -91,11 +91,11 @@ class Batch:
             jacobian = ca.Function("loop_jacobian", [loop.t, loop.X, loop.p],
                                    [ca.densify(ca.jacobian(loop.rhs, loop.X))])
             self._jacobians = BufferedCall(jacobian.map(block), [0, 1, 2])
-        elif engine == "dopri5":
-            self.simulator = Simulator(loop, dataclasses.replace(cfg.sim, integrator="dopri5"))
+        elif engine in NATIVE_ENGINES:
+            self.simulator = Simulator(loop, dataclasses.replace(cfg.sim, integrator=engine))
             self.compiled = self.simulator.compiled
         else:
-            sundials = "cvodes" if cfg.sim.integrator == "dopri5" else cfg.sim.integrator
+            sundials = cfg.sim.integrator if cfg.sim.integrator in ("cvodes", "idas") else "cvodes"
             self.simulator = Simulator(loop, dataclasses.replace(cfg.sim, integrator=sundials))
             self.compiled = self.simulator.compiled
             self._blocks = BufferedCall(self.simulator.horizon_integrator().map(block, "thread", workers), [0, 2])
@@ -185,9 +185,9 @@ class Batch:
             judged = sim.judge(np.vstack([X0[k][None, :], states[k]]))
             yield self.measure(sim.result(*judged, P[k], begin))
 
-    # -- the dopri5 engine -----------------------------------------------------------------------------
+    # -- the compiled C engines ------------------------------------------------------------------------
 
-    def _dopri5_runs(self, P: np.ndarray, X0: np.ndarray) -> Iterator[dict]:
+    def _native_runs(self, P: np.ndarray, X0: np.ndarray) -> Iterator[dict]:
         """Up to ``block`` samples in flight on the threads while finished ones are measured, in order.
 
         The C calls release the GIL, so the threads integrate while this thread builds the
@@ -197,7 +197,7 @@ class Batch:
 
         def one(k: int, out: np.ndarray) -> tuple:
             start = time.perf_counter()
-            code, n_out, t_end, _ = sim.dopri5.integrate(P[k], X0[k], out)
+            code, n_out, t_end, _ = sim.native.integrate(P[k], X0[k], out)
             return code, n_out, t_end, time.perf_counter() - start
 
         with ThreadPoolExecutor(self.workers) as pool:
@@ -206,14 +206,14 @@ class Batch:
                 out = np.empty(shape)
                 pending.append((P[k], out, pool.submit(one, k, out)))
                 if len(pending) == self.block:
-                    yield self._dopri5_result(*pending.popleft())
+                    yield self._native_result(*pending.popleft())
             while pending:
-                yield self._dopri5_result(*pending.popleft())
+                yield self._native_result(*pending.popleft())
 
-    def _dopri5_result(self, p: np.ndarray, out: np.ndarray, run) -> dict:
+    def _native_result(self, p: np.ndarray, out: np.ndarray, run) -> dict:
         code, n_out, t_end, wall = run.result()
         sim = self.simulator
-        return self.measure(sim.result(*sim.dopri5.judge(out, code, n_out, t_end), p,
+        return self.measure(sim.result(*sim.native.judge(out, code, n_out, t_end), p,
                                        time.perf_counter() - wall))
 
     # -- the interface ----------------------------------------------------------------------------------
@@ -230,8 +230,8 @@ class Batch:
             self.check_step(P, X0)
             for i in range(0, len(P), self.block):
                 yield from self._rk4_block(P[i:i + self.block], X0[i:i + self.block])
-        elif self.engine == "dopri5":
-            yield from self._dopri5_runs(P, X0)
+        elif self.engine in NATIVE_ENGINES:
+            yield from self._native_runs(P, X0)
         else:
             for i in range(0, len(P), self.block):
                 yield from self._cvodes_block(P[i:i + self.block], X0[i:i + self.block])

@@ -17,10 +17,12 @@ The loop's right-hand side (with its Jacobian) and its logged signals are
 compiled to C when a compiler is present (:mod:`flexlab.sim.compile`,
 ``sim.compile``); otherwise CasADi's evaluator runs them, with the same numbers.
 
-``sim.integrator = dopri5`` replaces SUNDIALS by the compiled explicit
-Dormand–Prince 5(4) of :mod:`flexlab.sim.dopri5` (one C call per run, no
-chunks: it checks the bound at every output sample itself); it needs a C
-compiler.  The result is the same SimResult, signals computed from the states.
+``sim.integrator = dopri5`` (the explicit Dormand–Prince 5(4) of
+:mod:`flexlab.sim.dopri5`), ``adams`` or ``bdf`` (CVODE's multistep methods,
+:mod:`flexlab.sim.multistep`) replaces SUNDIALS by a compiled C integrator
+(:mod:`flexlab.sim.native`: one C call per run, no chunks: it checks the bound
+at every output sample itself); it needs a C compiler.  The result is the same
+SimResult, signals computed from the states.
 """
 
 from __future__ import annotations
@@ -33,10 +35,13 @@ import numpy as np
 from flexlab.config.schema import SimConfig
 from flexlab.sim.closed_loop import ClosedLoop
 from flexlab.sim.compile import compile_functions
-from flexlab.sim.dopri5 import NAME as DOPRI5
 from flexlab.sim.dopri5 import Dopri5
+from flexlab.sim.multistep import BDF, Adams
 from flexlab.sim.fastcall import BufferedCall
+from flexlab.sim.native import NativeIntegrator
 from flexlab.sim.result import SimResult, Status, beyond_bound_message, rows_divergence
+
+NATIVE: dict[str, type[NativeIntegrator]] = {cls.NAME: cls for cls in (Dopri5, Adams, BDF)}
 
 
 def output_grid(cfg: SimConfig) -> np.ndarray:
@@ -61,14 +66,15 @@ class Simulator:
         signals = ca.Function("flexlab_signals", [loop.t, loop.X, loop.p],
                               [ca.densify(loop.signals(loop.t, loop.X, loop.p))])
         on_grid = signals.map("flexlab_signals_grid", "serial", len(self.grid), [2], [])
-        self.dopri5 = Dopri5(loop, cfg, self.grid) if cfg.integrator == DOPRI5 else None
-        functions = [signals, on_grid] if self.dopri5 else [dae, signals, on_grid]
+        native = NATIVE.get(cfg.integrator)
+        self.native = native(loop, cfg, self.grid) if native else None
+        functions = [signals, on_grid] if self.native else [dae, signals, on_grid]
         self.compiled = compile_functions(functions, with_jacobian=[f is dae for f in functions], mode=cfg.compile)
         self._signal_fn, on_grid = self.compiled.functions[-2:]
         self._integrators: dict[int, BufferedCall] = {}
         self._integrator_functions: dict[int, ca.Function] = {}
         self._signal_maps: dict[int, BufferedCall] = {len(self.grid): BufferedCall(on_grid, [0, 1, 2])}
-        if self.dopri5 is None:
+        if self.native is None:
             self._dae = self.compiled.functions[0]
             self._integrator(len(self.grid) - 1)
         self.build_time_s = time.perf_counter() - start
@@ -95,8 +101,8 @@ class Simulator:
         start = time.perf_counter()
         p = self.loop.p0 if p is None else np.asarray(p, float)
         state = self.loop.x0 if x0 is None else np.asarray(x0, float)
-        if self.dopri5 is not None:
-            return self.result(*self.dopri5.run(p, state), p, start)
+        if self.native is not None:
+            return self.result(*self.native.run(p, state), p, start)
         try:
             rows = np.vstack([state[None, :], self._integrate(len(self.grid) - 1, state, p, 0.0)])
         except RuntimeError:  # the solver stopped: the chunks find where, and why
@@ -105,8 +111,9 @@ class Simulator:
 
     def horizon_integrator(self) -> ca.Function:
         """The integrator of the whole horizon: (x0, p = [plant params, 0]) -> states at grid[1:]."""
-        if self.dopri5 is not None:
-            raise ValueError("sim.integrator = dopri5 has no CasADi horizon integrator (use Simulator.dopri5)")
+        if self.native is not None:
+            raise ValueError(f"sim.integrator = {self.cfg.integrator} has no CasADi horizon integrator "
+                             "(use Simulator.native)")
         return self._integrator_functions[len(self.grid) - 1]
 
     def judge(self, rows: np.ndarray) -> tuple[np.ndarray, Status, str, float | None]:
