@@ -81,15 +81,17 @@ def partition_source(jacobian: ca.Sparsity) -> str:
     A, C = partition(jacobian)
     dense = np.array(ca.DM(jacobian, 1)) != 0
     where = {c: k for k, c in enumerate(C)}
-    ca_pairs = [(where[i], a, i) for a_k, a in enumerate(A) for i in C if dense[i, a]]  # (row in C, state a, i)
+    ca_pairs = [(where[i], a, i) for a in A for i in C if dense[i, a]]  # (row in C, state a, state i)
     ac_pairs = [(a, where[j], j) for a in A for j in C if dense[a, j]]
     ca_index = {(i, a): e for e, (_, a, i) in enumerate(ca_pairs)}
     ac_index = {(a, j): e for e, (a, _, j) in enumerate(ac_pairs)}
     a_pos = {a: k for k, a in enumerate(A)}
     load = "".join(f"  mca[{e}] = -gamma * J[{i} + {a} * NX];\n" for e, (_, a, i) in enumerate(ca_pairs))
     load += "".join(f"  mac[{e}] = -gamma * J[{a} + {j} * NX];\n" for e, (a, _, j) in enumerate(ac_pairs))
-    schur = "".join(f"  S[{where[i]} + {where[j]} * NC] -= mca[{ca_index[(i, a)]}] * mac[{ac_index[(a, j)]}] / d[{a_pos[a]}];\n"
-                    for a in A for i in C if dense[i, a] for j in C if dense[a, j])
+    schur = "".join(
+        f"  {{ const double f = mca[{ca_index[(i, a)]}] / d[{a_pos[a]}];"
+        + "".join(f" S[{where[i]} + {where[j]} * NC] -= f * mac[{ac_index[(a, j)]}];" for j in C if dense[a, j])
+        + " }\n" for a in A for i in C if dense[i, a])
     to_c = "".join(f"  bc[{r}] -= mca[{e}] * ya[{a_pos[a]}];\n" for e, (r, a, _) in enumerate(ca_pairs))
     to_a = "".join(f"  xa[{a_pos[a]}] -= mac[{e}] * bc[{c}];\n" for e, (a, c, _) in enumerate(ac_pairs))
 
@@ -385,6 +387,8 @@ static int corrector_test(double del, double *delp, int *m, double *crate, doubl
   return 0;
 }
 
+/* One body for both methods; not inlined into the two entry points (halves the compile time). */
+__attribute__((noinline))
 static int multistep(int bdf, const double *x0, const double *p, const double *grid, long long n_grid,
                      double rtol, double atol, double bound, long long max_steps, double *out, long long *n_out,
                      double *t_end, long long *stats) {
