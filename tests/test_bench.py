@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from flexlab.bench.report import markdown
-from flexlab.bench.run import control_run, flexlab_runs, paper_config, scipy_run, targets
+from flexlab.bench.run import BATCH_ENGINES, ROUTES, control_run, flexlab_runs, paper_config, scipy_run, targets
 
 
 @pytest.fixture(scope="module")
@@ -18,11 +18,9 @@ def routes():
 def test_three_routes_agree_on_the_headline_metric(routes):
     ref = routes["flexlab"]["paper"]["max_abs_s1_final"]
     assert ref == pytest.approx(0.1076, rel=2e-3)  # spec §4's independent implementation
-    for value in (routes["flexlab"]["rtol1e-7"]["max_abs_s1_final"], routes["flexlab"]["rk4"]["max_abs_s1_final"],
-                  routes["flexlab"]["dopri5_paper"]["max_abs_s1_final"],
-                  routes["flexlab"]["dopri5_rtol1e-7"]["max_abs_s1_final"],
-                  routes["scipy_lsoda"]["max_abs_s1_final"],
-                  routes["python_control"]["max_abs_s1_final"]):
+    flexlab = [entry["max_abs_s1_final"] for entry in routes["flexlab"].values() if "max_abs_s1_final" in entry]
+    assert len(flexlab) == len(ROUTES) + 1  # every Simulator.run route and the rk4 engine
+    for value in (*flexlab, routes["scipy_lsoda"]["max_abs_s1_final"], routes["python_control"]["max_abs_s1_final"]):
         assert value == pytest.approx(ref, rel=1e-4)
 
 
@@ -35,10 +33,10 @@ def _result(routes, batch_rate: float, cli_s: float, rss: float) -> dict:
             "command": "python -m flexlab.bench",
             "build": {"symbolic_build_s": 0.01, "backend": "compiled", "simulator_cold_cache_s": 0.4,
                       "codegen_s": 0.01, "compile_and_load_s": 0.39, "simulator_warm_cache_s": 0.02,
-                      "warm_cache_hit": True, "simulator_uncompiled_s": 0.01},
-            "batch": {"rk4": engine, "dopri5": engine, "cvodes": engine,
-                      "rk4_vs_cvodes_max_rel_diff_max_abs_s1_final": 1e-7,
-                      "dopri5_vs_cvodes_max_rel_diff_max_abs_s1_final": 1e-8, "plants": "test"},
+                      "warm_cache_hit": True, "simulator_uncompiled_s": 0.01, "bdf_library_cold_s": 0.5},
+            "batch": {**{e: engine for e in BATCH_ENGINES},
+                      **{f"{e}_vs_cvodes_max_rel_diff_max_abs_s1_final": 1e-7 for e in BATCH_ENGINES[:-1]},
+                      "plants": "test"},
             "monte_carlo": {"runs": 10_000, "engine": "rk4", "wall_s": 1.0, "sims_per_s": 1.0, "ok": 1,
                             "worst_max_abs_s1_final": 0.1, "peak_rss_mib": rss, "peak_rss_before_mib": 1.0,
                             "python_heap_peak_mib": 1.0},

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from flexlab.bench.run import BATCH_ENGINES, NATIVE_ENGINES
 from flexlab.report.run_report import fmt, table
+
+NATIVE_LABELS = {"dopri5": "dopri5 (Dormand–Prince 5(4))", "adams": "adams (CVODE's Adams, functional iteration)",
+                 "bdf": "bdf (CVODE's BDF, Newton)"}
 
 
 def markdown(r: dict) -> str:
     m, b, f = r["machine"], r["build"], r["flexlab"]
     fast = f["rtol1e-7"]["median_s"]
-    d5 = f["dopri5_rtol1e-7_integrate_only"]
 
     def ms(x: float) -> str:
         return f"{x * 1e3:.2f}"
@@ -23,9 +26,10 @@ def markdown(r: dict) -> str:
         row("flexlab Simulator.run, paper config, CasADi evaluator (no compiler)", f["paper_uncompiled"]),
         row("flexlab Simulator.run, CVODES rtol 1e-7, CasADi evaluator", f["rtol1e-7_uncompiled"]),
         row(f"flexlab rk4 engine, one run + metrics (fixed step {f['rk4']['step_s'] * 1e3:g} ms, compiled)", f["rk4"]),
-        row("flexlab Simulator.run, dopri5 (compiled C), paper config rtol 1e-9", f["dopri5_paper"]),
-        row("flexlab Simulator.run, dopri5 (compiled C), rtol 1e-7", f["dopri5_rtol1e-7"]),
-        row("flexlab dopri5 C call alone (states on the grid; no signals, no metrics), rtol 1e-7", d5),
+        *(row(f"flexlab Simulator.run, {NATIVE_LABELS[n]}, compiled C, {tol}", f[f"{n}_{key}"])
+          for n in NATIVE_ENGINES for key, tol in (("paper", "paper config rtol 1e-9"), ("rtol1e-7", "rtol 1e-7"))),
+        *(row(f"flexlab {n} C call alone (states on the grid; no signals, no metrics), rtol 1e-7",
+              f[f"{n}_rtol1e-7_integrate_only"]) for n in NATIVE_ENGINES),
         row("scipy solve_ivp LSODA rtol 1e-7, NumPy RHS", r["scipy_lsoda"]),
         row("python-control nlsys + input_output_response (LSODA rtol 1e-7)", r["python_control"]),
     ]
@@ -51,8 +55,12 @@ def markdown(r: dict) -> str:
         "",
         "Agreement of final-window max |s1| with the paper config's run (relative): "
         + ", ".join(f"{k} {v:.1e}" for k, v in r["agreement"].items()) + ".",
-        f"dopri5 at rtol 1e-7: {d5['accepted_steps']} accepted and {d5['rejected_steps']} rejected steps, "
-        f"{d5['rhs_evaluations']} right-hand-side evaluations per run.",
+        "Work per run at rtol 1e-7: " + "; ".join(
+            f"{n} {f[n + '_rtol1e-7_integrate_only']['accepted_steps']} steps "
+            f"({f[n + '_rtol1e-7_integrate_only']['rejected_steps']} failed attempts), "
+            f"{f[n + '_rtol1e-7_integrate_only']['rhs_evaluations']} right-hand-side evaluations"
+            for n in NATIVE_ENGINES) + ".  The C-call rows are what the integrator costs; the Simulator.run rows "
+        "add every logged signal on the 2001-point grid (the controller evaluated again there) and the result.",
         "",
         "## Build (once per model)",
         "",
@@ -63,17 +71,19 @@ def markdown(r: dict) -> str:
             ("  of which C compiler + load", f"{b['compile_and_load_s']:.3f}"),
             (f"simulator, warm cache (hit: {b['warm_cache_hit']})", f"{b['simulator_warm_cache_s']:.3f}"),
             ("simulator, CasADi evaluator (no compilation)", f"{b['simulator_uncompiled_s']:.3f}"),
+            ("bdf/adams C library (right-hand side, Jacobian, driver), cold cache",
+             f"{b['bdf_library_cold_s']:.3f}"),
         ]),
         "",
         f"## Batch: {batch['rk4']['sims']} sampled plants ({batch['plants']}), {batch['rk4']['workers']} threads",
         "",
         table(["engine", "sims/s", "wall s", "not ok", "build s"], [
             (e, f"{batch[e]['sims_per_s']:.0f}", f"{batch[e]['wall_s']:.2f}", batch[e]["not_ok"], f"{batch[e]['build_s']:.2f}")
-            for e in ("rk4", "dopri5", "cvodes")]),
+            for e in BATCH_ENGINES]),
         "",
-        f"rk4 (fixed step {batch['rk4']['step_s'] * 1e3:g} ms, compiled) against cvodes (paper tolerance) on max|s1| over [15, 20]: worst relative "
-        f"difference {batch['rk4_vs_cvodes_max_rel_diff_max_abs_s1_final']:.1e}; dopri5 (compiled C, paper tolerance): "
-        f"{batch['dopri5_vs_cvodes_max_rel_diff_max_abs_s1_final']:.1e}.",
+        "Against cvodes (paper tolerance) on max|s1| over [15, 20], worst relative difference: "
+        + "; ".join(f"{e} {batch[e + '_vs_cvodes_max_rel_diff_max_abs_s1_final']:.1e}" for e in BATCH_ENGINES[:-1])
+        + f" (rk4: fixed step {batch['rk4']['step_s'] * 1e3:g} ms; the others at the paper tolerance).",
         "",
         "## Monte Carlo memory: runs streamed, only a running summary kept",
         "",

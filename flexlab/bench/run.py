@@ -6,6 +6,7 @@ runs them all and :func:`targets` compares them with the issue's targets.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -26,12 +27,18 @@ from flexlab.config import compose, to_typed
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.sim import build_closed_loop
-from flexlab.sim.batch import Batch
+from flexlab.sim.batch import NATIVE_ENGINES, Batch
 from flexlab.sim.compile import CACHE_ENV
 from flexlab.sim.integrate import Simulator, output_grid
 
 ROOT = Path(__file__).resolve().parents[2]
 ALT_RTOL, ALT_ATOL = 1e-7, 1e-9  # the alternatives' tolerances, and flexlab's like-for-like run
+# Simulator.run routes: name -> (sim.integrator, tolerances "paper" | "alt", sim.compile).
+ROUTES = {"paper": ("cvodes", "paper", "auto"), "rtol1e-7": ("cvodes", "alt", "auto"),
+          "paper_uncompiled": ("cvodes", "paper", "never"), "rtol1e-7_uncompiled": ("cvodes", "alt", "never"),
+          **{f"{n}_{tol}": (n, t, "auto") for n in NATIVE_ENGINES for tol, t in (("paper", "paper"),
+                                                                                  ("rtol1e-7", "alt"))}}
+BATCH_ENGINES = ("rk4", *NATIVE_ENGINES, "cvodes")
 
 
 def paper_config(*overrides: str) -> FlexlabConfig:
@@ -70,29 +77,36 @@ def machine() -> dict:
             "load_average_at_start": os.getloadavg()[0]}
 
 
+@contextlib.contextmanager
+def _compile_cache(folder: str):
+    """``$FLEXLAB_CACHE_DIR`` set to ``folder`` for the block (a cold cache), restored after."""
+    previous = os.environ.get(CACHE_ENV)
+    os.environ[CACHE_ENV] = folder
+    try:
+        yield
+    finally:
+        if previous is None:
+            del os.environ[CACHE_ENV]
+        else:
+            os.environ[CACHE_ENV] = previous
+
+
 def build_times(cfg: FlexlabConfig) -> dict:
     """Symbolic build, then the simulator with a cold compile cache and with a warm one."""
     start = time.perf_counter()
     loop = build_closed_loop(cfg)
     symbolic = time.perf_counter() - start
-    previous = os.environ.get(CACHE_ENV)
-    with tempfile.TemporaryDirectory() as cache:
-        os.environ[CACHE_ENV] = cache
-        try:
-            cold = Simulator(loop, cfg.sim)
-            warm = Simulator(loop, cfg.sim)
-        finally:
-            if previous is None:
-                del os.environ[CACHE_ENV]
-            else:
-                os.environ[CACHE_ENV] = previous
+    with tempfile.TemporaryDirectory() as cache, _compile_cache(cache):
+        cold = Simulator(loop, cfg.sim)
+        warm = Simulator(loop, cfg.sim)
+        bdf_cold = Simulator(loop, _with(cfg, integrator="bdf").sim)  # its C library (signals: cached)
     never = Simulator(loop, _with(cfg, compile="never").sim)
     return {"symbolic_build_s": symbolic, "backend": cold.backend,
             "simulator_cold_cache_s": cold.build_time_s,
             "codegen_s": cold.compiled.timings.get("codegen_s", 0.0),
             "compile_and_load_s": cold.compiled.timings.get("compile_and_load_s", 0.0),
             "simulator_warm_cache_s": warm.build_time_s, "warm_cache_hit": warm.compiled.cache_hit,
-            "simulator_uncompiled_s": never.build_time_s}
+            "simulator_uncompiled_s": never.build_time_s, "bdf_library_cold_s": bdf_cold.native.build_time_s}
 
 
 def _with(cfg: FlexlabConfig, **sim) -> FlexlabConfig:
@@ -101,22 +115,22 @@ def _with(cfg: FlexlabConfig, **sim) -> FlexlabConfig:
 
 
 def flexlab_runs(cfg: FlexlabConfig, repeat: int) -> dict:
-    """Simulator.run (result with every logged signal) for the paper config and like-for-like settings."""
+    """Simulator.run (result with every logged signal) for every route of ROUTES, and the rk4 engine."""
     loop = build_closed_loop(cfg)
     out = {}
-    for name, c in {"paper": cfg,
-                    "rtol1e-7": _with(cfg, rtol=ALT_RTOL, atol=ALT_ATOL),
-                    "paper_uncompiled": _with(cfg, compile="never"),
-                    "rtol1e-7_uncompiled": _with(cfg, rtol=ALT_RTOL, atol=ALT_ATOL, compile="never"),
-                    "dopri5_paper": _with(cfg, integrator="dopri5"),
-                    "dopri5_rtol1e-7": _with(cfg, integrator="dopri5", rtol=ALT_RTOL, atol=ALT_ATOL)}.items():
+    for name, (integrator, tolerances, compile_mode) in ROUTES.items():
+        tol = {} if tolerances == "paper" else {"rtol": ALT_RTOL, "atol": ALT_ATOL}
+        c = _with(cfg, integrator=integrator, compile=compile_mode, **tol)
         sim = Simulator(loop, c.sim)
         sim.run()
         median, times, result, cpu = timed(sim.run, repeat)
         out[name] = {"median_s": median, "min_s": min(times), "cpu_median_s": cpu, "runs": repeat,
-                     "backend": sim.backend, "rtol": c.sim.rtol, "status": result.status.value,
+                     "backend": sim.backend, "integrator": integrator, "rtol": c.sim.rtol,
+                     "status": result.status.value,
                      "max_abs_s1_final": compute_metrics(result, c)["max_abs_s1_final"]}
-    out["dopri5_rtol1e-7_integrate_only"] = dopri5_integration(loop, _with(cfg, rtol=ALT_RTOL, atol=ALT_ATOL), repeat)
+    for name in NATIVE_ENGINES:
+        out[f"{name}_rtol1e-7_integrate_only"] = native_integration(
+            loop, _with(cfg, integrator=name, rtol=ALT_RTOL, atol=ALT_ATOL), repeat)
     rk4 = Batch(loop, cfg, engine="rk4", workers=1, block=1)
     one = np.atleast_2d(loop.p0)
     next(rk4.metrics(one))
@@ -127,15 +141,15 @@ def flexlab_runs(cfg: FlexlabConfig, repeat: int) -> dict:
     return out
 
 
-def dopri5_integration(loop, cfg: FlexlabConfig, repeat: int) -> dict:
-    """The dopri5 C call alone (states on the grid, no signals, no SimResult): the integrator's own cost."""
-    sim = Simulator(loop, _with(cfg, integrator="dopri5").sim)
+def native_integration(loop, cfg: FlexlabConfig, repeat: int) -> dict:
+    """A compiled integrator's C call alone (states on the grid, no signals, no SimResult): its own cost."""
+    sim = Simulator(loop, cfg.sim)
     out = np.empty((len(sim.grid), loop.X.numel()))
-    sim.dopri5.integrate(loop.p0, loop.x0, out)
-    median, times, (code, _, _, stats), cpu = timed(lambda: sim.dopri5.integrate(loop.p0, loop.x0, out), repeat)
+    sim.native.integrate(loop.p0, loop.x0, out)
+    median, times, (code, _, _, stats), cpu = timed(lambda: sim.native.integrate(loop.p0, loop.x0, out), repeat)
     return {"median_s": median, "min_s": min(times), "cpu_median_s": cpu, "runs": repeat, "rtol": cfg.sim.rtol,
             "status_code": code, "accepted_steps": int(stats[0]), "rejected_steps": int(stats[1]),
-            "rhs_evaluations": int(stats[2]), "build_s": sim.dopri5.build_time_s}
+            "rhs_evaluations": int(stats[2]), "build_s": sim.native.build_time_s}
 
 
 def scipy_run(cfg: FlexlabConfig, repeat: int) -> dict:
@@ -183,7 +197,7 @@ def batch_runs(cfg: FlexlabConfig, n: int, workers: int) -> dict:
     """Throughput of the batch engines over the same n sampled plants, and their agreement with cvodes."""
     loop, P = build_closed_loop(cfg), sample_plants(cfg, n)
     out, finals = {}, {}
-    for engine in ("rk4", "dopri5", "cvodes"):
+    for engine in BATCH_ENGINES:
         batch = Batch(loop, cfg, engine=engine, workers=workers)
         list(batch.metrics(P[:2]))  # warm up (threads, first calls)
         start = time.perf_counter()
@@ -194,7 +208,7 @@ def batch_runs(cfg: FlexlabConfig, n: int, workers: int) -> dict:
         out[engine] = {"sims": n, "workers": workers, "wall_s": wall, "sims_per_s": n / wall,
                        "build_s": batch.build_time_s, "step_s": batch.h if engine == "rk4" else None,
                        "not_ok": sum(m["status"] != "ok" for m in metrics)}
-    for engine in ("rk4", "dopri5"):
+    for engine in BATCH_ENGINES[:-1]:
         ok = np.isfinite(finals[engine]) & np.isfinite(finals["cvodes"])
         out[f"{engine}_vs_cvodes_max_rel_diff_max_abs_s1_final"] = float(
             np.max(np.abs(finals[engine][ok] / finals["cvodes"][ok] - 1)))
@@ -264,11 +278,8 @@ def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: i
     result["machine"]["load_average_at_end"] = os.getloadavg()[0]
     ref = result["flexlab"]["paper"]["max_abs_s1_final"]
     result["agreement"] = {name: abs(value / ref - 1) for name, value in {
-        "flexlab rtol 1e-7": result["flexlab"]["rtol1e-7"]["max_abs_s1_final"],
-        "flexlab uncompiled": result["flexlab"]["paper_uncompiled"]["max_abs_s1_final"],
-        "flexlab rk4 (compiled, fixed step)": result["flexlab"]["rk4"]["max_abs_s1_final"],
-        "flexlab dopri5 paper config": result["flexlab"]["dopri5_paper"]["max_abs_s1_final"],
-        "flexlab dopri5 rtol 1e-7": result["flexlab"]["dopri5_rtol1e-7"]["max_abs_s1_final"],
+        **{f"flexlab {route}": entry["max_abs_s1_final"] for route, entry in result["flexlab"].items()
+           if route != "paper" and "max_abs_s1_final" in entry},
         "scipy LSODA": result["scipy_lsoda"]["max_abs_s1_final"],
         "python-control": result["python_control"]["max_abs_s1_final"]}.items()}
     result["targets"] = targets(result)
@@ -276,44 +287,26 @@ def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: i
 
 
 def targets(r: dict) -> list[dict]:
-    """The issue's targets, each with the measured number and whether it is met."""
-    fast = r["flexlab"]["rtol1e-7"]["median_s"]
-    paper = r["flexlab"]["paper"]["median_s"]
-    rows = [
-        ("paper sim after build (paper config, rtol 1e-9) [ms]", paper * 1e3, "<= 5", paper * 1e3 <= 5),
-        ("paper sim after build (rtol 1e-7, as the alternatives) [ms]", fast * 1e3, "<= 5", fast * 1e3 <= 5),
-        ("speed-up vs scipy LSODA (both rtol 1e-7)", r["scipy_lsoda"]["median_s"] / fast, ">= 25",
-         r["scipy_lsoda"]["median_s"] / fast >= 25),
-        ("speed-up vs python-control (both rtol 1e-7)", r["python_control"]["median_s"] / fast, ">= 100",
-         r["python_control"]["median_s"] / fast >= 100),
-        ("agreement of final-window max|s1| (worst relative)", max(r["agreement"].values()), "<= 1e-4",
-         max(r["agreement"].values()) <= 1e-4),
-        ("batch throughput, rk4 engine [sims/s]", r["batch"]["rk4"]["sims_per_s"], ">= 300",
-         r["batch"]["rk4"]["sims_per_s"] >= 300),
-        ("batch throughput, cvodes engine [sims/s]", r["batch"]["cvodes"]["sims_per_s"], ">= 300",
-         r["batch"]["cvodes"]["sims_per_s"] >= 300),
-        ("python -m flexlab +experiment=paper wall [s]", r["cli"]["median_s"], "<= 6", r["cli"]["median_s"] <= 6),
-        (f"{r['monte_carlo']['runs']}-run Monte Carlo peak RSS [MiB]", r["monte_carlo"]["peak_rss_mib"], "< 1024",
-         r["monte_carlo"]["peak_rss_mib"] < 1024),
-    ]
-    rk4 = r["flexlab"]["rk4"]["median_s"]
-    rows[1:4] = [rows[1],
-                 ("paper sim, rk4 engine (compiled fixed step, one run with metrics) [ms]", rk4 * 1e3, "<= 5",
-                  rk4 * 1e3 <= 5),
-                 rows[2],
-                 ("speed-up vs scipy LSODA, rk4 engine", r["scipy_lsoda"]["median_s"] / rk4, ">= 25",
-                  r["scipy_lsoda"]["median_s"] / rk4 >= 25),
-                 rows[3],
-                 ("speed-up vs python-control, rk4 engine", r["python_control"]["median_s"] / rk4, ">= 100",
-                  r["python_control"]["median_s"] / rk4 >= 100)]
-    d5, d5_paper = r["flexlab"]["dopri5_rtol1e-7"]["median_s"], r["flexlab"]["dopri5_paper"]["median_s"]
-    rows[7:7] = [
-        ("paper sim, dopri5 (paper config, rtol 1e-9; full result) [ms]", d5_paper * 1e3, "<= 5", d5_paper * 1e3 <= 5),
-        ("paper sim, dopri5 (rtol 1e-7; full result) [ms]", d5 * 1e3, "<= 5", d5 * 1e3 <= 5),
-        ("speed-up vs scipy LSODA, dopri5 (both rtol 1e-7)", r["scipy_lsoda"]["median_s"] / d5, ">= 25",
-         r["scipy_lsoda"]["median_s"] / d5 >= 25),
-        ("speed-up vs python-control, dopri5 (both rtol 1e-7)", r["python_control"]["median_s"] / d5, ">= 100",
-         r["python_control"]["median_s"] / d5 >= 100)]
-    rows.insert(-3, ("batch throughput, dopri5 engine [sims/s]", r["batch"]["dopri5"]["sims_per_s"], ">= 300",
-                     r["batch"]["dopri5"]["sims_per_s"] >= 300))
+    """The issue's targets, each with the measured number of every route and whether it is met."""
+    f = r["flexlab"]
+    lsoda, control = r["scipy_lsoda"]["median_s"], r["python_control"]["median_s"]
+    paper_routes = [("CVODES", "paper"), *((n, f"{n}_paper") for n in NATIVE_ENGINES)]
+    like_for_like = [("CVODES", "rtol1e-7"), ("rk4 engine, fixed step, one run with metrics", "rk4"),
+                     *((n, f"{n}_rtol1e-7") for n in NATIVE_ENGINES)]
+    rows = [(f"paper sim after build, paper config (rtol 1e-9), {label} [ms]", f[key]["median_s"] * 1e3, "<= 5",
+             f[key]["median_s"] * 1e3 <= 5) for label, key in paper_routes]
+    rows += [(f"paper sim after build, rtol 1e-7 (as the alternatives), {label} [ms]", f[key]["median_s"] * 1e3,
+              "<= 5", f[key]["median_s"] * 1e3 <= 5) for label, key in like_for_like]
+    rows += [(f"speed-up vs scipy LSODA (both rtol 1e-7), {label}", lsoda / f[key]["median_s"], ">= 25",
+              lsoda / f[key]["median_s"] >= 25) for label, key in like_for_like]
+    rows += [(f"speed-up vs python-control (both rtol 1e-7), {label}", control / f[key]["median_s"], ">= 100",
+              control / f[key]["median_s"] >= 100) for label, key in like_for_like]
+    worst = max(r["agreement"].values())
+    rows.append(("agreement of final-window max|s1| (worst relative)", worst, "<= 1e-4", worst <= 1e-4))
+    rows += [(f"batch throughput, {e} engine [sims/s]", r["batch"][e]["sims_per_s"], ">= 300",
+              r["batch"][e]["sims_per_s"] >= 300) for e in BATCH_ENGINES if e in r["batch"]]
+    cli = r["cli"]["median_s"]
+    rows.append(("python -m flexlab +experiment=paper wall [s]", cli, "<= 6", cli <= 6))
+    rows.append((f"{r['monte_carlo']['runs']}-run Monte Carlo peak RSS [MiB]", r["monte_carlo"]["peak_rss_mib"],
+                 "< 1024", r["monte_carlo"]["peak_rss_mib"] < 1024))
     return [{"target": name, "measured": value, "required": req, "met": bool(met)} for name, value, req, met in rows]
