@@ -40,6 +40,9 @@ def _result(routes, batch_rate: float, cli_s: float, rss: float) -> dict:
             "monte_carlo": {"runs": 10_000, "engine": "rk4", "wall_s": 1.0, "sims_per_s": 1.0, "ok": 1,
                             "worst_max_abs_s1_final": 0.1, "peak_rss_mib": rss, "peak_rss_before_mib": 1.0,
                             "python_heap_peak_mib": 1.0},
+            "monte_carlo_job": {"runs": 10_000, "integrator": "bdf", "wall_s": 40.0, "sims_per_s": 250.0,
+                                "rows": 10_000, "ok": 10_000, "bounded": 10_000, "peak_tree_rss_mib": rss,
+                                "poll_s": 0.2, "command": "python -m flexlab +experiment=montecarlo"},
             "cli": {"runs": 1, "wall_s": [cli_s], "median_s": cli_s},
             "agreement": {"scipy LSODA": 1e-6}}
 
@@ -54,3 +57,27 @@ def test_target_verdicts_follow_the_numbers(routes):
     result["targets"] = targets(result)
     text = markdown(result)
     assert "## Targets" in text and "scipy solve_ivp LSODA" in text and "python-control" in text
+    assert sum("peak RSS" in name for name in good) == 2 and "The Monte Carlo job itself" in text
+
+
+def test_process_tree_memory_counts_the_children():
+    """The Monte Carlo job's memory is its workers' too: a child holding 200 MiB shows in its parent's tree."""
+    import subprocess
+    import sys
+    import time
+
+    from flexlab.bench.run import _tree_rss_kib
+
+    hold = "import time; x = b'x' * (200 * 2**20); time.sleep(20)"
+    parent = subprocess.Popen(["bash", "-c", f'"{sys.executable}" -c "{hold}" & wait'])
+    try:
+        deadline, seen = time.time() + 15, 0
+        while time.time() < deadline and seen < 200 * 1024:
+            seen = _tree_rss_kib(parent.pid)
+            time.sleep(0.1)
+        assert seen >= 200 * 1024
+        assert _tree_rss_kib(2**22 + 12345) == 0  # no such process
+    finally:
+        subprocess.run(["pkill", "-P", str(parent.pid)])
+        parent.kill()
+        parent.wait()

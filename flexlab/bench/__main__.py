@@ -17,14 +17,16 @@ def main(argv: list[str] | None = None) -> int:
                         help="folder for benchmark.json and benchmark.md (default: reports/bench)")
     parser.add_argument("--quick", action="store_true",
                         help="fewer repetitions, a 1,000-run Monte Carlo (a smoke run, not the reported numbers)")
-    parser.add_argument("--mc-runs", type=int, default=None, help="runs of the memory Monte Carlo (default 10000)")
+    parser.add_argument("--mc-runs", type=int, default=None,
+                        help="runs of the memory Monte Carlos, batch and job (default 10000)")
     parser.add_argument("--workers", type=int, default=2, help="threads of the batch engines (default 2)")
     args = parser.parse_args(argv)
-    sizes = dict(repeat=5, alt_repeat=1, batch_n=200, mc_n=1_000, mc_cvodes_n=200, cli_repeat=1) if args.quick else {}
+    sizes = dict(repeat=5, alt_repeat=1, batch_n=200, mc_n=1_000, mc_cvodes_n=200, cli_repeat=1,
+                 mc_job_n=1_000) if args.quick else {}
     if args.mc_runs is not None:
         if args.mc_runs < 1:
             parser.error(f"--mc-runs = {args.mc_runs} is invalid: must be >= 1")
-        sizes["mc_n"] = args.mc_runs
+        sizes["mc_n"] = sizes["mc_job_n"] = args.mc_runs
     result = benchmark(workers=args.workers, **sizes)
     text = markdown(result)
     print(text)

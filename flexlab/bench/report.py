@@ -89,6 +89,12 @@ def markdown(r: dict) -> str:
         "",
         "- " + memory(r["monte_carlo"]),
         *(["- " + memory(r["monte_carlo_cvodes"])] if "monte_carlo_cvodes" in r else []),
+        *(f"- The Monte Carlo job itself, `{job['command']}`: {job['rows']} rows streamed to samples.parquet "
+          f"({job['ok']} ok, {job['bounded']} bounded) in {job['wall_s']:.1f} s ({job['sims_per_s']:.0f} sims/s "
+          f"with start-up); peak resident memory of the job and its worker processes together "
+          f"{job['peak_tree_rss_mib']:.0f} MiB (sampled every {job['poll_s']:g} s; shared libraries count once "
+          "per process, so this overstates the physical memory)."
+          for job in ([r["monte_carlo_job"]] if "monte_carlo_job" in r else [])),
         "",
         "## `python -m flexlab +experiment=paper`, end to end in a fresh process",
         "",

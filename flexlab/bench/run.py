@@ -249,6 +249,45 @@ def monte_carlo_in_fresh_process(n: int, workers: int, engine: str = "rk4") -> d
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def _tree_rss_kib(pid: int) -> int:
+    """Resident memory of a process and all its descendants (Linux /proc; shared pages count in each)."""
+    total, stack = 0, [pid]
+    while stack:
+        p = stack.pop()
+        try:
+            status = Path(f"/proc/{p}/status").read_text()
+            total += int(next(line.split()[1] for line in status.splitlines() if line.startswith("VmRSS:")))
+            for task in os.listdir(f"/proc/{p}/task"):
+                stack += [int(c) for c in Path(f"/proc/{p}/task/{task}/children").read_text().split()]
+        except (OSError, StopIteration, ValueError):  # the process ended meanwhile
+            continue
+    return total
+
+
+def monte_carlo_job(n: int, integrator: str = "bdf", poll_s: float = 0.2) -> dict:
+    """``python -m flexlab +experiment=montecarlo`` with n runs from the paper's start: wall time and the peak
+    resident memory of its whole process tree (the job and its worker processes), sampled every ``poll_s``."""
+    import pandas as pd
+    with tempfile.TemporaryDirectory() as tmp, open(Path(tmp) / "stderr.txt", "w+") as err:
+        cmd = [sys.executable, "-m", "flexlab", "+experiment=montecarlo", "montecarlo.radii=[]",
+               f"montecarlo.samples={int(n)}", f"sim.integrator={integrator}", "run.publish_dir=null",
+               f"hydra.run.dir={tmp}/job"]
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err)
+        peak = 0
+        while proc.poll() is None:
+            peak = max(peak, _tree_rss_kib(proc.pid))
+            time.sleep(poll_s)
+        wall = time.perf_counter() - start
+        if proc.returncode != 0:
+            err.seek(0)
+            raise RuntimeError(f"the Monte Carlo job failed: {err.read()[-2000:]}")
+        rows = pd.read_parquet(Path(tmp) / "job" / "samples.parquet", columns=["status", "bounded"])
+    return {"runs": int(n), "integrator": integrator, "wall_s": wall, "sims_per_s": n / wall,
+            "rows": len(rows), "ok": int((rows["status"] == "ok").sum()), "bounded": int(rows["bounded"].sum()),
+            "peak_tree_rss_mib": peak / 1024, "poll_s": poll_s, "command": " ".join(["python", *cmd[1:-1]])}
+
+
 def cli_wall(repeat: int) -> dict:
     """``python -m flexlab +experiment=paper`` end to end (start-up, figures, report), in a fresh process."""
     times = []
@@ -264,7 +303,7 @@ def cli_wall(repeat: int) -> dict:
 
 
 def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: int = 10_000,
-              mc_cvodes_n: int = 2_000, workers: int = 2, cli_repeat: int = 2) -> dict:
+              mc_cvodes_n: int = 2_000, workers: int = 2, cli_repeat: int = 2, mc_job_n: int = 10_000) -> dict:
     cfg = paper_config()
     result = {"machine": machine(), "command": "python -m flexlab.bench"}
     result["build"] = build_times(cfg)
@@ -274,6 +313,7 @@ def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: i
     result["batch"] = batch_runs(cfg, batch_n, workers)
     result["monte_carlo"] = monte_carlo_in_fresh_process(mc_n, workers)
     result["monte_carlo_cvodes"] = monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes")
+    result["monte_carlo_job"] = monte_carlo_job(mc_job_n)
     result["cli"] = cli_wall(cli_repeat)
     result["machine"]["load_average_at_end"] = os.getloadavg()[0]
     ref = result["flexlab"]["paper"]["max_abs_s1_final"]
@@ -307,6 +347,11 @@ def targets(r: dict) -> list[dict]:
               r["batch"][e]["sims_per_s"] >= 300) for e in BATCH_ENGINES if e in r["batch"]]
     cli = r["cli"]["median_s"]
     rows.append(("python -m flexlab +experiment=paper wall [s]", cli, "<= 6", cli <= 6))
-    rows.append((f"{r['monte_carlo']['runs']}-run Monte Carlo peak RSS [MiB]", r["monte_carlo"]["peak_rss_mib"],
-                 "< 1024", r["monte_carlo"]["peak_rss_mib"] < 1024))
+    rows.append((f"{r['monte_carlo']['runs']}-run Monte Carlo, streamed batch in one process, peak RSS [MiB]",
+                 r["monte_carlo"]["peak_rss_mib"], "< 1024", r["monte_carlo"]["peak_rss_mib"] < 1024))
+    if "monte_carlo_job" in r:
+        job = r["monte_carlo_job"]
+        rows.append((f"{job['runs']}-run Monte Carlo job (+experiment=montecarlo, {job['integrator']}), "
+                     "peak RSS of job + workers [MiB]", job["peak_tree_rss_mib"], "< 1024",
+                     job["peak_tree_rss_mib"] < 1024))
     return [{"target": name, "measured": value, "required": req, "met": bool(met)} for name, value, req, met in rows]
