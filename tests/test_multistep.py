@@ -121,3 +121,33 @@ def test_partition_is_a_maximal_independent_set(seed):
     assert sorted(A + C) == list(range(15))
     assert not coupled[np.ix_(A, A)].any()
     assert all(coupled[c, A].any() for c in C)
+
+
+CONFIGS = {  # every kind of run the reports make: divergence, NN targets, baselines, another plant, noise
+    "all_tau_fast": ["+experiment=paper", "controller.tau3=0.01", "controller.tau4=0.01"],
+    "residual_nn": ["+experiment=paper", "controller.nn_target=residual"],
+    "backstepping_observer": ["+experiment=baselines", "controller=backstepping", "controller.feedback=observer"],
+    "eso": ["+experiment=baselines", "controller=eso"],
+    "quanser_nn_dsc": ["+experiment=baselines_quanser", "controller=nn_dsc"],
+    "measurement_noise": ["+experiment=paper", "plant.noise.std=0.001"],
+}
+
+
+@pytest.mark.parametrize("case", sorted(CONFIGS))
+def test_same_verdicts_as_cvodes_across_the_experiments(case):
+    """Status, stop time and final-window tracking as CVODES gives them, for both methods."""
+    from flexlab.metrics import compute_metrics
+
+    results = {}
+    for name in ("cvodes", *METHODS):
+        cfg = to_typed(compose([*CONFIGS[case], f"sim.integrator={name}"]))
+        result = Simulator(build_closed_loop(cfg), cfg.sim).run()
+        results[name] = (result.status.value, result.t_stop, compute_metrics(result, cfg)["max_abs_s1_final"])
+    status, t_stop, tracking = results["cvodes"]
+    finite = tracking is not None and np.isfinite(tracking)
+    for name in METHODS:
+        assert results[name][:2] == (status, t_stop), name
+        if finite:
+            assert results[name][2] == pytest.approx(tracking, rel=1e-4, abs=1e-8), name
+        else:  # a run that did not finish has no final-window metric, whichever integrator ran it
+            assert results[name][2] is None or not np.isfinite(results[name][2]), name
