@@ -13,6 +13,7 @@ each other); the sweep's comparison report is written by
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from pathlib import Path
@@ -64,9 +65,10 @@ def run_montecarlo(typed: FlexlabConfig, overrides: list[str], folder: Path, pub
     return "ok"
 
 
-def run_simulation(typed: FlexlabConfig, overrides: list[str], folder: Path, publish: Path | None) -> str:
+def run_simulation(typed: FlexlabConfig, overrides: list[str], folder: Path, publish: Path | None,
+                   fork_figures: bool = False) -> str:
     outcome = pipeline.execute(typed)
-    pipeline.write(outcome, folder, overrides=overrides, publish_dir=publish)
+    pipeline.write(outcome, folder, overrides=overrides, publish_dir=publish, fork_figures=fork_figures)
     m = outcome.metrics
     print(f"flexlab: {typed.run.name}: status={m['status']} max|s1|_final={m['max_abs_s1_final']:.4g} "
           f"rms(s1)_final={m['rms_s1_final']:.4g} max|u|={m['max_abs_u']:.4g}")
@@ -74,15 +76,19 @@ def run_simulation(typed: FlexlabConfig, overrides: list[str], folder: Path, pub
     return m["status"]
 
 
-def job_kind(typed: FlexlabConfig):
-    """The function that runs this config's kind of job."""
+def job_kind(typed: FlexlabConfig, sweeping: bool = False):
+    """The function that runs this config's kind of job.
+
+    A single run draws half its figures in a forked process (the second core is idle then);
+    a sweep's jobs do not, since the launcher already keeps every core busy.
+    """
     if typed.comparison is not None:
         return run_comparison
     if typed.run.mode == "certify":
         return run_certificate
     if typed.montecarlo is not None:
         return run_montecarlo
-    return run_simulation
+    return functools.partial(run_simulation, fork_figures=not sweeping)
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
@@ -109,7 +115,7 @@ def main(cfg: DictConfig) -> None:
     publish = Path(publish_dir) if publish_dir and not sweeping else None
     seeds = {"montecarlo.seed": typed.montecarlo.seed} if typed.montecarlo is not None else {}
     try:
-        status = job_kind(typed)(typed, overrides, folder, publish)
+        status = job_kind(typed, sweeping)(typed, overrides, folder, publish)
     except flexlab_config.ConfigError as err:  # a comparison variant that does not validate
         print(f"flexlab: invalid configuration: {err}", file=sys.stderr)
         if not sweeping:

@@ -70,8 +70,11 @@ def _claims_json(claims: Sequence[Claim]) -> list[dict]:
 
 
 def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
-          publish_dir: Path | None = None) -> runfiles.RunFolder:
-    """Write table, metrics, figures and report into ``folder`` (and publish the report)."""
+          publish_dir: Path | None = None, fork_figures: bool = False) -> runfiles.RunFolder:
+    """Write table, metrics, figures and report into ``folder`` (and publish the report).
+
+    ``fork_figures``: draw half the figures in a forked process (see :func:`flexlab.report.figures.write_figures`).
+    """
     run = runfiles.RunFolder(Path(folder))
     cfg, result = outcome.cfg, outcome.result
     runfiles.write_parquet(run.timeseries, result.frame())
@@ -81,11 +84,8 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
     names: list[str] = []
     if cfg.run.figures:
         start = time.perf_counter()
-        figures = figs.run_figures(result, cfg.metrics.final_window_s, cfg.sim.T)
-        for name, fig in figures.items():
-            runfiles.write_figure(run.figures / name, fig)
-        figs.close(figures)
-        names = list(figures)
+        names = figs.write_figures(figs.run_figures(result, cfg.metrics.final_window_s, cfg.sim.T), run.figures,
+                                   fork=fork_figures)
         outcome.timings["figures"] = time.perf_counter() - start
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
     runfiles.write_text(run.report, run_report(cfg, outcome.metrics, names, outcome.timings, overrides,

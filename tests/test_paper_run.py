@@ -70,3 +70,28 @@ def test_run_folder_has_table_metrics_figures_report(paper_outcome, tmp_path):
     assert (published / "report.md").read_text() == report
     assert (published / "figures" / "fig7_tracking_error.png").stat().st_size > 10_000
     assert not list(tmp_path.rglob("*.tmp")), "atomic writes leave no temporary files"
+
+
+def test_figures_are_written_whole_even_when_the_forked_half_fails(tmp_path, paper_outcome):
+    """write_figures draws half the figures in a forked child; anything the child did not write is redone."""
+    import os
+
+    from flexlab.report import figures as figs
+
+    cfg, result = paper_outcome.cfg, paper_outcome.result
+    parent = os.getpid()
+    builders = figs.run_figures(result, cfg.metrics.final_window_s, cfg.sim.T)
+
+    def fails_in_the_child(build):
+        def wrapped():
+            if os.getpid() != parent:
+                raise RuntimeError("child failure")
+            return build()
+        return wrapped
+
+    broken = {name: fails_in_the_child(build) for name, build in builders.items()}
+    names = figs.write_figures(broken, tmp_path, fork=True)
+    assert names == list(builders) and len(names) == 7
+    for name in names:
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*"))  # no temporary files left behind

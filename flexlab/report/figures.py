@@ -6,11 +6,17 @@ Figs. 2–5: each state with its estimate (top) and the estimation error
 
 from __future__ import annotations
 
+import functools
+import multiprocessing
+from pathlib import Path
+from typing import Callable
+
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from flexlab import runfiles  # noqa: E402
 from flexlab.sim.result import SimResult  # noqa: E402
 
 STATE_LABELS = {
@@ -78,18 +84,52 @@ def control_figure(result: SimResult):
     return fig
 
 
-def run_figures(result: SimResult, final_window_s: float, T: float) -> dict[str, "plt.Figure"]:
-    """All figures of one run, by file name."""
-    figs = {f"fig{i + 1}_x{i}.png": state_figure(result, i) for i in range(1, 5)}
-    figs["fig6_tracking.png"] = tracking_figure(result)
-    figs["fig7_tracking_error.png"] = tracking_error_figure(result, final_window_s, T)
-    figs["control_input.png"] = control_figure(result)
-    return figs
+def run_figures(result: SimResult, final_window_s: float, T: float) -> dict[str, Callable[[], "plt.Figure"]]:
+    """All figures of one run, by file name, each built when its entry is called."""
+    return {**{f"fig{i + 1}_x{i}.png": functools.partial(state_figure, result, i) for i in range(1, 5)},
+            "fig6_tracking.png": functools.partial(tracking_figure, result),
+            "fig7_tracking_error.png": functools.partial(tracking_error_figure, result, final_window_s, T),
+            "control_input.png": functools.partial(control_figure, result)}
 
 
-def close(figs) -> None:
-    for fig in figs.values():
-        plt.close(fig)
+def write_figures(builders: dict[str, Callable[[], "plt.Figure"]], folder: Path, fork: bool = False,
+                  child_timeout_s: float = 120.0) -> list[str]:
+    """Build and write every figure (each file atomically); with ``fork``, half of them in a forked process.
+
+    Why: a figure takes ~0.2 s to lay out and render, on one core; a run's seven take over a
+    second of ``python -m flexlab +experiment=paper``, and the machine has a second core.  The
+    result never depends on the fork: where the OS cannot fork, the figures are all drawn here,
+    and whatever the child did not finish (it failed, or hung past ``child_timeout_s``) is
+    drawn again here.
+    """
+    names = list(builders)
+    theirs, ours = names[::2], names[1::2]
+    child = None
+    if fork and len(names) > 1 and "fork" in multiprocessing.get_all_start_methods():
+        child = multiprocessing.get_context("fork").Process(target=_write, args=(builders, theirs, folder),
+                                                            daemon=True)
+        child.start()
+    _write(builders, ours if child is not None else names, folder)
+    if child is not None:
+        child.join(child_timeout_s)
+        if child.is_alive():
+            child.terminate()
+            child.join()
+        if child.exitcode != 0:
+            for name in theirs:  # a write cut short leaves its temporary file
+                for tmp in Path(folder).glob(f".{name}.*.tmp"):
+                    tmp.unlink(missing_ok=True)
+            _write(builders, theirs, folder)
+    return names
 
 
-__all__ = ["close", "run_figures"]
+def _write(builders: dict[str, Callable[[], "plt.Figure"]], names: list[str], folder: Path) -> None:
+    for name in names:
+        fig = builders[name]()
+        try:
+            runfiles.write_figure(Path(folder) / name, fig)
+        finally:
+            plt.close(fig)
+
+
+__all__ = ["run_figures", "write_figures"]
