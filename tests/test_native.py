@@ -10,6 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from flexlab.config import compose, to_typed
+from flexlab.config.schema import COMPILED_INTEGRATORS, SUNDIALS_INTEGRATORS
 from flexlab.config.validate import ConfigError, validate
 from flexlab.metrics import compute_metrics
 from flexlab.sim import build_closed_loop
@@ -43,6 +44,14 @@ def forced_oscillator():
     t, X, p = ca.SX.sym("t"), ca.SX.sym("X", 3), ca.SX.sym("p", 2)
     rhs = ca.vertcat(X[1], -p[0] ** 2 * X[0], -p[1] * X[2] + ca.sin(t))
     return types.SimpleNamespace(t=t, X=X, p=p, rhs=rhs)
+
+
+def test_every_compiled_integrator_the_config_accepts_has_a_driver():
+    assert sorted(COMPILED_INTEGRATORS) == INTEGRATORS
+    for name in SUNDIALS_INTEGRATORS:
+        validate(to_typed(compose(["+experiment=paper", f"sim.integrator={name}"])))
+    with pytest.raises(ConfigError, match="sim.integrator = 'rk45' is invalid"):
+        validate(to_typed(compose(["+experiment=paper", "sim.integrator=rk45"])))
 
 
 @pytest.mark.parametrize("name", INTEGRATORS)

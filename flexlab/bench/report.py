@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from flexlab.bench.run import BATCH_ENGINES, NATIVE_ENGINES
+from flexlab.bench.run import BATCH_ENGINES
+from flexlab.config.schema import COMPILED_INTEGRATORS
 from flexlab.report.run_report import fmt, table
 
 NATIVE_LABELS = {"dopri5": "dopri5 (Dormand–Prince 5(4))", "adams": "adams (CVODE's Adams, functional iteration)",
@@ -27,9 +28,9 @@ def markdown(r: dict) -> str:
         row("flexlab Simulator.run, CVODES rtol 1e-7, CasADi evaluator", f["rtol1e-7_uncompiled"]),
         row(f"flexlab rk4 engine, one run + metrics (fixed step {f['rk4']['step_s'] * 1e3:g} ms, compiled)", f["rk4"]),
         *(row(f"flexlab Simulator.run, {NATIVE_LABELS[n]}, compiled C, {tol}", f[f"{n}_{key}"])
-          for n in NATIVE_ENGINES for key, tol in (("paper", "paper config rtol 1e-9"), ("rtol1e-7", "rtol 1e-7"))),
+          for n in COMPILED_INTEGRATORS for key, tol in (("paper", "paper config rtol 1e-9"), ("rtol1e-7", "rtol 1e-7"))),
         *(row(f"flexlab {n} C call alone (states on the grid; no signals, no metrics), rtol 1e-7",
-              f[f"{n}_rtol1e-7_integrate_only"]) for n in NATIVE_ENGINES),
+              f[f"{n}_rtol1e-7_integrate_only"]) for n in COMPILED_INTEGRATORS),
         row("scipy solve_ivp LSODA rtol 1e-7, NumPy RHS", r["scipy_lsoda"]),
         row("python-control nlsys + input_output_response (LSODA rtol 1e-7)", r["python_control"]),
     ]
@@ -59,7 +60,7 @@ def markdown(r: dict) -> str:
             f"{n} {f[n + '_rtol1e-7_integrate_only']['accepted_steps']} steps "
             f"({f[n + '_rtol1e-7_integrate_only']['rejected_steps']} failed attempts), "
             f"{f[n + '_rtol1e-7_integrate_only']['rhs_evaluations']} right-hand-side evaluations"
-            for n in NATIVE_ENGINES) + ".  The C-call rows are what the integrator costs; the Simulator.run rows "
+            for n in COMPILED_INTEGRATORS) + ".  The C-call rows are what the integrator costs; the Simulator.run rows "
         "add every logged signal on the 2001-point grid (the controller evaluated again there) and the result.",
         "",
         "## Build (once per model)",

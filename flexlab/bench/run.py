@@ -24,10 +24,10 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config import compose, to_typed
-from flexlab.config.schema import FlexlabConfig
+from flexlab.config.schema import COMPILED_INTEGRATORS, FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.sim import build_closed_loop
-from flexlab.sim.batch import NATIVE_ENGINES, Batch
+from flexlab.sim.batch import Batch
 from flexlab.sim.compile import CACHE_ENV
 from flexlab.sim.integrate import Simulator, output_grid
 
@@ -36,9 +36,9 @@ ALT_RTOL, ALT_ATOL = 1e-7, 1e-9  # the alternatives' tolerances, and flexlab's l
 # Simulator.run routes: name -> (sim.integrator, tolerances "paper" | "alt", sim.compile).
 ROUTES = {"paper": ("cvodes", "paper", "auto"), "rtol1e-7": ("cvodes", "alt", "auto"),
           "paper_uncompiled": ("cvodes", "paper", "never"), "rtol1e-7_uncompiled": ("cvodes", "alt", "never"),
-          **{f"{n}_{tol}": (n, t, "auto") for n in NATIVE_ENGINES for tol, t in (("paper", "paper"),
+          **{f"{n}_{tol}": (n, t, "auto") for n in COMPILED_INTEGRATORS for tol, t in (("paper", "paper"),
                                                                                   ("rtol1e-7", "alt"))}}
-BATCH_ENGINES = ("rk4", *NATIVE_ENGINES, "cvodes")
+BATCH_ENGINES = ("rk4", *COMPILED_INTEGRATORS, "cvodes")
 
 
 def paper_config(*overrides: str) -> FlexlabConfig:
@@ -128,7 +128,7 @@ def flexlab_runs(cfg: FlexlabConfig, repeat: int) -> dict:
                      "backend": sim.backend, "integrator": integrator, "rtol": c.sim.rtol,
                      "status": result.status.value,
                      "max_abs_s1_final": compute_metrics(result, c)["max_abs_s1_final"]}
-    for name in NATIVE_ENGINES:
+    for name in COMPILED_INTEGRATORS:
         out[f"{name}_rtol1e-7_integrate_only"] = native_integration(
             loop, _with(cfg, integrator=name, rtol=ALT_RTOL, atol=ALT_ATOL), repeat)
     rk4 = Batch(loop, cfg, engine="rk4", workers=1, block=1)
@@ -330,9 +330,9 @@ def targets(r: dict) -> list[dict]:
     """The issue's targets, each with the measured number of every route and whether it is met."""
     f = r["flexlab"]
     lsoda, control = r["scipy_lsoda"]["median_s"], r["python_control"]["median_s"]
-    paper_routes = [("CVODES", "paper"), *((n, f"{n}_paper") for n in NATIVE_ENGINES)]
+    paper_routes = [("CVODES", "paper"), *((n, f"{n}_paper") for n in COMPILED_INTEGRATORS)]
     like_for_like = [("CVODES", "rtol1e-7"), ("rk4 engine, fixed step, one run with metrics", "rk4"),
-                     *((n, f"{n}_rtol1e-7") for n in NATIVE_ENGINES)]
+                     *((n, f"{n}_rtol1e-7") for n in COMPILED_INTEGRATORS)]
     rows = [(f"paper sim after build, paper config (rtol 1e-9), {label} [ms]", f[key]["median_s"] * 1e3, "<= 5",
              f[key]["median_s"] * 1e3 <= 5) for label, key in paper_routes]
     rows += [(f"paper sim after build, rtol 1e-7 (as the alternatives), {label} [ms]", f[key]["median_s"] * 1e3,

@@ -221,6 +221,10 @@ class SmoothStepReferenceConfig:
     continuity: int = 4
 
 
+SUNDIALS_INTEGRATORS = ("cvodes", "idas")  # through CasADi; no compiler needed
+COMPILED_INTEGRATORS = ("dopri5", "adams", "bdf")  # flexlab's own C drivers (flexlab.sim.native)
+
+
 @dataclass
 class SimConfig:
     """Integration of the closed loop and the output grid."""

@@ -129,8 +129,8 @@ RULES: dict[type, list[Rule]] = {
     ],
     S.SimConfig: [
         positive("T"), positive("dt"), Rule("dt", lambda v, n: v <= n.T, "must be <= sim.T"),
-        one_of("integrator", ["cvodes", "idas", "dopri5", "adams", "bdf"]), positive("rtol"), positive("atol"),
-        Rule("compile", lambda v, n: not (v == "never" and n.integrator in ("dopri5", "adams", "bdf")),
+        one_of("integrator", [*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS]), positive("rtol"), positive("atol"),
+        Rule("compile", lambda v, n: not (v == "never" and n.integrator in S.COMPILED_INTEGRATORS),
              "must be 'auto' with sim.integrator = dopri5, adams or bdf (they run only as compiled C)"),
         Rule("max_num_steps", lambda v, _: v >= 1, "must be >= 1"),
         positive("divergence_bound"), positive("chunk_s"),

@@ -44,7 +44,7 @@ from typing import Callable, Iterator
 import casadi as ca
 import numpy as np
 
-from flexlab.config.schema import FlexlabConfig
+from flexlab.config.schema import COMPILED_INTEGRATORS, SUNDIALS_INTEGRATORS, FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.sim.closed_loop import ClosedLoop
 from flexlab.sim.compile import Compiled, compile_functions
@@ -52,8 +52,7 @@ from flexlab.sim.fastcall import BufferedCall
 from flexlab.sim.integrate import Simulator, output_grid
 from flexlab.sim.result import SimResult, Status, beyond_bound_message, first_divergence
 
-NATIVE_ENGINES = ("dopri5", "adams", "bdf")
-ENGINES = ("cvodes", "rk4", *NATIVE_ENGINES)
+ENGINES = ("cvodes", "rk4", *COMPILED_INTEGRATORS)
 Measure = Callable[[SimResult], dict]
 
 
@@ -91,11 +90,11 @@ class Batch:
             jacobian = ca.Function("loop_jacobian", [loop.t, loop.X, loop.p],
                                    [ca.densify(ca.jacobian(loop.rhs, loop.X))])
             self._jacobians = BufferedCall(jacobian.map(block), [0, 1, 2])
-        elif engine in NATIVE_ENGINES:
+        elif engine in COMPILED_INTEGRATORS:
             self.simulator = Simulator(loop, dataclasses.replace(cfg.sim, integrator=engine))
             self.compiled = self.simulator.compiled
         else:
-            sundials = cfg.sim.integrator if cfg.sim.integrator in ("cvodes", "idas") else "cvodes"
+            sundials = cfg.sim.integrator if cfg.sim.integrator in SUNDIALS_INTEGRATORS else "cvodes"
             self.simulator = Simulator(loop, dataclasses.replace(cfg.sim, integrator=sundials))
             self.compiled = self.simulator.compiled
             self._blocks = BufferedCall(self.simulator.horizon_integrator().map(block, "thread", workers), [0, 2])
@@ -230,7 +229,7 @@ class Batch:
             self.check_step(P, X0)
             for i in range(0, len(P), self.block):
                 yield from self._rk4_block(P[i:i + self.block], X0[i:i + self.block])
-        elif self.engine in NATIVE_ENGINES:
+        elif self.engine in COMPILED_INTEGRATORS:
             yield from self._native_runs(P, X0)
         else:
             for i in range(0, len(P), self.block):

@@ -54,7 +54,7 @@ def partition(jacobian: ca.Sparsity) -> tuple[list[int], list[int]]:
     A is an independent set of the graph of J's off-diagonal structural nonzeros (either
     direction), grown from the states with the fewest couplings.  The DSC loop's adaptive
     weights and bounds form such a set (each depends on a few core states and itself), which
-    leaves a dense core of 11 states: the Newton solve costs an 11 x 11 LU instead of 27 x 27.
+    leaves a dense core of 10 states: the Newton solve costs a 10 x 10 LU instead of 27 x 27.
     """
     n = jacobian.size1()
     rows, cols = jacobian.get_triplet()
@@ -63,12 +63,11 @@ def partition(jacobian: ca.Sparsity) -> tuple[list[int], list[int]]:
         if i != j:
             neighbours[i].add(j)
             neighbours[j].add(i)
-    chosen: list[int] = []
+    chosen: set[int] = set()
     for i in sorted(range(n), key=lambda k: (len(neighbours[k]), k)):
-        if not neighbours[i] & set(chosen):
-            chosen.append(i)
-    A = sorted(chosen)
-    return A, [i for i in range(n) if i not in set(A)]
+        if not neighbours[i] & chosen:
+            chosen.add(i)
+    return sorted(chosen), [i for i in range(n) if i not in chosen]
 
 
 def partition_source(jacobian: ca.Sparsity) -> str:
@@ -136,8 +135,8 @@ typedef struct {
   double J[NX * NX];             /* df/dx, column-major */
   double d[NA + 1];              /* D */
   double mca[NCA + 1], mac[NAC + 1]; /* M_CA, M_AC entries in the order of the CA / AC lists */
-  double S[NC * NC], gamma, crate; /* crate: the corrector's convergence rate, kept until the next setup */
-  int piv[NC], jcur;
+  double S[NC * NC + 1], gamma, crate; /* crate: the corrector's convergence rate, kept until the next setup */
+  int piv[NC + 1], jcur; /* (+ 1: no zero-length arrays when every state is in A) */
   long long nst_lu, nst_j;
 } newton;
 
@@ -342,7 +341,7 @@ static int factor(newton *n, double gamma) {
 /* b <- M^{-1} b from the factors. */
 static void solve(const newton *n, double *b) {
   const double *S = n->S;
-  double ya[NA + 1], bc[NC];
+  double ya[NA + 1], bc[NC + 1];
   for (int c = 0; c < NC; ++c) bc[c] = b[C_IDX[c]];
   for (int a = 0; a < NA; ++a) ya[a] = b[A_IDX[a]] / n->d[a];
   couple_to_c(bc, n->mca, ya); /* b_C - M_CA D^-1 b_A */
