@@ -26,7 +26,7 @@ from omegaconf import DictConfig
 from flexlab import compare, pipeline
 from flexlab import config as flexlab_config
 from flexlab.config.schema import FlexlabConfig
-from flexlab.sim.closed_loop import check_reference_order
+from flexlab.system import resolve
 from flexlab.sweep import job
 
 
@@ -101,7 +101,7 @@ def main(cfg: DictConfig) -> None:
     try:
         typed = flexlab_config.to_typed(cfg)
         if typed.comparison is None:
-            check_reference_order(typed)
+            resolve(typed)
     except flexlab_config.ConfigError as err:
         print(f"flexlab: invalid configuration: {err}", file=sys.stderr)
         if not sweeping:

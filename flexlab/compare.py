@@ -3,32 +3,30 @@
 Each variant is a complete, validated config (the caller composes them; no
 Hydra here).  The job runs every variant with :func:`flexlab.pipeline.execute`,
 measures the size of each controller's step laws, runs the robustness grid
-(true K and MgL = nominal * (1 + m), the design model unchanged: one built loop
-per controller, re-run with other true parameters), judges P6–P8 and writes
-one comparison folder (``runfiles.ComparisonFolder``).
+(a true plant parameter = nominal * (1 + m), the design model unchanged: one
+built loop per controller, re-run with other runtime parameters), judges P6–P8
+and writes one comparison folder (``runfiles.ComparisonFolder``).  Which
+variant is the DSC and which the backstepping design (P6) and what estimator
+each uses is what their controllers declare.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
-
 from flexlab import pipeline, runfiles
 from flexlab.claims.claim import Claim
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
 from flexlab.complexity import StepSize, law_sizes
-from flexlab.config.schema import BacksteppingConfig, ComparisonConfig, ESOConfig, FlexlabConfig, NNDSCConfig
+from flexlab.config.schema import ComparisonConfig, FlexlabConfig
 from flexlab.config.validate import ConfigError
 from flexlab.metrics import compute_metrics
 from flexlab.report import comparison as report
-from flexlab.model.plant import PARAM_NAMES, nominal_params
-from flexlab.sim.closed_loop import check_reference_order
 from flexlab.sim.integrate import Simulator
+from flexlab.system import resolve
 
 
 @dataclass
@@ -53,32 +51,20 @@ class Comparison:
 
 
 def check_variants(configs: dict[str, FlexlabConfig]) -> None:
-    """Refuse, before any simulation, a variant whose reference cannot serve its controller."""
+    """Refuse, before any simulation, a variant whose parts do not fit together (e.g. the reference's order)."""
     for label, cfg in configs.items():
         try:
-            check_reference_order(cfg)
+            resolve(cfg)
         except ConfigError as err:
             raise ConfigError(f"comparison variant '{label}': {err.key}", err.value, err.allowed) from None
 
 
 def estimator_errors(outcome: pipeline.RunOutcome) -> dict[str, float | None]:
-    """Final-window max |x1 - est|, |x2 - est| of the estimator the controller actually uses.
-
-    NN-DSC and output-feedback backstepping: the Luenberger x̂; ESO: its ẑ1, ẑ2
-    (ẑ1 ≈ q1, ẑ2 ≈ q1'); state-feedback backstepping uses the true state (None).
-    """
-    cfg, result, m = outcome.cfg, outcome.result, outcome.metrics
-    c = cfg.controller
-    if isinstance(c, BacksteppingConfig) and c.feedback == "state":
-        return {"est_e1_final": None, "est_e2_final": None}
-    if isinstance(c, ESOConfig):
-        if m["max_abs_s1_final"] is None or math.isnan(m["max_abs_s1_final"]):
-            return {"est_e1_final": math.nan, "est_e2_final": math.nan}
-        final = result.window(cfg.sim.T - cfg.metrics.final_window_s)
-        sig = result.signals
-        return {f"est_e{i}_final": float(np.max(np.abs(sig[f"x{i}"][final] - sig[f"zhat{i}"][final])))
-                for i in (1, 2)}
-    return {"est_e1_final": m["max_abs_e1_final"], "est_e2_final": m["max_abs_e2_final"]}
+    """Final-window max error of the first two quantities the loop's estimator estimates (position,
+    velocity: the Luenberger x̂1, x̂2 or the ESO's ẑ1, ẑ2); None for state feedback."""
+    pairs = outcome.loop.layout.estimates
+    return {f"est_e{i + 1}_final": outcome.metrics[f"max_abs_{pairs[i].error}_final"] if len(pairs) > i else None
+            for i in range(2)}
 
 
 def robustness_grid(label: str, outcome: pipeline.RunOutcome, settings: ComparisonConfig) -> list[dict]:
@@ -89,17 +75,17 @@ def robustness_grid(label: str, outcome: pipeline.RunOutcome, settings: Comparis
     """
     cfg, loop = outcome.cfg, outcome.loop
     simulator = Simulator(loop, cfg.sim)
-    nominal = np.asarray(nominal_params(cfg.plant), float)
+    plant = loop.system.plant
+    nominal, true = plant.nominal_values(), plant.true_values()
     rows = []
     for param in settings.mismatch_params:
-        i = PARAM_NAMES.index(param)
         for m in sorted({0.0, *settings.mismatch}):
-            if m == 0.0 and loop.p0[i] == nominal[i]:
-                metrics, true_value = outcome.metrics, loop.p0[i]
+            if m == 0.0 and true[param] == nominal[param]:
+                metrics, true_value = outcome.metrics, true[param]
             else:
-                p = loop.p0.copy()
-                p[i] = true_value = nominal[i] * (1 + m)
-                metrics = compute_metrics(simulator.run(p), cfg)
+                true_value = nominal[param] * (1 + m)
+                p = loop.with_params({f"plant.{param}": true_value})
+                metrics = compute_metrics(simulator.run(p), cfg, loop.layout)
             rows.append({"label": label, "param": param, "mismatch": m, "true_value": float(true_value),
                          "status": metrics["status"], "t_stop": metrics["t_stop"],
                          "max_abs_s1_final": metrics["max_abs_s1_final"], "rms_s1_final": metrics["rms_s1_final"],
@@ -107,8 +93,10 @@ def robustness_grid(label: str, outcome: pipeline.RunOutcome, settings: Comparis
     return rows
 
 
-def _first(configs: dict[str, FlexlabConfig], kind: type, sizes: dict[str, list[StepSize]]):
-    return next((sizes[label] for label, cfg in configs.items() if isinstance(cfg.controller, kind)), None)
+def _first(outcomes: dict[str, pipeline.RunOutcome], role: str, sizes: dict[str, list[StepSize]]):
+    """The step sizes of the first variant whose controller declares ``role`` for P6."""
+    return next((sizes[label] for label, o in outcomes.items()
+                 if o.loop.system.controller.complexity_role == role), None)
 
 
 def run(settings: ComparisonConfig, configs: dict[str, FlexlabConfig]) -> Comparison:
@@ -122,14 +110,14 @@ def run(settings: ComparisonConfig, configs: dict[str, FlexlabConfig]) -> Compar
     outcomes = {label: pipeline.execute(cfg) for label, cfg in configs.items()}
     timings["variants"] = time.perf_counter() - start
     start = time.perf_counter()
-    sizes = {label: law_sizes(o.loop) for label, o in outcomes.items()}
+    sizes = {label: law_sizes(o.cfg) for label, o in outcomes.items()}
     timings["law sizes (P6)"] = time.perf_counter() - start
     start = time.perf_counter()
     grid = [row for label, o in outcomes.items() for row in robustness_grid(label, o, settings)]
     timings[f"robustness grid (P8, {sum(r['mismatch'] != 0 for r in grid)} runs)"] = time.perf_counter() - start
 
     claimed = next(iter(configs))
-    claims = [p6_complexity(_first(configs, NNDSCConfig, sizes), _first(configs, BacksteppingConfig, sizes)),
+    claims = [p6_complexity(_first(outcomes, "dsc", sizes), _first(outcomes, "backstepping", sizes)),
               *p7_superiority(claimed, {label: o.metrics for label, o in outcomes.items()}),
               p8_robustness(claimed, grid, settings.tracking_tolerance)]
     return Comparison(settings, outcomes, sizes, grid, claims, timings)

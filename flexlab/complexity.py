@@ -12,9 +12,11 @@ CasADi's SX graph after common-subexpression elimination (``casadi.cse``):
 
 The marginal count is the cost of a design step given the earlier ones: for
 backstepping it holds the derivative α(i-1)' of everything before, for DSC a
-fixed template plus a first-order filter.  Inputs are the loop's symbols
-(t, the closed-loop state, the plant parameters), so every controller is
-measured on the same footing.
+fixed template plus a first-order filter.  The laws are measured as an
+implementer would write them down: on the loop built with every number folded
+in (``build_closed_loop(cfg, runtime_params=False)``), as functions of t and
+the closed-loop state, so every controller is measured on the same footing.
+The steps are the ones the controller declares (its ``steps``).
 """
 
 from __future__ import annotations
@@ -23,9 +25,9 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from flexlab.sim.closed_loop import ClosedLoop
+from flexlab.config.schema import FlexlabConfig
+from flexlab.sim.closed_loop import ClosedLoop, build_closed_loop
 
-STEPS = ("alpha1", "alpha2", "alpha3", "u")
 _NOT_OPERATIONS = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_PARAMETER}
 
 
@@ -48,18 +50,11 @@ def operation_count(f: ca.Function) -> int:
     return sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) not in _NOT_OPERATIONS)
 
 
-def step_expressions(loop: ClosedLoop) -> dict[str, ca.SX]:
-    """The step laws a controller logs (α1..α3 when it has them) and its commanded u."""
-    laws = {name: loop.logged[name] for name in STEPS[:-1] if name in loop.logged}
-    laws["u"] = loop.logged["u_cmd"]
-    return laws
-
-
-def law_sizes(loop: ClosedLoop) -> list[StepSize]:
-    """Nodes, operations and marginal operations of each step law, in design order."""
-    laws = step_expressions(loop)
+def law_sizes(cfg: FlexlabConfig) -> list[StepSize]:
+    """Nodes, operations and marginal operations of each declared step law, in design order."""
+    loop = build_closed_loop(cfg, runtime_params=False)
     sizes, previous_ops, so_far = [], 0, []
-    for name, expr in laws.items():
+    for name, expr in loop.steps.items():
         alone = _function(loop, [expr])
         so_far.append(expr)
         joint_ops = operation_count(_function(loop, so_far))

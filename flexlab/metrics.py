@@ -1,8 +1,12 @@
 """SimResult -> a flat dict of numbers: the measurements every report uses.
 
-The tracking error is s1 = y - yr for every controller; "_final" metrics are
-over the final window [T - final_window_s, T].  A run that stopped before the
-window has NaN there (written as null), never a number measured elsewhere.
+The tracking error is s1 = y - yr (true output) for every controller; with
+several outputs, ``..._s1...`` is the worst over the outputs and each output
+has its own ``..._s1_<j>...`` entries.  "_final" metrics are over the final
+window [T - final_window_s, T].  Estimation metrics are those of the
+estimator in the loop (its declared error signals; none for state feedback).
+A run that stopped before the window has NaN there (written as null), never a
+number measured elsewhere.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ import math
 import numpy as np
 
 from flexlab.config.schema import FlexlabConfig
+from flexlab.sim.closed_loop import LoopLayout
 from flexlab.sim.result import SimResult
 
 
@@ -23,30 +28,47 @@ def _rms(v: np.ndarray) -> float:
     return float(np.sqrt(np.mean(v**2))) if v.size else math.nan
 
 
-def compute_metrics(result: SimResult, cfg: FlexlabConfig) -> dict[str, float | str | None]:
+def _energy(u: np.ndarray, t: np.ndarray) -> float:
+    finite = np.isfinite(u)
+    return float(np.trapezoid(u[finite] ** 2, t[finite])) if finite.sum() > 1 else math.nan
+
+
+def _worst(values: list[float]) -> float:
+    return math.nan if any(math.isnan(v) for v in values) or not values else max(values)
+
+
+def tracking_errors(result: SimResult, layout: LoopLayout) -> list[np.ndarray]:
+    """s1 = y - yr for every output, on the result's grid."""
+    return [result.signals[y] - result.signals[r] for y, r in zip(layout.outputs, layout.references)]
+
+
+def compute_metrics(result: SimResult, cfg: FlexlabConfig, layout: LoopLayout) -> dict[str, float | str | None]:
     """Status, tracking, effort and estimation metrics of one run."""
     window = cfg.metrics.final_window_s
     t_from = cfg.sim.T - window
     reached_window = result.t.size > 0 and result.t[-1] >= cfg.sim.T - 1e-9
     final = result.window(t_from) if reached_window else np.zeros(result.t.shape, bool)
-    sig = result.signals
-    s1 = sig["y"] - sig["yr"]
-    u = sig["u"]
-    finite_u = np.isfinite(u)
+    s1 = tracking_errors(result, layout)
+    u = [result.signals[name] for name in layout.inputs]
     metrics: dict[str, float | str | None] = {
         "status": result.status.value,
         "message": result.message,
         "t_stop": result.t_stop,
         "t_end": float(result.t[-1]) if result.t.size else 0.0,
         "final_window_s": window,
-        "max_abs_s1": _max_abs(s1),
-        "max_abs_s1_final": _max_abs(s1[final]),
-        "rms_s1_final": _rms(s1[final]),
-        "max_abs_u": _max_abs(u),
-        "max_abs_u_final": _max_abs(u[final]),
-        "control_energy": float(np.trapezoid(u[finite_u] ** 2, result.t[finite_u])) if finite_u.sum() > 1 else math.nan,
+        "max_abs_s1": _worst([_max_abs(s) for s in s1]),
+        "max_abs_s1_final": _worst([_max_abs(s[final]) for s in s1]),
+        "rms_s1_final": _worst([_rms(s[final]) for s in s1]),
+        "max_abs_u": _worst([_max_abs(v) for v in u]),
+        "max_abs_u_final": _worst([_max_abs(v[final]) for v in u]),
+        "control_energy": float(sum(_energy(v, result.t) for v in u)),
     }
-    for i in range(1, 5):
-        metrics[f"max_abs_e{i}_final"] = _max_abs(sig[f"e{i}"][final])
+    if len(s1) > 1:
+        for y, s in zip(layout.outputs, s1):
+            sfx = y[1:]
+            metrics[f"max_abs_s1{sfx}_final"] = _max_abs(s[final])
+            metrics[f"rms_s1{sfx}_final"] = _rms(s[final])
+    for name in layout.estimation_errors:
+        metrics[f"max_abs_{name}_final"] = _max_abs(result.signals[name][final])
     metrics["sim_wall_time_s"] = result.wall_time_s
     return metrics

@@ -50,7 +50,7 @@ def execute(cfg: FlexlabConfig) -> RunOutcome:
     simulator = Simulator(loop, cfg.sim)
     built = time.perf_counter()
     result = simulator.run()
-    metrics = compute_metrics(result, cfg)
+    metrics = compute_metrics(result, cfg, loop.layout)
     timings = {"symbolic build + integrator setup": built - start, "simulation": result.wall_time_s}
     judged = time.perf_counter()
     claims = judge_run(cfg, loop, result, metrics)
@@ -84,12 +84,13 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
     names: list[str] = []
     if cfg.run.figures:
         start = time.perf_counter()
-        names = figs.write_figures(figs.run_figures(result, cfg.metrics.final_window_s, cfg.sim.T), run.figures,
-                                   fork=fork_figures)
+        names = figs.write_figures(figs.run_figures(result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T),
+                                   run.figures, fork=fork_figures)
         outcome.timings["figures"] = time.perf_counter() - start
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
     runfiles.write_text(run.report, run_report(cfg, outcome.metrics, names, outcome.timings, overrides,
-                                               verdicts=verdicts, sections=observer_section(outcome.claims)))
+                                               verdicts=verdicts, sections=observer_section(outcome.claims),
+                                               system=outcome.loop.system))
     if publish_dir is not None:
         runfiles.publish({runfiles.REPORT: run.report, runfiles.CLAIMS: run.claims,
                           **{f"{runfiles.FIGURES}/{n}": run.figures / n for n in names}}, publish_dir)

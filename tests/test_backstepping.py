@@ -50,15 +50,19 @@ def test_tighter_tolerance_lowers_the_floor():
     assert tight < loose / 10
 
 
-@pytest.mark.parametrize("feedback, uses, ignores", [("state", "x", "xhat"), ("observer", "xhat", "x")])
-def test_feedback_source(feedback, uses, ignores):
-    loop = build_closed_loop(config.to_typed(config.compose(
-        ["controller=backstepping", f"controller.feedback={feedback}"])))
-    u = loop.logged["u_cmd"]
-    x, xhat = loop.X[0:4], loop.X[4:8]
-    sym = {"x": x, "xhat": xhat}
-    assert ca.depends_on(u, sym[uses])
-    assert not ca.depends_on(u, sym[ignores])
+def test_feedback_source():
+    """State feedback: u is a function of x and the loop has no observer; observer feedback: of x̂ alone."""
+    def states(loop, prefix):
+        return ca.vertcat(*(loop.X[i] for i, n in enumerate(loop.state_names) if n.rstrip("0123456789") == prefix))
+
+    state = build_closed_loop(config.to_typed(config.compose(["controller=backstepping", "controller.feedback=state"])))
+    assert state.state_names == ["x1", "x2", "x3", "x4"] and state.layout.estimator is None
+    assert ca.depends_on(state.logged["u_cmd"], states(state, "x"))
+    observer = build_closed_loop(config.to_typed(config.compose(
+        ["controller=backstepping", "controller.feedback=observer"])))
+    assert observer.layout.estimator == "luenberger"
+    assert ca.depends_on(observer.logged["u_cmd"], states(observer, "xhat"))
+    assert not ca.depends_on(observer.logged["u_cmd"], states(observer, "x"))
 
 
 def test_refused_when_reference_lacks_order():

@@ -16,6 +16,8 @@ from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch, rk4_amplification
 from flexlab.sim.integrate import Simulator, output_grid
 
+from conftest import plant_rows
+
 
 def setup(*overrides: str):
     cfg = to_typed(compose(["+experiment=paper", *overrides]))
@@ -31,14 +33,14 @@ PLANTS = np.array([[1.0, 1.0, 40.0, 5.0], [1.0, 1.0, 36.5, 4.2], [1.0, 1.0, 49.0
 def paper():
     cfg, loop = setup()
     sim = Simulator(loop, cfg.sim)
-    reference = [compute_metrics(sim.run(p), cfg) for p in PLANTS]
+    reference = [compute_metrics(sim.run(p), cfg, loop.layout) for p in plant_rows(loop, PLANTS)]
     return cfg, loop, reference
 
 
 def test_rk4_engine_agrees_with_the_adaptive_integrator(paper):
     cfg, loop, reference = paper
     batch = Batch(loop, cfg, engine="rk4", block=4)  # 5 samples: one full block and a padded one
-    got = list(batch.metrics(PLANTS))
+    got = list(batch.metrics(plant_rows(loop, PLANTS)))
     assert [m["status"] for m in got] == [m["status"] for m in reference] == ["ok"] * 4 + ["diverged"]
     for m, ref in zip(got[:4], reference[:4]):
         for key in ("max_abs_s1_final", "rms_s1_final", "max_abs_u", "max_abs_s1", "max_abs_e1_final"):
@@ -64,7 +66,7 @@ def test_rk4_engine_finds_the_bound_crossing_of_an_independent_integrator(paper)
                     rtol=1e-9, atol=1e-11)
     assert sol.status == 1  # stopped at the crossing
     first_sample_beyond = grid[np.searchsorted(grid, sol.t_events[0][0])]
-    got = next(Batch(loop, cfg, engine="rk4").metrics(PLANTS[4:]))
+    got = next(Batch(loop, cfg, engine="rk4").metrics(plant_rows(loop, PLANTS[4:])))
     assert got["status"] == "diverged" and got["t_stop"] == pytest.approx(first_sample_beyond, abs=1e-9)
     assert reference[4]["status"] == "diverged" and reference[4]["t_stop"] == got["t_stop"]
 
@@ -72,7 +74,7 @@ def test_rk4_engine_finds_the_bound_crossing_of_an_independent_integrator(paper)
 def test_cvodes_engine_is_simulator_run_in_order(paper):
     cfg, loop, reference = paper
     batch = Batch(loop, cfg, engine="cvodes", workers=2, block=2)
-    stream = batch.metrics(PLANTS)
+    stream = batch.metrics(plant_rows(loop, PLANTS))
     assert isinstance(stream, types.GeneratorType)  # results stream out, nothing is held
     for m, ref in zip(stream, reference):
         assert m["status"] == ref["status"] and m["t_stop"] == ref["t_stop"]
@@ -83,7 +85,7 @@ def test_start_states_are_per_sample(paper):
     cfg, loop, _ = paper
     X0 = np.tile(loop.x0, (2, 1))
     X0[1, :8] = 0.0  # observer started on the state: no estimation error ever
-    got = list(Batch(loop, cfg, engine="rk4", block=2).metrics(PLANTS[[0, 0]], X0))  # nominal = true plant
+    got = list(Batch(loop, cfg, engine="rk4", block=2).metrics(plant_rows(loop, PLANTS[[0, 0]]), X0))  # nominal = true plant
     assert got[1]["max_abs_e1_final"] < 1e-12 < got[0]["max_abs_e1_final"]
 
 
@@ -91,7 +93,7 @@ def test_unstable_fixed_step_is_refused_before_any_work():
     cfg, loop = setup("controller.tau2=0.001")  # filter eigenvalue near -1000
     batch = Batch(loop, cfg, engine="rk4", substeps=1)
     with pytest.raises(ValueError, match="unstable.*raise substeps"):
-        next(batch.metrics(PLANTS[:1]))
+        next(batch.metrics(plant_rows(loop, PLANTS[:1])))
     assert rk4_amplification(np.array([-2.7])) < 1 < rk4_amplification(np.array([-2.9]))
 
 
@@ -100,7 +102,7 @@ def test_bad_samples_and_options_are_rejected(paper):
     with pytest.raises(ValueError, match="engine"):
         Batch(loop, cfg, engine="euler")
     batch = Batch(loop, cfg, engine="cvodes")
-    with pytest.raises(ValueError, match="4 columns"):
+    with pytest.raises(ValueError, match=f"{loop.p.numel()} columns"):
         next(batch.metrics(np.ones((3, 3))))
     with pytest.raises(ValueError, match="X0 must have shape"):
-        next(batch.metrics(PLANTS[:2], np.zeros((2, 5))))
+        next(batch.metrics(plant_rows(loop, PLANTS[:2]), np.zeros((2, 5))))

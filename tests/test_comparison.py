@@ -14,13 +14,13 @@ from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustne
 from flexlab.complexity import StepSize, law_sizes
 from flexlab.config.schema import ComparisonConfig, ComparisonVariant
 from flexlab.config.validate import ConfigError
-from flexlab.sim import build_closed_loop
+from flexlab.system import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def sizes_of(controller):
-    return law_sizes(build_closed_loop(config.to_typed(config.compose([f"controller={controller}"]))))
+    return law_sizes(config.to_typed(config.compose([f"controller={controller}"])))
 
 
 def test_backstepping_law_grows_step_by_step_and_dsc_does_not():
@@ -128,7 +128,7 @@ def test_a_variant_with_too_short_a_reference_is_refused_before_running():
 ])
 def test_invalid_comparison_settings_name_the_key(overrides, key):
     with pytest.raises(ConfigError, match=key):
-        config.to_typed(config.compose(["+experiment=baselines", *overrides]))
+        resolve(config.to_typed(config.compose(["+experiment=baselines", *overrides])))
 
 
 def test_cli_runs_the_baselines_experiment(tmp_path):

@@ -38,7 +38,7 @@ def test_compiled_and_uncompiled_give_the_same_run(cache):
     np.testing.assert_allclose(a.states, b.states, rtol=0, atol=1e-10)
     for name in a.signals:
         np.testing.assert_allclose(a.signals[name], b.signals[name], rtol=0, atol=1e-9, err_msg=name)
-    ma, mb = compute_metrics(a, cfg), compute_metrics(b, cfg)
+    ma, mb = compute_metrics(a, cfg, loop.layout), compute_metrics(b, cfg, loop.layout)
     assert ma["max_abs_s1_final"] == pytest.approx(mb["max_abs_s1_final"], rel=1e-10)
 
 
@@ -63,7 +63,7 @@ def test_a_failing_compiler_warns_and_falls_back(cache, monkeypatch):
 
 
 @needs_compiler
-def test_second_build_loads_the_cached_library_and_another_model_compiles_anew(cache):
+def test_second_build_loads_the_cached_library_and_another_structure_compiles_anew(cache):
     cfg = config()
     loop = build_closed_loop(cfg)
     first = Simulator(loop, cfg.sim).compiled
@@ -72,7 +72,13 @@ def test_second_build_loads_the_cached_library_and_another_model_compiles_anew(c
     second = Simulator(build_closed_loop(config()), cfg.sim).compiled
     assert second.cache_hit and second.library == first.library
     assert first.library.stat().st_mtime_ns == stamp  # not rebuilt
-    other = Simulator(build_closed_loop(config("controller.c1=5.0")), cfg.sim).compiled
+    # Numbers are runtime parameters: other gains, plant and reference values share the library ...
+    for override in ("controller.c1=5.0", "controller.tau3=1.5", "plant.K=36", "reference.omega=2"):
+        again = Simulator(build_closed_loop(config(override)), cfg.sim).compiled
+        assert again.cache_hit and again.library == first.library, override
+    # ... a change of structure (5 RBF centres instead of 7: fewer states) builds its own.
+    other = Simulator(build_closed_loop(config("controller.rbf.centres=null", "controller.rbf.nodes=5",
+                                               "controller.W0=null", "controller.theta0=null")), cfg.sim).compiled
     assert not other.cache_hit and other.library != first.library
     assert sorted(p.name for p in cache.iterdir()) == sorted([first.library.name, other.library.name])
 

@@ -1,22 +1,19 @@
-"""Composition gives the spec's values; bad configs fail early and name the key."""
+"""Composition gives the paper's values; bad configs fail early and name the key."""
 
 from __future__ import annotations
 
-import dataclasses
-
-import numpy as np
 import pytest
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ValidationError
 
 from flexlab.config import ConfigError, compose, to_typed
-from flexlab.model import rbf
+from flexlab.system import resolve
 
 from cli import run_flexlab
 from conftest import paper_config
 
 
-def test_paper_experiment_composes_to_spec_section_4():
+def test_paper_experiment_composes_to_the_printed_values():
     cfg = paper_config()
     p, o, c = cfg.plant, cfg.observer, cfg.controller
     assert (p.MgL, p.I, p.J, p.K) == (5.0, 1.0, 1.0, 40.0)
@@ -36,15 +33,11 @@ def test_paper_experiment_composes_to_spec_section_4():
     assert (cfg.sim.T, cfg.sim.dt, cfg.metrics.final_window_s) == (20.0, 0.01, 5.0)
 
 
-def test_schema_defaults_equal_the_paper_values():
-    """Every [choice] has the spec's default: the bare config is the paper's loop too."""
+def test_default_options_are_the_paper_loop():
+    """The default options carry the paper's values: the bare config is the paper's loop too."""
     bare, paper = to_typed(compose()), paper_config()
-    assert bare.plant == paper.plant and bare.observer == paper.observer and bare.sim == paper.sim
-    np.testing.assert_array_equal(rbf.centres(bare.controller.rbf), rbf.centres(paper.controller.rbf))
-    assert bare.controller.W0 is None and bare.controller.weight_init == 1.0  # ones, like the paper's list
-    for f in dataclasses.fields(bare.controller):
-        if f.name not in ("rbf", "W0", "theta0"):
-            assert getattr(bare.controller, f.name) == getattr(paper.controller, f.name), f.name
+    for group in ("plant", "observer", "controller", "reference", "sim", "metrics", "claims"):
+        assert getattr(bare, group) == getattr(paper, group), group
 
 
 @pytest.mark.parametrize("override, key", [
@@ -69,7 +62,7 @@ def test_schema_defaults_equal_the_paper_values():
 ])
 def test_physically_invalid_values_name_key_and_range(override, key):
     with pytest.raises(ConfigError) as err:
-        paper_config(override)
+        resolve(paper_config(override))  # validation, then the checks that need the plant (list sizes)
     assert err.value.key == key
     message = str(err.value)
     assert message.startswith(f"{key} = ") and "must" in message

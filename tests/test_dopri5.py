@@ -54,6 +54,6 @@ def test_paper_run_matches_scipy_dop853_on_the_independent_numpy_loop():
 def test_final_window_tracking_at_rtol_1e7_matches_cvodes(paper):
     cfg, loop, cvodes = paper
     fast_cfg, _ = setup("sim.integrator=dopri5", "sim.rtol=1e-7", "sim.atol=1e-9")
-    fast = compute_metrics(Simulator(loop, fast_cfg.sim).run(), fast_cfg)["max_abs_s1_final"]
-    reference = compute_metrics(cvodes, cfg)["max_abs_s1_final"]
+    fast = compute_metrics(Simulator(loop, fast_cfg.sim).run(), fast_cfg, loop.layout)["max_abs_s1_final"]
+    reference = compute_metrics(cvodes, cfg, loop.layout)["max_abs_s1_final"]
     assert abs(fast / reference - 1) < 1e-5

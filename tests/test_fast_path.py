@@ -37,7 +37,7 @@ def test_bound_crossing_is_found_at_the_same_sample_by_both_routes():
 def test_runaway_plant_stops_early_with_finite_data():
     """K = 25 with the paper's gains runs away: diverged at the first sample beyond the bound."""
     sim = simulator()
-    result = sim.run(np.array([1.0, 1.0, 25.0, 5.0]))
+    result = sim.run(sim.loop.with_params({"plant.K": 25.0}))
     assert result.status.value == "diverged"
     assert result.t_stop is not None and result.t_stop < 20.0 and result.t[-1] == result.t_stop
     assert "sim.divergence_bound" in result.message

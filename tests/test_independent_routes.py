@@ -9,11 +9,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from flexlab import pipeline
-from flexlab.model.plant import PlantParams, plant_rhs
+from flexlab.model.observer import gain_matrix, observer_rhs
 from flexlab.sim import build_closed_loop
 from flexlab.sim.integrate import output_grid
 
-from conftest import paper_config
+from conftest import paper_config, single_link
 
 
 def test_cvodes_and_idas_agree(paper_outcome):
@@ -43,10 +43,10 @@ def test_observer_started_on_the_state_stays_exact():
 
 def test_free_plant_matches_two_mass_oscillator():
     """MgL = 0, u = 0: r = x1 - x3 oscillates at sqrt(K (1/I + 1/J)), I x1 + J x3 is constant."""
-    p = PlantParams(I=0.8, J=1.7, K=40.0, MgL=0.0)
+    plant, _, p = single_link(I=0.8, J=1.7, K=40.0, MgL=0.0)
     x = ca.SX.sym("x", 4)
     t_out = np.linspace(0.05, 3.0, 60)
-    F = ca.integrator("free", "cvodes", {"x": x, "ode": plant_rhs(x, 0, p)}, 0.0, t_out,
+    F = ca.integrator("free", "cvodes", {"x": x, "ode": plant.rhs(x, 0, p)}, 0.0, t_out,
                       {"reltol": 1e-11, "abstol": 1e-12})
     r0 = 0.3
     X = np.asarray(F(x0=[r0, 0, 0, 0])["xf"]).T
@@ -57,13 +57,12 @@ def test_free_plant_matches_two_mass_oscillator():
 
 
 def test_observer_canonical_form_reproduces_plant():
-    """With y = x1, A X + L y + F(X) + B u equals the plant's right-hand side (spec §2)."""
-    from flexlab.model.observer import observer_rhs
-
-    p = PlantParams(1.3, 0.7, 35.0, 4.0)
+    """With y = x1, A X + L y + F(X) + B u equals the plant's right-hand side (docs/model.md §2)."""
+    plant, form, p = single_link(1.3, 0.7, 35.0, 4.0)
     x, u = ca.SX.sym("x", 4), ca.SX.sym("u")
     for L in (np.array([12.0, 40.0, -6.0, -32.0]), np.array([-1.0, 2.5, 0.0, 7.0])):
-        diff = ca.Function("d", [x, u], [observer_rhs(x, x[0], u, L, p) - plant_rhs(x, u, p)])
+        observer = observer_rhs(form, x, x[0], u, ca.DM(gain_matrix(L, form)), p)
+        diff = ca.Function("d", [x, u], [observer - plant.rhs(x, u, p)])
         rng = np.random.default_rng(3)
         for point in rng.uniform(-3, 3, size=(10, 5)):
             assert np.max(np.abs(np.asarray(diff(point[:4], point[4])))) < 1e-12

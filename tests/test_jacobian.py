@@ -6,15 +6,15 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from flexlab.model.observer import canonical_F
-from flexlab.model.plant import PlantParams
+from conftest import single_link
 
 
-@pytest.mark.parametrize("params", [PlantParams(1.0, 1.0, 40.0, 5.0), PlantParams(0.005, 0.002, 1.4, 0.3)])
-def test_jacobian_of_F_matches_central_differences(params):
+@pytest.mark.parametrize("values", [(1.0, 1.0, 40.0, 5.0), (0.005, 0.002, 1.4, 0.3)])
+def test_jacobian_of_F_matches_central_differences(values):
+    _, form, params = single_link(*values)
     X = ca.SX.sym("X", 4)
-    F = ca.Function("F", [X], [canonical_F(X, params)])
-    dF = ca.Function("dF", [X], [ca.jacobian(canonical_F(X, params), X)])
+    F = ca.Function("F", [X], [form.F(X, params)])
+    dF = ca.Function("dF", [X], [ca.jacobian(form.F(X, params), X)])
     rng = np.random.default_rng(7)
     h = 1e-6
     for point in rng.uniform(-4, 4, size=(25, 4)):
@@ -27,10 +27,10 @@ def test_jacobian_of_F_matches_central_differences(params):
 
 
 def test_jacobian_has_the_spec_structure():
-    """Rows per spec §2: f2 row [-(MgL/I) cos x1 - K/I, 0, K/I - 1, 0], f4 row [K/J, 0, -K/J, 0]."""
-    p = PlantParams(1.0, 2.0, 40.0, 5.0)
+    """Rows per docs/model.md §2: f2 row [-(MgL/I) cos x1 - K/I, 0, K/I - 1, 0], f4 row [K/J, 0, -K/J, 0]."""
+    _, form, p = single_link(1.0, 2.0, 40.0, 5.0)
     X = ca.SX.sym("X", 4)
-    dF = ca.Function("dF", [X], [ca.jacobian(canonical_F(X, p), X)])
+    dF = ca.Function("dF", [X], [ca.jacobian(form.F(X, p), X)])
     x1 = 0.7
     J = np.asarray(dF([x1, 0.3, -0.2, 1.1]))
     np.testing.assert_allclose(J[1], [-(5.0 / 1.0) * np.cos(x1) - 40.0, 0, 40.0 - 1, 0], atol=1e-12)

@@ -14,6 +14,7 @@ from flexlab.claims.claim import Verdict
 from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval
 from flexlab.montecarlo import runner
 from flexlab.montecarlo.samples import draw_samples
+from flexlab.system import resolve
 
 # A bound of 50 makes the 10-rad box leave it within 2 s (with the dense-LU solver nothing diverges
 # at radius 0.6, nor at 10 under the default 1e4 bound, over 2 s).
@@ -35,13 +36,13 @@ def mc_job(tmp_path_factory):
 
 def test_samples_are_seeded_per_index():
     cfg = typed(TINY_MC)
-    a, b = draw_samples(cfg), draw_samples(cfg)
+    a, b = draw_samples(cfg, *runner.starts(cfg)), draw_samples(cfg, *runner.starts(cfg))
     assert a == b and [s.index for s in a] == list(range(6))
     assert all(max(abs(v) for v in s.x0) <= 0.01 for s in a[:3])
     assert any(max(abs(v) for v in s.x0) > 0.01 for s in a[3:])
     assert all(s.xhat0 == tuple(cfg.observer.xhat0) for s in a)
     other = typed([*TINY_MC, "montecarlo.seed=1"])
-    assert draw_samples(other)[0].x0 != a[0].x0
+    assert draw_samples(other, *runner.starts(other))[0].x0 != a[0].x0
 
 
 def test_rows_are_streamed_in_order_and_match_a_direct_run(mc_job):
@@ -114,8 +115,10 @@ def test_wilson_interval_known_values():
 
 
 def test_bad_montecarlo_config_names_the_key():
-    with pytest.raises(config.ConfigError, match=r"montecarlo.params = .* keys must be among I, J, K, MgL"):
-        typed([*TINY_MC, "+montecarlo.params.Q=[1,2]"])
+    with pytest.raises(config.ConfigError, match=r"montecarlo.params = .* keys must be parameters of plant 'paper'"):
+        resolve(typed([*TINY_MC, "+montecarlo.params.Q=[1,2]"]))
+    with pytest.raises(config.ConfigError, match=r"montecarlo.params.K\[0\] = -1.0 is invalid: must be > 0"):
+        resolve(typed([*TINY_MC, "+montecarlo.params.K=[-1,2]"]))
     with pytest.raises(config.ConfigError, match=r"montecarlo.samples = 0 is invalid: must be >= 1"):
         typed([*TINY_MC, "montecarlo.samples=0"])
 
@@ -159,9 +162,9 @@ def test_a_finished_run_beyond_the_P3_bounds_is_not_bounded():
     overrides = ["+experiment=montecarlo", "sim.T=2", "metrics.final_window_s=1", "montecarlo.samples=1",
                  "montecarlo.radii=[10.0]"]
     loose = typed([*overrides, *(f"claims.signal_bounds.{g}=1e5" for g in
-                                 ("states", "estimates", "filters", "weights", "robust_terms", "input"))])
+                                 ("states", "estimates", "filters", "weights", "robust_terms", "lumped", "input"))])
     tight = typed([*overrides, "claims.signal_bounds.states=5"])
-    sample = draw_samples(loose)[0]
+    sample = draw_samples(loose, *runner.starts(loose))[0]
     rows = [runner.simulate_sample(Simulator(build_closed_loop(c), c.sim), c, sample) for c in (loose, tight)]
     assert rows[0]["status"] == rows[1]["status"] == "ok"
     assert rows[0]["sup_x"] == rows[1]["sup_x"] > 5

@@ -128,7 +128,7 @@ CONFIGS = {  # every kind of run the reports make: divergence, NN targets, basel
     "residual_nn": ["+experiment=paper", "controller.nn_target=residual"],
     "backstepping_observer": ["+experiment=baselines", "controller=backstepping", "controller.feedback=observer"],
     "eso": ["+experiment=baselines", "controller=eso"],
-    "quanser_nn_dsc": ["+experiment=baselines_quanser", "controller=nn_dsc"],
+    "quanser_nn_dsc": ["+experiment=baselines_quanser", "controller=nn_dsc_quanser"],
     "measurement_noise": ["+experiment=paper", "plant.noise.std=0.001"],
 }
 
@@ -141,8 +141,9 @@ def test_same_verdicts_as_cvodes_across_the_experiments(case):
     results = {}
     for name in ("cvodes", *METHODS):
         cfg = to_typed(compose([*CONFIGS[case], f"sim.integrator={name}"]))
-        result = Simulator(build_closed_loop(cfg), cfg.sim).run()
-        results[name] = (result.status.value, result.t_stop, compute_metrics(result, cfg)["max_abs_s1_final"])
+        loop = build_closed_loop(cfg)
+        result = Simulator(loop, cfg.sim).run()
+        results[name] = (result.status.value, result.t_stop, compute_metrics(result, cfg, loop.layout)["max_abs_s1_final"])
     status, t_stop, tracking = results["cvodes"]
     finite = tracking is not None and np.isfinite(tracking)
     for name in METHODS:

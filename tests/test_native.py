@@ -17,6 +17,8 @@ from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
 from flexlab.sim.integrate import NATIVE, Simulator, output_grid
 
+from conftest import plant_rows
+
 INTEGRATORS = sorted(NATIVE)
 # Worst error each method reaches on the test problems below, at their tolerances.  The multistep
 # methods control the local error only; CVODES's own Adams and BDF at the same tolerances:
@@ -129,9 +131,9 @@ def test_right_hand_side_non_finite_past_a_point_is_diverged_there(name):
 def test_batch_engine_streams_simulator_metrics_in_order(name):
     cfg, loop = setup(f"sim.integrator={name}")
     batch = Batch(loop, cfg, engine=name, workers=2, block=3)
-    streamed = list(batch.metrics(PLANTS))
+    streamed = list(batch.metrics(plant_rows(loop, PLANTS)))
     single = Simulator(loop, cfg.sim)
-    expected = [compute_metrics(single.run(p), cfg) for p in PLANTS]
+    expected = [compute_metrics(single.run(p), cfg, loop.layout) for p in plant_rows(loop, PLANTS)]
     assert [m["status"] for m in streamed] == [m["status"] for m in expected] == ["ok"] * 3 + ["diverged"]
     for got, want in zip(streamed, expected):  # same C, same numbers
         del got["sim_wall_time_s"], want["sim_wall_time_s"]

@@ -38,5 +38,5 @@ def test_scipy_lsoda_on_the_numpy_loop_reproduces_the_paper_run():
     assert sol.success
     s1 = sol.y[0] - np.sin(grid)
     final = np.max(np.abs(s1[grid >= 15.0 - 1e-12]))
-    flexlab = compute_metrics(Simulator(loop, cfg.sim).run(), cfg)["max_abs_s1_final"]
+    flexlab = compute_metrics(Simulator(loop, cfg.sim).run(), cfg, loop.layout)["max_abs_s1_final"]
     assert final == pytest.approx(flexlab, rel=1e-4)

@@ -13,12 +13,13 @@ from flexlab.analysis.observer_certificate import (
     certified_rate, jacobian_polytope, norm_bound_test, observer_polytope, polytopic_lmi)
 from flexlab.claims import Verdict, judge_design
 from flexlab.claims.observer import analyse_observer
-from flexlab.model.observer import canonical_F
-from flexlab.model.observer_design import OUTPUT_MATRIX, jacobian_F, linearisation, placed_gain, shift_matrix
-from flexlab.model.plant import PlantParams
+from flexlab.model.observer import error_matrix, gain_matrix
+from flexlab.model.observer_design import jacobian_F, linearisation, placed_gain
 from flexlab.sim import build_closed_loop
 
-PAPER = PlantParams(I=1.0, J=1.0, K=40.0, MgL=5.0)
+from conftest import single_link
+
+_, FORM, PAPER = single_link(I=1.0, J=1.0, K=40.0, MgL=5.0)
 PAPER_L = np.array([12.0, 40.0, -6.0, -32.0])
 BOX = ([-np.pi, -1000.0, -4 * np.pi, -1000.0], [np.pi, 1000.0, 4 * np.pi, 1000.0])
 
@@ -38,19 +39,19 @@ positive = st.floats(0.2, 50.0)
 @given(x=st.lists(st.floats(-10.0, 10.0), min_size=4, max_size=4), I=positive, J=positive, K=positive,
        MgL=st.floats(0.0, 20.0))
 def test_jacobian_matches_central_differences(x, I, J, K, MgL):
-    p = PlantParams(I, J, K, MgL)
+    _, form, p = single_link(I, J, K, MgL)
     X = ca.SX.sym("X", 4)
-    F = ca.Function("F", [X], [canonical_F(X, p)])
+    F = ca.Function("F", [X], [form.F(X, p)])
     x = np.asarray(x)
     h = 1e-6
     fd = np.column_stack([(np.asarray(F(x + h * e)) - np.asarray(F(x - h * e))).ravel() / (2 * h)
                           for e in np.eye(4)])
-    exact = np.asarray(jacobian_F(p)(x))
+    exact = np.asarray(jacobian_F(form, p)(x))
     assert np.allclose(exact, fd, rtol=1e-6, atol=1e-6 * (1 + np.abs(exact).max()))
 
 
 def test_paper_hull_is_the_segment_in_cos_x1():
-    hull = observer_polytope(PAPER, *BOX)
+    hull = observer_polytope(FORM, PAPER, *BOX)
     # Found from the expression, not assumed: only entry (2,1) varies, and only with x1.
     assert hull.varying == [(1, 0)] and hull.depends_on == {(1, 0): [0]}
     # -(MgL/I) cos x1 - K/I over |x1| <= pi spans [-45, -35].
@@ -125,9 +126,9 @@ def test_two_hurwitz_vertices_without_a_common_lyapunov_function_are_not_certifi
 
 
 def test_norm_bound_numbers_are_those_of_the_lyapunov_equation():
-    L = placed_gain([-16.0, -17.0, -18.0, -19.0], PAPER)
-    A = shift_matrix() - np.outer(L, OUTPUT_MATRIX)
-    nb = norm_bound_test(A, observer_polytope(PAPER, *BOX))
+    L = placed_gain([-16.0, -17.0, -18.0, -19.0], FORM, PAPER)
+    A = error_matrix(L, FORM)
+    nb = norm_bound_test(A, observer_polytope(FORM, PAPER, *BOX))
     assert np.allclose(A.T @ nb.P + nb.P @ A, -np.eye(4), atol=1e-9)
     vertex = np.zeros((4, 4))
     vertex[1] = [-45.0, 0.0, 39.0, 0.0]
@@ -148,8 +149,8 @@ def test_unstable_observer_fails_without_raising(gain_L):
 
 def test_placed_gain_puts_the_linearisation_poles_where_asked():
     poles = [-16.0, -17.0, -18.0, -19.0]
-    L = placed_gain(poles, PAPER)
-    eig = np.linalg.eigvals(linearisation(PAPER) - np.outer(L, OUTPUT_MATRIX))
+    L = placed_gain(poles, FORM, PAPER)
+    eig = np.linalg.eigvals(linearisation(FORM, PAPER) - gain_matrix(L, FORM) @ FORM.C)
     assert np.allclose(np.sort(eig.real), sorted(poles), atol=1e-6) and np.allclose(eig.imag, 0, atol=1e-6)
 
 
@@ -179,7 +180,7 @@ def test_sign_convention_only_negates_L():
 def test_placed_gain_is_the_gain_of_the_simulated_observer():
     cfg = typed("observer.gain=placed")
     loop = build_closed_loop(cfg)
-    L = placed_gain(cfg.observer.poles, PAPER)
+    L = placed_gain(cfg.observer.poles, FORM, PAPER)[0]
     # x̂_i' = ... + l_i y for i = 1..3 (B has zeros there, so u's dependence on y does not enter)
     dxhat_dy = ca.Function("d", [loop.t, loop.X, loop.p], [ca.jacobian(loop.rhs[4:7], loop.X[0])])
     value = np.asarray(dxhat_dy(0.3, loop.x0 + 0.1, loop.p0)).ravel()

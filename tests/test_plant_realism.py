@@ -70,20 +70,22 @@ def test_invalid_realism_names_the_key(overrides, key):
 
 
 QUANSER_VARIANTS = {
-    "nn_dsc": ["controller=nn_dsc", "controller.nn_target=residual", "controller.c1=10.0", "controller.c2=10.0",
-               "controller.c3=10.0", "controller.c4=10.0", "controller.tau2=0.01", "controller.tau3=0.01",
-               "controller.tau4=0.01"],
+    "nn_dsc": ["controller=nn_dsc_quanser"],
     "backstepping_state": ["controller=backstepping", "controller.feedback=state"],
-    "eso": ["controller=eso", "controller.omega0=400.0", "controller.omegac=10.0"],
+    "eso": ["controller=eso_quanser"],
 }
 
 
 def test_quanser_preset_variants_match_the_experiment_file():
-    """The gains tested below are the ones conf/experiment/baselines_quanser.yaml ships."""
+    """The options tested below are the ones conf/experiment/baselines_quanser.yaml ships, with their gains."""
     cfg = typed("+experiment=baselines_quanser")
     shipped = {v.label: list(v.overrides) for v in cfg.comparison.variants}
     for label, overrides in QUANSER_VARIANTS.items():
         assert shipped[label] == overrides
+    nn = typed("+experiment=baselines_quanser", "controller=nn_dsc_quanser").controller
+    assert (nn.nn_target, nn.c1, nn.c4, nn.tau3, nn.tuned_for) == ("residual", 10.0, 10.0, 0.01, "quanser_rotflex")
+    eso = typed("+experiment=baselines_quanser", "controller=eso_quanser").controller
+    assert (eso.omega0, eso.omegac) == (400.0, 10.0)
 
 
 @pytest.mark.parametrize("label", list(QUANSER_VARIANTS))

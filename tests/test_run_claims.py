@@ -30,6 +30,10 @@ def by_id(claims):
     return {c.id: c for c in claims}
 
 
+def layout_of(outcome):
+    return outcome.loop.layout
+
+
 def with_claims(cfg, **changes):
     return dataclasses.replace(cfg, claims=dataclasses.replace(cfg.claims, **changes))
 
@@ -73,8 +77,8 @@ def test_diverged_run_fails_P3_with_the_time():
 
 def test_tracking_verdict_follows_the_tolerance(paper):
     measured = paper.metrics["max_abs_s1_final"]
-    below = judge_tracking(with_claims(paper.cfg, tracking_tol=measured * 0.99), paper.result, paper.metrics)
-    above = judge_tracking(with_claims(paper.cfg, tracking_tol=measured * 1.01), paper.result, paper.metrics)
+    below = judge_tracking(with_claims(paper.cfg, tracking_tol=measured * 0.99), paper.result, paper.metrics, layout_of(paper))
+    above = judge_tracking(with_claims(paper.cfg, tracking_tol=measured * 1.01), paper.result, paper.metrics, layout_of(paper))
     assert below.verdict is Verdict.FAILS and above.verdict is Verdict.HOLDS
     t_settle = above.evidence["settling_time"]
     s1 = np.abs(paper.result.signals["y"] - paper.result.signals["yr"])
@@ -85,27 +89,27 @@ def test_tracking_verdict_follows_the_tolerance(paper):
 def test_estimation_verdict_follows_the_tolerance(paper):
     worst = max(paper.metrics[f"max_abs_e{i}_final"] for i in range(1, 5))
     assert judge_estimation(with_claims(paper.cfg, estimation_tol=worst / 2), paper.result,
-                            paper.metrics).verdict is Verdict.FAILS
+                            paper.metrics, layout_of(paper)).verdict is Verdict.FAILS
     assert judge_estimation(with_claims(paper.cfg, estimation_tol=worst * 2), paper.result,
-                            paper.metrics).verdict is Verdict.HOLDS
+                            paper.metrics, layout_of(paper)).verdict is Verdict.HOLDS
 
 
 def test_boundedness_verdict_follows_bounds_and_growth_tolerance(paper):
     max_u = float(np.abs(paper.result.signals["u"]).max())
     bounds = dict(paper.cfg.claims.signal_bounds, input=max_u * 0.9)
-    tight = judge_boundedness(with_claims(paper.cfg, signal_bounds=bounds), paper.result)
+    tight = judge_boundedness(with_claims(paper.cfg, signal_bounds=bounds), paper.result, layout_of(paper))
     assert tight.verdict is Verdict.FAILS and "sup|u|" in tight.detail
-    growth_seen = max(g for g in judge_boundedness(paper.cfg, paper.result).evidence["growth"].values()
+    growth_seen = max(g for g in judge_boundedness(paper.cfg, paper.result, layout_of(paper)).evidence["growth"].values()
                       if g is not None)
-    relaxed = judge_boundedness(with_claims(paper.cfg, growth_tol=growth_seen * 1.01), paper.result)
+    relaxed = judge_boundedness(with_claims(paper.cfg, growth_tol=growth_seen * 1.01), paper.result, layout_of(paper))
     assert relaxed.verdict is Verdict.HOLDS
 
 
 def test_a_solver_failure_refutes_boundedness_only_if_a_bound_was_crossed_before(paper):
     stopped = dataclasses.replace(paper.result, status=Status.FAILED, t_stop=20.0, message="CV_TOO_MUCH_WORK")
-    assert judge_boundedness(paper.cfg, stopped).verdict is Verdict.INCONCLUSIVE
+    assert judge_boundedness(paper.cfg, stopped, layout_of(paper)).verdict is Verdict.INCONCLUSIVE
     bounds = dict(paper.cfg.claims.signal_bounds, input=1.0)
-    crossed = judge_boundedness(with_claims(paper.cfg, signal_bounds=bounds), stopped)
+    crossed = judge_boundedness(with_claims(paper.cfg, signal_bounds=bounds), stopped, layout_of(paper))
     assert crossed.verdict is Verdict.FAILS and "CV_TOO_MUCH_WORK" in crossed.detail
 
 
@@ -127,9 +131,9 @@ def test_settling_time():
 
 def test_decay_check_refutes_a_too_fast_certificate(paper):
     a = analyse_observer(paper.cfg)
-    honest = judge_decay(paper.cfg, a, paper.result, paper.loop.p0)
+    honest = judge_decay(paper.cfg, a, paper.result, layout_of(paper), paper.loop.system.plant.true_values())
     boasting = dataclasses.replace(a, lmi=dataclasses.replace(a.lmi, alpha=2 * honest.value))
-    claim = judge_decay(paper.cfg, boasting, paper.result, paper.loop.p0)
+    claim = judge_decay(paper.cfg, boasting, paper.result, layout_of(paper), paper.loop.system.plant.true_values())
     assert honest.verdict is Verdict.HOLDS and claim.verdict is Verdict.FAILS
 
 

@@ -122,7 +122,7 @@ def test_claim_verdicts_are_columns_and_counted(sweep, tmp_path):
     assert pd.isna(table.loc[0, "claim:P4"]) and pd.isna(table.loc[3, "claim:P4"])
     p4 = [own[1]["P4"], "fails", own[4]["P4"], "holds"]
     counts = [p4.count(v) for v in ("holds", "fails", "inconclusive")]
-    assert f"| P4 | {counts[0]} | {counts[1]} | {counts[2]} | 2 |" in (copy / runfiles.REPORT).read_text()
+    assert f"| P4 | {counts[0]} | {counts[1]} | {counts[2]} | 0 | 2 |" in (copy / runfiles.REPORT).read_text()
 
 
 def test_planned_jobs_follow_hydras_order(sweep):

@@ -1,4 +1,4 @@
-# Full-state backstepping on the nominal model (spec §5); alpha_i' computed by CasADi.
+# Full-state backstepping on the nominal model (docs/model.md §5); every alpha_i' computed by CasADi.
 defaults:
   - backstepping_schema
   - _self_

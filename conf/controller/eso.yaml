@@ -1,4 +1,4 @@
-# ESO-based control (spec §6, Talole et al. 2010): bandwidth placement.
+# ESO-based control (docs/model.md §6, Talole et al. 2010): bandwidth placement.
 defaults:
   - eso_schema
   - _self_

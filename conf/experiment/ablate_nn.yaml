@@ -1,7 +1,7 @@
 # @package _global_
-# Ablation: what the networks approximate and the RBF form, both [choice]s of
-# the spec (§3): nn_target full | residual, denominator 2b^2 | b^2, and the span
-# of the 7 diagonal centres (the paper's [-3, 3], half and double it).
+# Ablation: what the networks approximate and the RBF form, both [choice]s
+# (docs/model.md §3): nn_target full | residual, denominator 2b^2 | b^2, and the
+# span of the 7 diagonal centres (the paper's [-3, 3], half and double it).
 #   python -m flexlab -m +experiment=ablate_nn
 defaults:
   - paper

@@ -1,6 +1,6 @@
 # @package _global_
 # Ablation: the DSC filter time constants (the paper prints tau1..tau3 = 0.01, 3, 2,
-# read here as tau2..tau4, spec §4). A 5 x 5 grid of tau3 x tau4 around the paper's
+# read here as tau2..tau4, docs/model.md §4). A 5 x 5 grid of tau3 x tau4 around the paper's
 # (3, 2) at the paper's tau2 = 0.01; the report has a heatmap of max|s1| over the
 # final window.
 #   python -m flexlab -m +experiment=ablate_tau

@@ -1,8 +1,7 @@
 # @package _global_
-# NN-DSC against the two baselines the paper cites (spec §5–6), on the paper's
-# plant, observer and reference, with the same metrics: one job, one report.
-# The controller of each variant is chosen by its overrides; the paper's
-# NN-DSC gains are the defaults of conf/controller/nn_dsc.yaml.
+# NN-DSC against the two baselines the paper cites (docs/model.md §5–6), on the paper's plant,
+# observer and reference, with the same metrics: one job, one report.  Each variant chooses its
+# controller option (the values live in conf/controller/); the first is the one the claims speak about.
 defaults:
   - override /plant: paper
   - override /observer: luenberger
@@ -10,13 +9,6 @@ defaults:
 
 run:
   name: baselines
-
-sim:
-  T: 20.0
-  dt: 0.01
-
-metrics:
-  final_window_s: 5.0
 
 comparison:
   publish_dir: reports/baselines   # relative to the directory flexlab is run from
@@ -26,9 +18,9 @@ comparison:
   variants:
     - label: nn_dsc                # the paper's scheme: the claims speak about the first variant
       overrides: [controller=nn_dsc]
-    - label: backstepping_state    # spec §5, true state, k1..k4 = 4
+    - label: backstepping_state    # k1..k4 = 4, true state
       overrides: [controller=backstepping, controller.feedback=state]
-    - label: eso                   # spec §6, omega0 = 40, omegac = 6
+    - label: eso                   # omega0 = 40, omegac = 6
       overrides: [controller=eso]
-    - label: backstepping_observer # spec §5 fed the Luenberger estimate (output feedback, like NN-DSC)
+    - label: backstepping_observer # fed the Luenberger estimate (output feedback, like NN-DSC)
       overrides: [controller=backstepping, controller.feedback=observer]

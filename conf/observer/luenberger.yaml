@@ -1,9 +1,9 @@
-# Luenberger observer in the paper's canonical form (spec §2).
+# Luenberger observer in the plant's canonical form (docs/model.md §2), the paper's gain and start.
 defaults:
   - observer_schema
   - _self_
 L: [12.0, 40.0, -6.0, -32.0]
-sign_convention: minus_L_in_A
+sign_convention: minus_L_in_A   # [choice] A carries -L in its first column, the observer adds +L y
 xhat0: [0.0, 0.5, 0.5, 0.5]
 # paper: use L above; placed: python-control place on A0 + dF/dX(0) at `poles` (L is then ignored)
 gain: paper

@@ -1,4 +1,4 @@
-# Quanser SRV02 + Rotary Flexible Joint (ROTFLEX) class, mounted so gravity acts on the arm.
+# Quanser SRV02 + Rotary Flexible Joint (ROTFLEX) class, mounted so gravity acts on the arm (K/I = 352, K/J = 721).
 # Sources (Quanser's own parameter script and manuals):
 # - K: Quanser `config_rotflex.m` (SRV02 Rotary Flexible Joint setup files, 2010):
 #   Ks = 2R/D^1.5 (D d - R r^2) Fr + 2R/D^1.5 (D^1.5 d - D L d + R r^2 L) K_spring with the
@@ -15,8 +15,9 @@
 # Input u is the torque on the load shaft [N m]; viscous damping (Barm = 0 in Quanser's script)
 # is neglected, as in the paper's model.
 defaults:
-  - plant_schema
+  - single_link_schema
   - _self_
+kind: single_link
 name: quanser_rotflex
 I: 0.0043
 J: 0.0021

@@ -30,14 +30,9 @@ import warnings
 from dataclasses import dataclass
 
 import casadi as ca
-import control
-import cvxpy as cp
 import numpy as np
-import scipy.linalg
-import scipy.optimize
 
-from flexlab.model.observer import canonical_F
-from flexlab.model.plant import PlantParams
+from flexlab.model.plant import CanonicalForm, PlantParams
 
 MAX_VARYING_ENTRIES = 10  # 2**10 vertices; beyond that the interval hull is the wrong tool
 
@@ -93,6 +88,8 @@ class LMICertificate:
 def _entry_range(expr: ca.SX, X: ca.SX, deps: list[int], lower: np.ndarray, upper: np.ndarray,
                  grid: int, samples: int, rng: np.random.Generator) -> tuple[float, float]:
     """Min and max of one Jacobian entry over the box: grid (or samples), then a bounded polish."""
+    import scipy.optimize
+
     centre = (lower + upper) / 2
     sub = ca.SX.sym("v", len(deps))
     full = ca.vertcat(*[sub[deps.index(k)] if k in deps else centre[k] for k in range(X.numel())])
@@ -152,10 +149,10 @@ def jacobian_polytope(J: ca.SX, X: ca.SX, lower, upper, grid: int = 401, samples
     return JacobianPolytope(lo, hi, varying, depends, vertices, samples, max(violation, 0.0), sampled_gamma)
 
 
-def observer_polytope(p: PlantParams, lower, upper, **options) -> JacobianPolytope:
-    """The hull of ∂F/∂X of the paper's canonical F (nominal parameters) over the box."""
-    X = ca.SX.sym("X", 4)
-    return jacobian_polytope(ca.jacobian(canonical_F(X, p), X), X, lower, upper, **options)
+def observer_polytope(form: CanonicalForm, p: PlantParams, lower, upper, **options) -> JacobianPolytope:
+    """The hull of ∂F/∂X of the plant's canonical F (nominal parameters) over the box."""
+    X = ca.SX.sym("X", form.A0.shape[0])
+    return jacobian_polytope(ca.jacobian(form.F(X, p), X), X, lower, upper, **options)
 
 
 def is_hurwitz(M: np.ndarray) -> bool:
@@ -164,6 +161,8 @@ def is_hurwitz(M: np.ndarray) -> bool:
 
 def norm_bound_test(A: np.ndarray, polytope: JacobianPolytope) -> NormBound:
     """λmin(Q) > 2 γ ‖P‖ with Aᵀ P + P A = -Q, Q = I, P from python-control's ``lyap``."""
+    import control  # slow to import (scipy.signal, matplotlib): only the certificate needs it
+
     gamma = float(max(np.linalg.norm(D, 2) for D in polytope.vertices))
     Q = np.eye(A.shape[0])
     if not is_hurwitz(A):
@@ -181,6 +180,8 @@ def certified_rate(matrices: list[np.ndarray], P: np.ndarray) -> float:
     Independent of any solver: the largest μ with (Mᵀ P + P M) v = μ P v gives
     α = -μ/2.  Returns -inf if P is not positive definite.
     """
+    import scipy.linalg
+
     P = (P + P.T) / 2
     if np.linalg.eigvalsh(P).min() <= 0:
         return -math.inf
@@ -195,6 +196,8 @@ def certified_rate(matrices: list[np.ndarray], P: np.ndarray) -> float:
 def polytopic_lmi(A: np.ndarray, vertices: list[np.ndarray], solver: str = "CLARABEL",
                   alpha_tol: float = 1e-4, max_condition: float = 1e6) -> LMICertificate:
     """Maximise α s.t. I ⪯ P ⪯ κI and (A + D_i)ᵀ P + P (A + D_i) ⪯ -2αP at every vertex."""
+    import cvxpy as cp  # slow to import: only the LMI needs it
+
     systems = [A + D for D in vertices]
     vertex_max_real = [float(np.max(np.linalg.eigvals(M).real)) for M in systems]
     alpha_upper = -max(vertex_max_real)

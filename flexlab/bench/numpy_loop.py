@@ -1,4 +1,4 @@
-"""The paper's closed loop written again, in plain NumPy, straight from the spec.
+"""The paper's closed loop written again, in plain NumPy, straight from docs/model.md.
 
 An independent route for the benchmark and the cross-check tests: it shares
 only the *config values* with flexlab's CasADi assembly, not a line of the
@@ -42,7 +42,7 @@ class NumpyLoop:
         self.n = len(self.centres)
         self.x0 = self._start(cfg)
 
-    # -- pieces of the spec -------------------------------------------------------------------------
+    # -- pieces of the model -------------------------------------------------------------------------
 
     def reference(self, t: float) -> tuple[float, float]:
         r = self.ref
@@ -50,7 +50,7 @@ class NumpyLoop:
         return r.offset + r.amplitude * math.sin(phase), r.amplitude * r.omega * math.cos(phase)
 
     def _F_nominal(self, xh: np.ndarray) -> tuple[float, float]:
-        """f2, f4 of the canonical form (spec §2) with the nominal parameters."""
+        """f2, f4 of the canonical form (docs/model.md §2) with the nominal parameters."""
         I, J, K, MgL = self.nominal
         f2 = -(MgL / I) * math.sin(xh[0]) - (K / I) * (xh[0] - xh[2] + (I / K) * xh[2])
         f4 = (K / J) * (xh[0] - xh[2])
@@ -106,7 +106,7 @@ class NumpyLoop:
         return np.concatenate([dx, dxh, dctrl])
 
     def _start(self, cfg: FlexlabConfig) -> np.ndarray:
-        """x(0), x̂(0), then z2 = α1(0), z3 = α2(0) (with that z2), z4 = α3(0) (spec §3)."""
+        """x(0), x̂(0), then z2 = α1(0), z3 = α2(0) (with that z2), z4 = α3(0) (docs/model.md §3)."""
         c, n = self.c, self.n
         W0 = np.full(n, c.weight_init) if c.W0 is None else np.asarray(c.W0, float)
         th0 = np.full(n, c.weight_init) if c.theta0 is None else np.asarray(c.theta0, float)

@@ -127,7 +127,7 @@ def flexlab_runs(cfg: FlexlabConfig, repeat: int) -> dict:
         out[name] = {"median_s": median, "min_s": min(times), "cpu_median_s": cpu, "runs": repeat,
                      "backend": sim.backend, "integrator": integrator, "rtol": c.sim.rtol,
                      "status": result.status.value,
-                     "max_abs_s1_final": compute_metrics(result, c)["max_abs_s1_final"]}
+                     "max_abs_s1_final": compute_metrics(result, c, loop.layout)["max_abs_s1_final"]}
     for name in COMPILED_INTEGRATORS:
         out[f"{name}_rtol1e-7_integrate_only"] = native_integration(
             loop, _with(cfg, integrator=name, rtol=ALT_RTOL, atol=ALT_ATOL), repeat)
@@ -186,16 +186,17 @@ def control_run(cfg: FlexlabConfig, repeat: int) -> dict:
             "max_abs_s1_final": final_max_abs_s1(np.asarray(resp.time), np.asarray(resp.outputs).ravel(), cfg)}
 
 
-def sample_plants(cfg: FlexlabConfig, n: int, seed: int = 0) -> np.ndarray:
-    """n true plants [I, J, K, MgL]: I, J as configured, K ~ U[36, 50], MgL ~ U[4, 6]."""
+def sample_plants(loop, n: int, seed: int = 0) -> np.ndarray:
+    """n rows of the loop's runtime parameters: true K ~ U[36, 50], MgL ~ U[4, 6], the rest as configured."""
     rng = np.random.default_rng(seed)
-    return np.column_stack([np.full(n, cfg.plant.I), np.full(n, cfg.plant.J),
-                            rng.uniform(36.0, 50.0, n), rng.uniform(4.0, 6.0, n)])
+    K, MgL = rng.uniform(36.0, 50.0, n), rng.uniform(4.0, 6.0, n)
+    return np.array([loop.with_params({"plant.K": k, "plant.MgL": m}) for k, m in zip(K, MgL)])
 
 
 def batch_runs(cfg: FlexlabConfig, n: int, workers: int) -> dict:
     """Throughput of the batch engines over the same n sampled plants, and their agreement with cvodes."""
-    loop, P = build_closed_loop(cfg), sample_plants(cfg, n)
+    loop = build_closed_loop(cfg)
+    P = sample_plants(loop, n)
     out, finals = {}, {}
     for engine in BATCH_ENGINES:
         batch = Batch(loop, cfg, engine=engine, workers=workers)
@@ -222,7 +223,8 @@ def monte_carlo_memory(cfg: FlexlabConfig, n: int, workers: int, engine: str = "
     Only a running summary is kept (how many are ok, the worst final-window max|s1|): the
     metrics of each run are consumed as they stream out, as a Monte Carlo runner would write them.
     """
-    loop, P = build_closed_loop(cfg), sample_plants(cfg, n, seed=1)
+    loop = build_closed_loop(cfg)
+    P = sample_plants(loop, n, seed=1)
     batch = Batch(loop, cfg, engine=engine, workers=workers)
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     tracemalloc.start()

@@ -2,6 +2,9 @@
 
 A verdict is always computed from a measurement and a threshold; the
 ``detail`` says in one line what was compared and why the verdict follows.
+A claim about a part the loop does not have (an observer claim for a
+state-feedback controller) is ``not applicable``, with the reason in
+``detail``: never a verdict borrowed from another part of the loop.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ class Verdict(str, Enum):
     HOLDS = "holds"
     FAILS = "fails"
     INCONCLUSIVE = "inconclusive"
+    NOT_APPLICABLE = "not applicable"
 
 
 @dataclass(frozen=True)
@@ -33,3 +37,8 @@ class Claim:
         d = asdict(self)
         d["verdict"] = self.verdict.value
         return d
+
+
+def not_applicable(claim_id: str, statement: str, check: str, reason: str) -> Claim:
+    """A claim that does not apply to the system in the loop, and why."""
+    return Claim(claim_id, statement, check, Verdict.NOT_APPLICABLE, None, None, reason)

@@ -1,4 +1,4 @@
-"""Claims P6–P8: the paper's scheme against the baselines it cites (spec §5–7).
+"""Claims P6–P8: the paper's scheme against the baselines it cites (docs/claims.md).
 
 - P6 (complexity): DSC avoids backstepping's "explosion of complexity".
 - P7 (superiority): the scheme is superior, metric by metric, to each baseline.

@@ -1,10 +1,15 @@
-"""Claims P1 and P2 (spec §7): the observer's design and its convergence certificates.
+"""Claims P1 and P2 (docs/claims.md): the observer's design and its convergence certificates.
 
 P1, P2a and P2b need only the model (``run.mode: certify`` runs them alone);
 P2c compares the certified decay rate with the simulated observer error.
 Each certificate is a *sufficient* test: when it is not met the verdict says
 which step of the argument broke, and only a provably impossible certificate
 (an unstable system inside the Jacobian hull) is reported as ``fails`` for P2b.
+
+These claims are about the Luenberger observer in the plant's canonical form.
+A loop without it gets P1 for the estimator it has (the ESO's error matrix,
+:func:`judge_eso_hurwitz`) and ``not applicable`` for P2a–c, or ``not
+applicable`` throughout for state feedback (:func:`observer_not_applicable`).
 """
 
 from __future__ import annotations
@@ -16,21 +21,37 @@ import numpy as np
 
 from flexlab.analysis.observer_certificate import (
     JacobianPolytope, LMICertificate, NormBound, norm_bound_test, observer_polytope, polytopic_lmi)
-from flexlab.claims.claim import Claim, Verdict
+from flexlab.claims.claim import Claim, Verdict, not_applicable
 from flexlab.config.schema import FlexlabConfig
-from flexlab.model.observer_design import (
-    OUTPUT_MATRIX, in_configured_convention, linearisation, observer_gain, shift_matrix)
-from flexlab.model.plant import PlantParams, nominal_params
+from flexlab.model.observer import error_matrix, gain_matrix, in_configured_convention
+from flexlab.model.observer_design import linearisation, observer_gain
+from flexlab.model.plant import CanonicalForm, PlantParams
 from flexlab.sim.result import SimResult
+from flexlab.system import operating_box, plant_model
+
+P1_STATEMENT = "The gains l_i are chosen so that A is strictly Hurwitz (Sec. 2)."
+P2A_STATEMENT = "The observer error converges (eq. 5–9), by the Lyapunov argument with a Lipschitz bound on F."
+P2A_CHECK = ("λmin(Q) > 2γ‖P‖ with Aᵀ P + P A = -Q, Q = I (python-control lyap), "
+             "γ = sup ‖∂F/∂X‖₂ over the operating box; holds if the margin λmin(Q) - 2γ‖P‖ > 0")
+P2B_STATEMENT = "The observer error converges (eq. 5–9) for every Jacobian ∂F/∂X over the operating box."
+P2B_CHECK = ("polytopic LMI: P ≻ 0, (A + D_i)ᵀ P + P (A + D_i) ⪯ -2αP at the Jacobian hull's vertices, "
+             "α maximised by bisection (cvxpy), certificate re-checked by eigenvalues; holds if α > 0")
+P2C_STATEMENT = "The observer error decays at least at the certified rate α of P2b."
+P2C_CHECK = ("‖E(t)‖_P <= ‖E(0)‖_P e^(-αt) along the simulation, where ‖E‖ > claims.decay_noise_floor "
+             "and x, x̂ stay in the box; value = slowest average rate min_t -ln(‖E(t)‖_P/‖E(0)‖_P)/t; "
+             "least-squares fit of ln‖E(t)‖ in the detail")
+P1_CHECK = "eigenvalues of A = A0 - L C for the gain the observer uses; holds if max Re λ(A) < 0"
 
 
 @dataclass(frozen=True)
 class ObserverAnalysis:
     """Everything P1/P2 are judged on, computed once from the config."""
 
-    L: np.ndarray  # gain used, minus_L_in_A convention
+    L: np.ndarray  # gain used per block, (blocks, block size), minus_L_in_A convention
     A: np.ndarray  # A0 - L C
     nominal: PlantParams
+    form: CanonicalForm
+    box: tuple[np.ndarray, np.ndarray]
     polytope: JacobianPolytope
     norm_bound: NormBound
     lmi: LMICertificate
@@ -39,13 +60,20 @@ class ObserverAnalysis:
 def analyse_observer(cfg: FlexlabConfig) -> ObserverAnalysis:
     """Gain, A, Jacobian hull over the box and both certificates, from the nominal model."""
     c = cfg.claims
-    nominal = nominal_params(cfg.plant)
-    L = observer_gain(cfg.observer, nominal)
-    A = shift_matrix() - np.outer(L, OUTPUT_MATRIX)
-    polytope = observer_polytope(nominal, c.box_lower, c.box_upper, grid=c.jacobian_grid,
-                                 samples=c.hull_samples, seed=c.seed)
-    return ObserverAnalysis(L, A, nominal, polytope, norm_bound_test(A, polytope),
+    plant = plant_model(cfg)
+    form = plant.canonical_form()
+    nominal = plant.params(None, nominal=True)
+    L = observer_gain(cfg.observer, form, nominal)
+    A = error_matrix(L, form)
+    box = operating_box(cfg, plant)
+    polytope = observer_polytope(form, nominal, *box, grid=c.jacobian_grid, samples=c.hull_samples, seed=c.seed)
+    return ObserverAnalysis(L, A, nominal, form, box, polytope, norm_bound_test(A, polytope),
                             polytopic_lmi(A, polytope.vertices, c.lmi_solver, c.lmi_alpha_tol, c.lmi_max_condition))
+
+
+def _gain_list(L: np.ndarray) -> list:
+    """One block's gain as a list; several blocks as a list of lists."""
+    return L[0].tolist() if len(L) == 1 else L.tolist()
 
 
 def _complex_list(values) -> list[list[float]]:
@@ -71,33 +99,32 @@ def judge_hurwitz(cfg: FlexlabConfig, a: ObserverAnalysis) -> Claim:
     eig = np.linalg.eigvals(a.A)
     worst = eig[np.argmax(eig.real)]
     poly = np.real(np.poly(a.A))
-    L_cfg = in_configured_convention(a.L, cfg.observer)
+    L_cfg = in_configured_convention(_gain_list(a.L), cfg.observer)
     source = ("observer.L" if cfg.observer.gain == "paper"
               else f"placed: eig(A0 + dF/dX(0) - L C) = {cfg.observer.poles}")
     evidence = {
         "gain": cfg.observer.gain, "sign_convention": cfg.observer.sign_convention,
-        "L_minus_L_in_A": a.L.tolist(), "L_configured_convention": L_cfg.tolist(),
+        "L_minus_L_in_A": _gain_list(a.L), "L_configured_convention": L_cfg.tolist(),
         "A": a.A.tolist(), "eigenvalues": _complex_list(eig), "char_poly": poly.tolist(),
     }
     if cfg.observer.gain == "placed":
         evidence["requested_poles"] = list(cfg.observer.poles)
         evidence["placed_eigenvalues"] = _complex_list(
-            np.linalg.eigvals(linearisation(a.nominal) - np.outer(a.L, OUTPUT_MATRIX)))
+            np.linalg.eigvals(linearisation(a.form, a.nominal) - gain_matrix(a.L, a.form) @ a.form.C))
     holds = bool(worst.real < 0)
     verdict = Verdict.HOLDS if holds else Verdict.FAILS
     detail = (f"L = {np.round(L_cfg, 4).tolist()} ({source}); A has char. poly {_char_poly(poly)} and "
               f"eigenvalues {', '.join(_fmt_complex(z) for z in sorted(eig, key=lambda z: -z.real))}: "
               + ("A is Hurwitz" if holds
                  else f"A is NOT Hurwitz (eigenvalue {_fmt_complex(worst)} in the right half-plane)"))
-    return Claim("P1", "The gains l_i are chosen so that A is strictly Hurwitz (Sec. 2).",
-                 "eigenvalues of A = A0 - L C for the gain the observer uses; holds if max Re λ(A) < 0", verdict,
-                 float(worst.real), 0.0, detail, evidence)
+    return Claim("P1", P1_STATEMENT, P1_CHECK, verdict, float(worst.real), 0.0, detail, evidence)
 
 
-def _hull_evidence(p: JacobianPolytope, cfg: FlexlabConfig) -> dict:
+def _hull_evidence(a: ObserverAnalysis) -> dict:
+    p = a.polytope
     return {
-        "box_lower": list(cfg.claims.box_lower), "box_upper": list(cfg.claims.box_upper),
-        "varying_entries": [{"entry": [i + 1, j + 1], "depends_on": [f"x{k + 1}" for k in p.depends_on[(i, j)]],
+        "box_lower": a.box[0].tolist(), "box_upper": a.box[1].tolist(), "coordinates": list(a.form.names),
+        "varying_entries": [{"entry": [i + 1, j + 1], "depends_on": [a.form.names[k] for k in p.depends_on[(i, j)]],
                              "min": float(p.lower[i, j]), "max": float(p.upper[i, j])} for i, j in p.varying],
         "vertices": [D.tolist() for D in p.vertices],
         "hull_samples": p.samples, "hull_violation": p.hull_violation,
@@ -116,7 +143,7 @@ def judge_norm_bound(cfg: FlexlabConfig, a: ObserverAnalysis) -> Claim:
     nb = a.norm_bound
     evidence = {"gamma": nb.gamma, "gamma_sampled": a.polytope.sampled_gamma, "lambda_min_Q": nb.lambda_min_Q,
                 "P_norm": nb.P_norm, "margin": nb.margin, "rate": nb.rate,
-                "P": None if nb.P is None else nb.P.tolist(), **_hull_evidence(a.polytope, cfg)}
+                "P": None if nb.P is None else nb.P.tolist(), **_hull_evidence(a)}
     hull = _hull_problem(a.polytope, cfg)
     if hull:
         verdict, detail = Verdict.INCONCLUSIVE, hull
@@ -134,11 +161,7 @@ def judge_norm_bound(cfg: FlexlabConfig, a: ObserverAnalysis) -> Claim:
         detail = (f"λmin(Q) = {nb.lambda_min_Q:.4g} <= 2γ‖P‖ = {2 * nb.gamma * nb.P_norm:.4g} "
                   f"(γ = {nb.gamma:.4g}, ‖P‖ = {nb.P_norm:.4g}): margin {nb.margin:.4g}; the norm bound does not "
                   "certify convergence (a sufficient test, not a proof of divergence: see P2b)")
-    return Claim("P2a",
-                 "The observer error converges (eq. 5–9), by the Lyapunov argument with a Lipschitz bound on F.",
-                 "λmin(Q) > 2γ‖P‖ with Aᵀ P + P A = -Q, Q = I (python-control lyap), "
-                 "γ = sup ‖∂F/∂X‖₂ over the operating box; holds if the margin λmin(Q) - 2γ‖P‖ > 0",
-                 verdict, nb.margin, 0.0, detail, evidence)
+    return Claim("P2a", P2A_STATEMENT, P2A_CHECK, verdict, nb.margin, 0.0, detail, evidence)
 
 
 def _all(n: int) -> str:
@@ -154,7 +177,7 @@ def judge_polytopic(cfg: FlexlabConfig, a: ObserverAnalysis) -> Claim:
                 "vertex_eigenvalues": [_complex_list(np.linalg.eigvals(M)) for M in systems],
                 "vertex_max_real": lmi.vertex_max_real,
                 "P": None if lmi.P is None else lmi.P.tolist(), "P_eigenvalues": lmi.P_eigenvalues,
-                **_hull_evidence(a.polytope, cfg)}
+                **_hull_evidence(a)}
     vertices = len(systems)
     hull = _hull_problem(a.polytope, cfg)
     if hull:
@@ -180,29 +203,27 @@ def judge_polytopic(cfg: FlexlabConfig, a: ObserverAnalysis) -> Claim:
         detail = (f"A + D_i Hurwitz at {_all(vertices)} vertices, but no common P with α > 0 was found "
                   f"(solver {cfg.claims.lmi_solver}, P ⪯ {cfg.claims.lmi_max_condition:g} I): "
                   "not certified, not refuted")
-    return Claim("P2b", "The observer error converges (eq. 5–9) for every Jacobian ∂F/∂X over the operating box.",
-                 "polytopic LMI: P ≻ 0, (A + D_i)ᵀ P + P (A + D_i) ⪯ -2αP at the Jacobian hull's vertices, "
-                 "α maximised by bisection (cvxpy), certificate re-checked by eigenvalues; holds if α > 0",
-                 verdict, lmi.alpha, 0.0, detail, evidence)
+    return Claim("P2b", P2B_STATEMENT, P2B_CHECK, verdict, lmi.alpha, 0.0, detail, evidence)
 
 
-def _mismatch(nominal: PlantParams, true_params) -> list[str]:
-    return [f"{name} {nom:g} vs {tru:g}" for name, nom, tru in zip(PlantParams._fields, nominal, true_params)
-            if not math.isclose(float(nom), float(tru), rel_tol=1e-12)]
+def _mismatch(nominal: PlantParams, true: dict[str, float]) -> list[str]:
+    return [f"{name} {nominal[name]:g} vs {value:g}" for name, value in true.items()
+            if not np.allclose(nominal[name], value, rtol=1e-12, atol=0)]
 
 
-def judge_decay(cfg: FlexlabConfig, a: ObserverAnalysis, result: SimResult, true_params) -> Claim:
-    """P2c: the simulated error against the certified envelope ‖E(t)‖_P <= ‖E(0)‖_P e^(-αt)."""
-    statement = "The observer error decays at least at the certified rate α of P2b."
-    check = ("‖E(t)‖_P <= ‖E(0)‖_P e^(-αt) along the simulation, where ‖E‖ > claims.decay_noise_floor "
-             "and x, x̂ stay in the box; value = slowest average rate min_t -ln(‖E(t)‖_P/‖E(0)‖_P)/t; "
-             "least-squares fit of ln‖E(t)‖ in the detail")
+def judge_decay(cfg: FlexlabConfig, a: ObserverAnalysis, result: SimResult, layout, true: dict[str, float]) -> Claim:
+    """P2c: the simulated error against the certified envelope ‖E(t)‖_P <= ‖E(0)‖_P e^(-αt).
+
+    ``layout`` names the estimated states, their estimates and errors; ``true`` the plant
+    parameters the loop ran with.
+    """
     alpha = a.lmi.alpha if a.lmi.status == "certified" else math.nan
     sig = result.signals
-    E = np.column_stack([sig[f"e{i}"] for i in range(1, 5)])
-    x = np.column_stack([sig[f"x{i}"] for i in range(1, 5)])
-    xhat = np.column_stack([sig[f"xhat{i}"] for i in range(1, 5)])
-    lo, hi = np.asarray(cfg.claims.box_lower), np.asarray(cfg.claims.box_upper)
+    pairs = layout.estimates
+    E = np.column_stack([sig[pair.error] for pair in pairs])
+    x = np.column_stack([sig[pair.true] for pair in pairs])
+    xhat = np.column_stack([sig[pair.estimate] for pair in pairs])
+    lo, hi = a.box
     inside = np.all((x >= lo) & (x <= hi) & (xhat >= lo) & (xhat <= hi) & np.isfinite(E), axis=1)
     norm = np.linalg.norm(E, axis=1)
     clean = inside & (norm > cfg.claims.decay_noise_floor)
@@ -215,13 +236,13 @@ def judge_decay(cfg: FlexlabConfig, a: ObserverAnalysis, result: SimResult, true
     fit = float(-np.polyfit(t, np.log(norm), 1)[0]) if len(t) >= 3 else math.nan
     evidence = {"alpha_certified": alpha, "fitted_rate": fit, "t_used": float(t[-1]) if len(t) else 0.0,
                 "noise_floor": cfg.claims.decay_noise_floor}
-    mismatch = _mismatch(a.nominal, true_params)
+    mismatch = _mismatch(a.nominal, true)
     if len(t) < 3:
-        return Claim("P2c", statement, check, Verdict.INCONCLUSIVE, math.nan, alpha,
+        return Claim("P2c", P2C_STATEMENT, P2C_CHECK, Verdict.INCONCLUSIVE, math.nan, alpha,
                      "; ".join(["fewer than 3 samples of E above the noise floor inside the box: nothing to fit",
                                 *notes]), evidence)
     if math.isnan(alpha):
-        return Claim("P2c", statement, check, Verdict.INCONCLUSIVE, fit, alpha,
+        return Claim("P2c", P2C_STATEMENT, P2C_CHECK, Verdict.INCONCLUSIVE, fit, alpha,
                      "; ".join([f"no certified α (P2b: {a.lmi.status}) to compare with; fitted decay rate of "
                                 f"‖E‖ {fit:.4g}/s", *notes]), evidence)
     P = a.lmi.P
@@ -242,13 +263,48 @@ def judge_decay(cfg: FlexlabConfig, a: ObserverAnalysis, result: SimResult, true
     else:
         verdict = Verdict.FAILS
         comparison += ": the simulated error decays slower than certified, so the simulation refutes the certificate"
-    return Claim("P2c", statement, check, verdict, observed, alpha, "; ".join([comparison, *notes]), evidence)
+    return Claim("P2c", P2C_STATEMENT, P2C_CHECK, verdict, observed, alpha, "; ".join([comparison, *notes]), evidence)
 
 
 def judge_design(cfg: FlexlabConfig, analysis: ObserverAnalysis | None = None) -> list[Claim]:
-    """P1, P2a, P2b: the claims that need only the model."""
+    """P1, P2a, P2b of the configured Luenberger observer: the claims that need only the model."""
+    plant = plant_model(cfg)
+    if plant.canonical_form() is None:
+        return observer_not_applicable(f"plant '{plant.name}' ({plant.kind}) has no canonical form, so there is "
+                                       "no Luenberger observer to design", include_decay=False)
     a = analysis if analysis is not None else analyse_observer(cfg)
     return [judge_hurwitz(cfg, a), judge_norm_bound(cfg, a), judge_polytopic(cfg, a)]
 
 
-__all__ = ["ObserverAnalysis", "analyse_observer", "judge_decay", "judge_design"]
+def observer_not_applicable(reason: str, include_p1: bool = True, include_decay: bool = True) -> list[Claim]:
+    """P1 (optionally), P2a, P2b (and P2c) as ``not applicable``, with the reason."""
+    claims = [not_applicable("P1", P1_STATEMENT, P1_CHECK, reason)] if include_p1 else []
+    claims += [not_applicable("P2a", P2A_STATEMENT, P2A_CHECK, reason),
+               not_applicable("P2b", P2B_STATEMENT, P2B_CHECK, reason)]
+    if include_decay:
+        claims.append(not_applicable("P2c", P2C_STATEMENT, P2C_CHECK, reason))
+    return claims
+
+
+def judge_eso_hurwitz(A: np.ndarray) -> Claim:
+    """P1 for an ESO: its linear error matrix A_e = [-β | shift] (per joint) is strictly Hurwitz."""
+    eig = np.linalg.eigvals(A)
+    worst = eig[np.argmax(eig.real)]
+    holds = bool(worst.real < 0)
+    poly = np.real(np.poly(A[:5, :5]))  # the first joint's block (the only one for a single link)
+    whose = "" if A.shape[0] == 5 else " (joint 1's block)"
+    detail = (f"the ESO's error matrix A_e = [-β | shift] has char. poly {_char_poly(poly)}{whose} and "
+              f"eigenvalues {', '.join(_fmt_complex(z) for z in sorted(set(np.round(eig, 9)), key=lambda z: -z.real))}: "
+              + ("A_e is Hurwitz" if holds else f"A_e is NOT Hurwitz (eigenvalue {_fmt_complex(worst)})"))
+    evidence = {"A": A.tolist(), "eigenvalues": _complex_list(eig), "char_poly": poly.tolist()}
+    return Claim("P1", "The estimator's gains make its error dynamics strictly Hurwitz (the ESO's β, ref. [7]).",
+                 "eigenvalues of the ESO's error matrix A_e (ε = ξ - ẑ, lumped term held); holds if max Re λ < 0",
+                 Verdict.HOLDS if holds else Verdict.FAILS, float(worst.real), 0.0, detail, evidence)
+
+
+ESO_P2 = ("the loop's estimator is an extended state observer, whose error dynamics are linear "
+          "(ε' = A_e ε + e5 ξ5', no mean-value polytope): P1 judges its matrix A_e, P5 its errors")
+
+
+__all__ = ["ESO_P2", "ObserverAnalysis", "analyse_observer", "judge_decay", "judge_design", "judge_eso_hurwitz",
+           "observer_not_applicable"]

@@ -1,4 +1,4 @@
-"""Claims P3–P5 (spec §7), judged on one simulated run.
+"""Claims P3–P5 (docs/claims.md), judged on one simulated run.
 
 A finite run can refute boundedness or convergence (it diverged, a signal
 left its bound, the error did not come down) but can only be *consistent*
@@ -10,54 +10,55 @@ either way, so its claims are inconclusive; a ``diverged`` run refutes them.
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
 
-from flexlab.claims.claim import Claim, Verdict
+from flexlab.claims.claim import Claim, Verdict, not_applicable
 from flexlab.config.schema import FlexlabConfig
+from flexlab.metrics import tracking_errors
 from flexlab.sim.result import SimResult, Status
-
-# P3's signal groups (keys of claims.signal_bounds) -> logged signal names they cover.
-SIGNAL_GROUPS = {
-    "states": r"x\d",
-    "estimates": r"xhat\d",
-    "filters": r"z\d",
-    "weights": r"\w+_hat_norm",
-    "robust_terms": r"eps\d_hat",
-    "input": r"u",
-}
 
 
 def _stopped(result: SimResult) -> str:
     return f"the run {result.status.value} at t = {result.t_stop:.4g} s ({result.message})"
 
 
-def grouped_signals(names) -> dict[str, list[str]]:
-    """Signal names per P3 group, in logging order; groups the run lacks are left out."""
-    groups = {g: [n for n in names if re.fullmatch(pattern, n)] for g, pattern in SIGNAL_GROUPS.items()}
-    return {g: ns for g, ns in groups.items() if ns}
+def grouped_signals(result: SimResult, layout) -> dict[str, list[str]]:
+    """P3's groups: every loop state in the group its owner declared, plus the inputs; in logging order."""
+    groups: dict[str, list[str]] = {}
+    for s in layout.states:
+        groups.setdefault(s.group or "ungrouped", []).append(s.name)
+    groups.setdefault("input", []).extend(layout.inputs)
+    return groups
 
 
-def sups_over_bounds(result: SimResult, bounds: dict[str, float]):
-    """Per logged signal of a P3 group: its sup |.| over the run and that sup / its group's bound.
+def _values(result: SimResult, name: str) -> np.ndarray:
+    if name in result.signals:
+        return result.signals[name]
+    return result.states[:, result.state_names.index(name)]
 
-    Returns (groups, sups, ratios); a ratio is NaN for a group without a bound.  The one
-    measurement behind P3, on a single run and in a Monte Carlo job alike.
+
+def sups_over_bounds(result: SimResult, layout, bounds: dict[str, float]):
+    """Per loop state and input: its sup |.| over the run and that sup / its group's bound.
+
+    Returns (groups, sups, ratios); a ratio is NaN for a group without a bound (the
+    validation refuses such a config).  The one measurement behind P3, on a single run
+    and in a Monte Carlo job alike.
     """
-    groups = grouped_signals(result.signals)
+    groups = grouped_signals(result, layout)
     sups, ratios = {}, {}
     for group, names in groups.items():
         for name in names:
-            finite = result.signals[name][np.isfinite(result.signals[name])]
+            values = _values(result, name)
+            finite = values[np.isfinite(values)]
             sups[name] = float(np.abs(finite).max()) if finite.size else math.nan
             ratios[name] = sups[name] / bounds[group] if group in bounds else math.nan
     return groups, sups, ratios
 
 
-def within_bounds(result: SimResult, bounds: dict[str, float]) -> bool:
-    """Did every bounded signal stay within its group's bound over the run?"""
-    _, _, ratios = sups_over_bounds(result, bounds)
+def within_bounds(result: SimResult, layout, bounds: dict[str, float]) -> bool:
+    """Did every state and input stay within its group's bound over the run?"""
+    _, _, ratios = sups_over_bounds(result, layout, bounds)
     return all(r <= 1 for r in ratios.values() if not math.isnan(r))
 
 
@@ -75,15 +76,15 @@ def growth(values: np.ndarray, t: np.ndarray, window: float, floor: float) -> fl
     return math.inf if before == 0 else float(last / before - 1)
 
 
-def judge_boundedness(cfg: FlexlabConfig, result: SimResult) -> Claim:
-    """P3: sup-norm of every signal against its group's bound, plus growth at the end."""
+def judge_boundedness(cfg: FlexlabConfig, result: SimResult, layout) -> Claim:
+    """P3: sup-norm of every loop state and input against its group's bound, plus growth at the end."""
     c = cfg.claims
     statement = "All closed-loop signals are semiglobally uniformly ultimately bounded (Sec. 4)."
-    check = (f"sup |signal| over the run against claims.signal_bounds; peak over the last "
-             f"{c.growth_window_s:.4g} s against the {c.growth_window_s:.4g} s before "
-             f"(claims.growth_tol = {c.growth_tol:g})")
-    groups, sups, ratios = sups_over_bounds(result, c.signal_bounds)
-    rises = {name: growth(result.signals[name], result.t, c.growth_window_s, c.growth_floor) for name in sups}
+    check = (f"sup |.| over the run of every loop state and input against its group's bound in "
+             f"claims.signal_bounds; peak over the last {c.growth_window_s:.4g} s against the "
+             f"{c.growth_window_s:.4g} s before (claims.growth_tol = {c.growth_tol:g})")
+    groups, sups, ratios = sups_over_bounds(result, layout, c.signal_bounds)
+    rises = {name: growth(_values(result, name), result.t, c.growth_window_s, c.growth_floor) for name in sups}
     checked = {n: r for n, r in ratios.items() if not math.isnan(r)}
     worst = max(checked, key=checked.get) if checked else None
     value = checked[worst] if worst else math.nan
@@ -127,14 +128,14 @@ def settling_time(t: np.ndarray, s: np.ndarray, tol: float) -> float | None:
     return None if above[-1] == t.size - 1 else float(t[above[-1] + 1])
 
 
-def judge_tracking(cfg: FlexlabConfig, result: SimResult, metrics: dict) -> Claim:
-    """P4: ultimate bound of |s1| over the final window, and the settling time."""
+def judge_tracking(cfg: FlexlabConfig, result: SimResult, metrics: dict, layout) -> Claim:
+    """P4: ultimate bound of |s1| over the final window (worst output), and the settling time."""
     tol = cfg.claims.tracking_tol
     statement = "The tracking error s1 = y - yr converges to a small neighbourhood of zero (Sec. 4)."
-    check = (f"max |s1| over the final {cfg.metrics.final_window_s:g} s against claims.tracking_tol; "
-             "settling time after which |s1| stays below it")
+    check = (f"max |s1| over the final {cfg.metrics.final_window_s:g} s (worst output) against "
+             "claims.tracking_tol; settling time after which |s1| stays below it")
     value = metrics["max_abs_s1_final"]
-    s1 = result.signals["y"] - result.signals["yr"]
+    s1 = np.max(np.abs(np.vstack(tracking_errors(result, layout))), axis=0) if result.t.size else np.zeros(0)
     settle = settling_time(result.t, s1, tol) if result.t.size else None
     evidence = {"settling_time": settle, "rms_s1_final": metrics.get("rms_s1_final")}
     if result.status is Status.DIVERGED:
@@ -151,12 +152,20 @@ def judge_tracking(cfg: FlexlabConfig, result: SimResult, metrics: dict) -> Clai
                  f"max |s1| over the final window {value:.4g} > {tol:g} rad; {settled}", evidence)
 
 
-def judge_estimation(cfg: FlexlabConfig, result: SimResult, metrics: dict) -> Claim:
-    """P5: ultimate bound of every |e_i| over the final window."""
+P5_STATEMENT = "The estimates track the actual states with small errors (Figs. 2–5)."
+
+
+def judge_estimation(cfg: FlexlabConfig, result: SimResult, metrics: dict, layout) -> Claim:
+    """P5: ultimate bound of every estimation error of the loop's estimator over the final window."""
     tol = cfg.claims.estimation_tol
-    statement = "The estimates track the actual states with small errors (Figs. 2–5)."
-    check = f"max |e_i| over the final {cfg.metrics.final_window_s:g} s, i = 1..4, against claims.estimation_tol"
-    bounds = {f"e{i}": metrics[f"max_abs_e{i}_final"] for i in range(1, 5)}
+    statement = P5_STATEMENT
+    errors = layout.estimation_errors
+    what = ", ".join(f"{p.error} = {p.true} - {p.estimate}" for p in layout.estimates)
+    check = (f"max |error| over the final {cfg.metrics.final_window_s:g} s of every estimate of the "
+             f"{layout.estimator} estimator ({what}) against claims.estimation_tol")
+    if not errors:
+        return not_applicable("P5", statement, check, "no estimator in the loop")
+    bounds = {e: metrics[f"max_abs_{e}_final"] for e in errors}
     evidence = {"max_abs_final": bounds}
     if result.status is Status.DIVERGED:
         return Claim("P5", statement, check, Verdict.FAILS, None, tol, f"estimation lost: {_stopped(result)}", evidence)

@@ -6,8 +6,10 @@ the wrong type fails when Hydra composes the config, before any work starts.
 Physical ranges (positivity, lengths, finiteness) are checked separately by
 :func:`flexlab.config.validate.validate`, which names the key and the range.
 
-Defaults are the values of ``shared/spec/equations.md`` §4; every **[choice]**
-of the spec is an option here with the spec's reading as default.
+The numbers of a plant, observer or controller live in its YAML option
+(``conf/<group>/<option>.yaml``), so a schema field without a meaningful
+default is ``MISSING``.  Every **[choice]** the paper leaves open
+(docs/model.md) is an option here, with the reading flexlab takes as default.
 """
 
 from __future__ import annotations
@@ -73,14 +75,18 @@ class ActuatorConfig:
 
 
 @dataclass
-class PlantConfig:
-    """Single-link flexible joint (Spong model), true parameters (spec §1)."""
+class SingleLinkConfig:
+    """Single-link flexible joint (Spong model), true parameters (docs/model.md §1).
 
-    name: str = "paper"
-    I: float = 1.0  # link inertia [kg m^2]
-    J: float = 1.0  # motor inertia [kg m^2]
-    K: float = 40.0  # joint stiffness [N m/rad]
-    MgL: float = 5.0  # gravity torque coefficient [N m]
+    The values live in the plant options (``conf/plant/*.yaml``), not here.
+    """
+
+    kind: str = "single_link"
+    name: str = MISSING  # the preset (the option's name)
+    I: float = MISSING  # link inertia [kg m^2]
+    J: float = MISSING  # motor inertia [kg m^2]
+    K: float = MISSING  # joint stiffness [N m/rad]
+    MgL: float = MISSING  # gravity torque coefficient [N m]
     x0: List[float] = _list(0.0, 0.0, 0.0, 0.0)  # [q1, q1', q2, q2']
     nominal: NominalParams = field(default_factory=NominalParams)
     source: str = ""  # where the numbers come from
@@ -91,20 +97,22 @@ class PlantConfig:
 
 @dataclass
 class ObserverConfig:
-    """Luenberger observer in the paper's canonical form (spec §2)."""
+    """Luenberger observer in the plant's canonical form (docs/model.md §2)."""
 
     name: str = "luenberger"
-    L: List[float] = _list(12.0, 40.0, -6.0, -32.0)
-    # [choice] "minus_L_in_A": A = [-L | shift], observer adds +L y (spec default);
+    L: List[float] = MISSING  # [l1, l2, l3, l4]
+    # [choice] "minus_L_in_A": A = [-L | shift], observer adds +L y (the default);
     # "plus_L_in_A": A = [L3 I3; l4 0], observer adds -L y (every result with L negated).
     sign_convention: str = "minus_L_in_A"
-    xhat0: List[float] = _list(0.0, 0.5, 0.5, 0.5)
+    xhat0: List[float] = MISSING  # [x̂1, x̂2, x̂3, x̂4](0)
     # "paper": use L above; "placed": python-control `place` on the linearisation
     # (A0 + dF/dX(0), C) with `poles` (L above is then ignored).
     gain: str = "paper"
     # Distinct real poles of A0 + dF/dX(0) - L C for gain=placed.  Fast enough that
     # A itself is also Hurwitz (slower poles leave A unstable: see the P1 claim).
     poles: List[float] = _list(-16.0, -17.0, -18.0, -19.0)
+    # The plant option these values were designed for (null: any plant); another plant is refused.
+    tuned_for: Optional[str] = None
 
 
 @dataclass
@@ -117,69 +125,76 @@ class RBFConfig:
     nodes: int = 7
     span: List[float] = _list(-3.0, 3.0)
     width: float = 0.5  # b
-    # [choice] "2b2": den = 2 b^2 (spec default); "b2": den = b^2.
+    # [choice] "2b2": den = 2 b^2 (the default); "b2": den = b^2.
     denominator: str = "2b2"
 
 
 @dataclass
 class NNDSCConfig:
-    """The paper's adaptive neural dynamic-surface controller (spec §3)."""
+    """The paper's adaptive neural dynamic-surface controller (docs/model.md §3)."""
 
     name: str = "nn_dsc"
-    c1: float = 4.5
-    c2: float = 3.5
-    c3: float = 2.5
-    c4: float = 9.0
+    c1: float = MISSING
+    c2: float = MISSING
+    c3: float = MISSING
+    c4: float = MISSING
     # [choice] the printed r2 = r4 = 0.2 read as both adaptation gains gamma and eta.
-    gamma2: float = 0.2
-    gamma4: float = 0.2
-    eta2: float = 0.2
-    eta4: float = 0.2
-    sigma2: float = 0.01
-    sigma4: float = 0.01
-    delta2: float = 0.3
-    delta4: float = 0.3  # not printed: taken equal to delta2
+    gamma2: float = MISSING
+    gamma4: float = MISSING
+    eta2: float = MISSING
+    eta4: float = MISSING
+    sigma2: float = MISSING
+    sigma4: float = MISSING
+    delta2: float = MISSING
+    delta4: float = MISSING  # not printed: taken equal to delta2
     # [choice] printed tau1, tau2, tau3 = 0.01, 3, 2 shifted by one index onto
     # the filters of alpha1, alpha2, alpha3 (tau2, tau3, tau4).
-    tau2: float = 0.01
-    tau3: float = 3.0
-    tau4: float = 2.0
+    tau2: float = MISSING
+    tau3: float = MISSING
+    tau4: float = MISSING
     rbf: RBFConfig = field(default_factory=RBFConfig)
     # Initial weights; null = `weight_init` in every entry (the paper: ones).
     W0: Optional[List[float]] = None
     theta0: Optional[List[float]] = None
     weight_init: float = 1.0
-    eps2_0: float = 0.01
-    eps4_0: float = 0.01
-    # [choice] "full": the networks stand in for all of f2, f4 (spec default);
+    eps2_0: float = MISSING
+    eps4_0: float = MISSING
+    # [choice] "full": the networks stand in for all of f2, f4 (the default);
     # "residual": nominal f2, f4 are compensated, the networks learn the mismatch.
     nn_target: str = "full"
+    # [choice] RBF inputs on an arm: "own" (x̂1, x̂3 of the joint, as in the paper) | "all" (every joint's).
+    rbf_inputs: str = "own"
+    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
 
 
 @dataclass
 class BacksteppingConfig:
-    """Backstepping on the nominal model (spec §5); every alpha_i' by CasADi, exactly."""
+    """Backstepping on the nominal model (docs/model.md §5); every alpha_i' by CasADi, exactly."""
 
     name: str = "backstepping"
-    k1: float = 4.0
-    k2: float = 4.0
-    k3: float = 4.0
-    k4: float = 4.0
+    k1: float = MISSING
+    k2: float = MISSING
+    k3: float = MISSING
+    k4: float = MISSING
     # "state": the true x (all four states measured); "observer": the Luenberger x̂.
     feedback: str = "state"
+    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
 
 
 @dataclass
 class ESOConfig:
-    """Extended-state-observer based control (spec §6, Talole et al. 2010)."""
+    """Extended-state-observer based control (docs/model.md §6, Talole et al. 2010)."""
 
     name: str = "eso"
-    omega0: float = 40.0  # observer bandwidth: beta from (s + omega0)^5
-    omegac: float = 6.0  # controller bandwidth: k from (s + omegac)^4
+    omega0: float = MISSING  # observer bandwidth: beta from (s + omega0)^5
+    omegac: float = MISSING  # controller bandwidth: k from (s + omegac)^4
     # Explicit gains; null = the bandwidth placement above.
     beta: Optional[List[float]] = None  # [beta1 .. beta5]
     k: Optional[List[float]] = None  # [k1 .. k4], k1 multiplies (ẑ1 - yr)
     zhat0: List[float] = _list(0.0, 0.0, 0.0, 0.0, 0.0)
+    # [choice] on an arm: "matrix" B0 = D(0)^-1 K J^-1 | "diagonal" K_i / (D_ii(0) J_i) per joint.
+    b0: str = "matrix"
+    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
 
 
 @dataclass
@@ -256,17 +271,18 @@ class MetricsConfig:
 
 @dataclass
 class ClaimsConfig:
-    """Thresholds and options of the claim checks P1-P5 (spec §7)."""
+    """Thresholds and options of the claim checks P1-P5 (docs/claims.md)."""
 
     # P4: |s1| over the final window must stay below this [rad].
     tracking_tol: float = 0.05
     # P5: every |e_i| over the final window must stay below this (rad or rad/s).
     estimation_tol: float = 0.01
-    # P3: sup-norm bound per signal group (states, estimates, DSC filters, weight-vector
-    # norms, robust-term estimates eps_hat, input u); a group the controller lacks is skipped.
+    # P3: sup-norm bound per signal group, for every state of the loop (plant states, estimates,
+    # DSC filters, NN weights, robust-term estimates eps_hat, the ESO's lumped term) and the
+    # input u; each state's group is declared by its owner (plant, observer, controller).
     signal_bounds: Dict[str, float] = field(default_factory=lambda: {
         "states": 50.0, "estimates": 50.0, "filters": 100.0, "weights": 100.0,
-        "robust_terms": 100.0, "input": 500.0})
+        "robust_terms": 100.0, "lumped": 1.0e4, "input": 500.0})
     # P3 growth check: a signal whose peak over the last window exceeds its peak over the
     # window before by more than growth_tol (relative) is still growing.  One period of
     # the paper's sin t by default, so both windows see the same phases.
@@ -350,7 +366,7 @@ class ComparisonConfig:
 class FlexlabConfig:
     """The whole composed configuration of one run."""
 
-    plant: PlantConfig = MISSING
+    plant: Any = MISSING
     observer: ObserverConfig = MISSING
     controller: Any = MISSING
     reference: Any = MISSING

@@ -12,7 +12,7 @@ from hydra.core.config_store import ConfigStore
 from flexlab.config import schema
 
 GROUP_SCHEMAS = {
-    ("plant", "plant_schema"): schema.PlantConfig,
+    ("plant", "single_link_schema"): schema.SingleLinkConfig,
     ("observer", "observer_schema"): schema.ObserverConfig,
     ("controller", "nn_dsc_schema"): schema.NNDSCConfig,
     ("controller", "backstepping_schema"): schema.BacksteppingConfig,

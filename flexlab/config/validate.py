@@ -73,9 +73,9 @@ def rbf_size(rbf: S.RBFConfig) -> int:
 RULES: dict[type, list[Rule]] = {
     S.NominalParams: [positive_or_null("I"), positive_or_null("J"), positive_or_null("K"),
                       Rule("MgL", lambda v, _: v is None or v >= 0, "must be >= 0 (or null)")],
-    S.PlantConfig: [positive("I"), positive("J"), positive("K"), nonnegative("MgL"), length("x0", 4)],
-    S.ObserverConfig: [length("L", 4), length("xhat0", 4),
-                       one_of("sign_convention", ["minus_L_in_A", "plus_L_in_A"]),
+    S.SingleLinkConfig: [one_of("kind", ["single_link"]), positive("I"), positive("J"), positive("K"),
+                         nonnegative("MgL"), length("x0", 4)],
+    S.ObserverConfig: [one_of("sign_convention", ["minus_L_in_A", "plus_L_in_A"]),
                        one_of("gain", ["paper", "placed"]),
                        Rule("poles", lambda v, _: len(v) == 4 and len(set(v)) == 4,
                             "must be a list of 4 distinct real poles (python-control place)")],
@@ -91,7 +91,7 @@ RULES: dict[type, list[Rule]] = {
         *(positive(k) for k in ("c1", "c2", "c3", "c4", "gamma2", "gamma4", "eta2", "eta4",
                                 "sigma2", "sigma4", "delta2", "delta4", "tau2", "tau3", "tau4")),
         same_length_as_centres("W0"), same_length_as_centres("theta0"),
-        one_of("nn_target", ["full", "residual"]),
+        one_of("nn_target", ["full", "residual"]), one_of("rbf_inputs", ["own", "all"]),
     ],
     S.DisturbanceConfig: [nonnegative("omega"), one_of("channel", ["motor", "link"])],
     S.MeasurementNoiseConfig: [nonnegative("std"), positive("sample_s"),
@@ -100,7 +100,7 @@ RULES: dict[type, list[Rule]] = {
     S.BacksteppingConfig: [*(positive(k) for k in ("k1", "k2", "k3", "k4")),
                            one_of("feedback", ["state", "observer"])],
     S.ESOConfig: [
-        positive("omega0"), positive("omegac"), length("zhat0", 5),
+        positive("omega0"), positive("omegac"), length("zhat0", 5), one_of("b0", ["matrix", "diagonal"]),
         Rule("beta", lambda v, _: v is None or (len(v) == 5 and all(b > 0 for b in v)),
              "must be a list of 5 positive numbers (or null: from omega0)"),
         Rule("k", lambda v, _: v is None or (len(v) == 4 and all(g > 0 for g in v)),
@@ -123,8 +123,6 @@ RULES: dict[type, list[Rule]] = {
         Rule("variants", lambda v, _: len(v) >= 2 and len({x.label for x in v}) == len(v),
              "must list at least two variants with distinct labels"),
         Rule("mismatch", lambda v, _: all(m > -1 for m in v), "every entry must be > -1 (true = nominal * (1 + m))"),
-        Rule("mismatch_params", lambda v, _: all(p in ("I", "J", "K", "MgL") for p in v),
-             "must be a list of plant parameters from ['I', 'J', 'K', 'MgL']"),
         positive("tracking_tolerance"),
     ],
     S.SimConfig: [
@@ -141,12 +139,10 @@ RULES: dict[type, list[Rule]] = {
         *(positive(k) for k in ("tracking_tol", "estimation_tol", "growth_window_s", "growth_floor",
                                 "lmi_alpha_tol", "decay_noise_floor")),
         *(nonnegative(k) for k in ("growth_tol", "hull_tol", "decay_rtol")),
-        Rule("signal_bounds", lambda v, _: set(v) <= set(S.ClaimsConfig().signal_bounds)
-             and all(math.isfinite(b) and b > 0 for b in v.values()),
-             f"must map groups among {sorted(S.ClaimsConfig().signal_bounds)} to bounds > 0"),
-        length("box_lower", 4), length("box_upper", 4),
-        Rule("box_upper", lambda v, n: all(hi > lo for lo, hi in zip(n.box_lower, v)),
-             "must be > claims.box_lower entrywise"),
+        Rule("signal_bounds", lambda v, _: all(math.isfinite(b) and b > 0 for b in v.values()),
+             "must map signal groups to bounds > 0 (the groups are checked against the loop's states)"),
+        Rule("box_upper", lambda v, n: len(v) == len(n.box_lower) and all(hi > lo for lo, hi in zip(n.box_lower, v)),
+             "must have as many entries as claims.box_lower, each > its entry there"),
         Rule("jacobian_grid", lambda v, _: v >= 3, "must be >= 3"),
         Rule("hull_samples", lambda v, _: v >= 1, "must be >= 1"),
         one_of("lmi_solver", ["CLARABEL", "SCS"]),
@@ -157,11 +153,8 @@ RULES: dict[type, list[Rule]] = {
         Rule("samples", lambda v, _: v >= 1, "must be >= 1"),
         Rule("radii", lambda v, _: all(r >= 0 for r in v), "must be a list of radii >= 0"),
         one_of("box", ["plant", "plant_and_observer"]),
-        Rule("params", lambda v, _: set(v) <= {"I", "J", "K", "MgL"}, "keys must be among I, J, K, MgL"),
-        Rule("params", lambda v, _: all(len(r) == 2 and 0 <= r[0] <= r[1] < math.inf for r in v.values()),
-             "each range must be [low, high] with 0 <= low <= high, finite"),
-        Rule("params", lambda v, _: all(r[0] > 0 for k, r in v.items() if k != "MgL"),
-             "I, J and K ranges must be > 0"),
+        Rule("params", lambda v, _: all(len(r) == 2 and r[0] <= r[1] for r in v.values()),
+             "each range must be [low, high] with low <= high"),
         Rule("workers", lambda v, _: v >= 0, "must be >= 0 (0 = every core)"),
         Rule("flush_every", lambda v, _: v >= 1, "must be >= 1"),
     ],
@@ -192,16 +185,23 @@ def _walk_nodes(value: Any, key: str):
             yield from _walk_nodes(item, f"{key}[{i}]")
 
 
+def apply_rules(node: Any, prefix: str, fields: Sequence[str] | None = None) -> None:
+    """The rules of ``node``'s class (only those of ``fields`` if given); ConfigError on the first broken one."""
+    for rule in RULES.get(type(node), []):
+        if fields is not None and rule.field not in fields:
+            continue
+        value = getattr(node, rule.field)
+        if not rule.ok(value, node):
+            raise ConfigError(f"{prefix}.{rule.field}" if prefix else rule.field, value, rule.allowed)
+
+
 def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     """Raise :class:`ConfigError` on the first invalid value; return ``cfg``."""
     for key, number in _walk_numbers(cfg, ""):
         if not math.isfinite(number):
             raise ConfigError(key, number, "must be a finite number")
     for prefix, node in _walk_nodes(cfg, ""):
-        for rule in RULES.get(type(node), []):
-            value = getattr(node, rule.field)
-            if not rule.ok(value, node):
-                raise ConfigError(f"{prefix}.{rule.field}" if prefix else rule.field, value, rule.allowed)
+        apply_rules(node, prefix)
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
     return cfg

@@ -1,30 +1,11 @@
-"""Controllers: each a module with ``build(cfg, signals) -> ControllerLaw``.
+"""Controllers: each a registered class that declares itself and builds its law (:mod:`flexlab.control.base`).
 
-The registry maps a controller's config schema to its module, so a new
-controller is one module, one schema and one YAML file.
+Importing this package registers the built-in controllers (NN-DSC,
+backstepping, ESO); a user's controller registers itself the same way with
+:func:`flexlab.registry.register_controller`.
 """
 
-from __future__ import annotations
+from flexlab.control import backstepping, eso, nn_dsc  # noqa: F401  (registration)
+from flexlab.control.base import Controller, ControllerLaw, EstimatePair, LoopSignals
 
-from types import ModuleType
-
-from flexlab.config import schema
-from flexlab.control import backstepping, eso, nn_dsc
-from flexlab.control.law import ControllerLaw, LoopSignals
-
-CONTROLLERS: dict[type, ModuleType] = {
-    schema.NNDSCConfig: nn_dsc,
-    schema.BacksteppingConfig: backstepping,
-    schema.ESOConfig: eso,
-}
-
-
-def controller_module(cfg) -> ModuleType:
-    """The module implementing the controller configured by ``cfg``."""
-    try:
-        return CONTROLLERS[type(cfg)]
-    except KeyError:
-        raise TypeError(f"no controller registered for {type(cfg).__name__}") from None
-
-
-__all__ = ["CONTROLLERS", "ControllerLaw", "LoopSignals", "controller_module"]
+__all__ = ["Controller", "ControllerLaw", "EstimatePair", "LoopSignals"]

@@ -1,15 +1,17 @@
-"""Full-state backstepping on the nominal model (spec §5, the paper's ref. [6]).
+"""Full-state backstepping on the nominal model (docs/model.md §5, the paper's ref. [6]).
 
-With a = MgL/I and b = K/I (nominal):
+In vector form for an arm with D(q), C(q, q'), g(q), K = diag(k), J = diag(J):
 
-    z1 = x1 - yr,   α1 = ẏr - k1 z1,                          z2 = x2 - α1
-    α2 = (a sin x1 + b x1 + α1' - k2 z2 - z1) / b,             z3 = x3 - α2
-    α3 = α2' - k3 z3 - b z2,                                   z4 = x4 - α3
-    u  = J (-(K/J)(x1 - x3) + α3' - k4 z4 - z3)
+    z1 = q - yr                 α1 = ẏr - k1 z1
+    z2 = q' - α1                α2 = q + K⁻¹ [D(q)(α1' - z1 - k2 z2) + C(q, q') q' + g(q)]
+    z3 = θ - α2                 α3 = α2' - k3 z3 - K D(q)⁻¹ z2
+    z4 = θ' - α3                u  = K(θ - q) + J(α3' - z3 - k4 z4)
 
-so that z1' = z2 - k1 z1, z2' = b z3 - k2 z2 - z1, z3' = z4 - k3 z3 - b z2,
-z4' = -k4 z4 - z3 on the nominal model.  Every α_i' is the exact total time
-derivative along the nominal drift and the reference, computed by CasADi
+so that z1' = -k1 z1 + z2, z2' = -z1 - k2 z2 + D⁻¹K z3, z3' = -K D⁻¹ z2 - k3 z3 + z4,
+z4' = -z3 - k4 z4 on the nominal model.  For the single link (D = I, C = 0,
+g = MgL sin q) this is the paper's α2 = (a sin x1 + b x1 + α1' - k2 z2 - z1)/b
+with a = MgL/I, b = K/I.  Every α_i' is the exact total time derivative along
+the nominal drift and the reference, computed by CasADi
 (:func:`total_derivative`), never by hand: the growth of these expressions is
 the "explosion of complexity" that DSC avoids (claim P6 measures it).
 ``feedback: observer`` feeds the Luenberger estimate x̂ in place of x
@@ -21,10 +23,9 @@ from __future__ import annotations
 import casadi as ca
 
 from flexlab.config.schema import BacksteppingConfig
-from flexlab.control.law import ControllerLaw, LoopSignals
-from flexlab.model.plant import PlantParams, plant_rhs
-
-REFERENCE_ORDER = 4  # α3' contains yr''''
+from flexlab.control.base import LUENBERGER, Controller, ControllerLaw, LoopSignals
+from flexlab.model.flexible_joint import FlexibleJointArm
+from flexlab.registry import register_controller
 
 
 def total_derivative(expr: ca.SX, X: ca.SX, drift: ca.SX, t: ca.SX) -> ca.SX:
@@ -32,50 +33,79 @@ def total_derivative(expr: ca.SX, X: ca.SX, drift: ca.SX, t: ca.SX) -> ca.SX:
     return ca.mtimes(ca.jacobian(expr, X), drift) + ca.jacobian(expr, t)
 
 
-def step1(c: BacksteppingConfig, X, yr):
-    """z1 = x1 - yr, α1 = ẏr - k1 z1, z2 = x2 - α1."""
-    z1 = X[0] - yr[0]
-    alpha1 = yr[1] - c.k1 * z1
-    return z1, alpha1, X[1] - alpha1
+def _solve(D, b, joints: int):
+    return b / D if joints == 1 else ca.solve(D, b)
 
 
-def step2(c: BacksteppingConfig, X, z1, z2, dalpha1, p: PlantParams):
-    """α2 = (a sin x1 + b x1 + α1' - k2 z2 - z1) / b, z3 = x3 - α2."""
-    a, b = p.MgL / p.I, p.K / p.I
-    alpha2 = (a * ca.sin(X[0]) + b * X[0] + dalpha1 - c.k2 * z2 - z1) / b
-    return alpha2, X[2] - alpha2
+def step1(c, q, yr):
+    """z1 = q - yr, α1 = ẏr - k1 z1."""
+    z1 = q - yr[0]
+    return z1, yr[1] - c.k1 * z1
 
 
-def step3(c: BacksteppingConfig, X, z2, z3, dalpha2, p: PlantParams):
-    """α3 = α2' - k3 z3 - b z2, z4 = x4 - α3."""
-    alpha3 = dalpha2 - c.k3 * z3 - (p.K / p.I) * z2
-    return alpha3, X[3] - alpha3
+def step2(c, plant, p, q, dq, z1, z2, dalpha1):
+    """α2 = q + K⁻¹ [D(q)(α1' - z1 - k2 z2) + C(q, q') q' + g(q)]."""
+    D = plant.inertia(q, p)
+    torque = ca.mtimes(D, dalpha1 - z1 - c.k2 * z2) + ca.mtimes(plant.coriolis(q, dq, p), dq) + plant.gravity(q, p)
+    return q + torque / plant.stiffness(p)
 
 
-def step4(c: BacksteppingConfig, X, z3, z4, dalpha3, p: PlantParams):
-    """u = J (-(K/J)(x1 - x3) + α3' - k4 z4 - z3)."""
-    return p.J * (-(p.K / p.J) * (X[0] - X[2]) + dalpha3 - c.k4 * z4 - z3)
+def step3(c, plant, p, q, z2, z3, dalpha2):
+    """α3 = α2' - k3 z3 - K D(q)⁻¹ z2."""
+    return dalpha2 - c.k3 * z3 - plant.stiffness(p) * _solve(plant.inertia(q, p), z2, plant.joints)
 
 
-def build(c: BacksteppingConfig, sig: LoopSignals) -> ControllerLaw:
-    """The static law u(X, t); X is the true state or the observer's estimate."""
-    X = sig.x if c.feedback == "state" else sig.xhat
-    p = sig.nominal
-    drift = plant_rhs(X, 0, p)  # the input enters x4' only; no α depends on x4
+def step4(c, plant, p, q, theta, z3, z4, dalpha3):
+    """u = K(θ - q) + J(α3' - z3 - k4 z4)."""
+    return plant.stiffness(p) * (theta - q) + plant.motor_inertia(p) * (dalpha3 - z3 - c.k4 * z4)
 
-    def d(expr):
-        return total_derivative(expr, X, drift, sig.t)
 
-    z1, alpha1, z2 = step1(c, X, sig.yr)
-    dalpha1 = d(alpha1)
-    alpha2, z3 = step2(c, X, z1, z2, dalpha1, p)
-    dalpha2 = d(alpha2)
-    alpha3, z4 = step3(c, X, z2, z3, dalpha2, p)
-    dalpha3 = d(alpha3)
-    u = step4(c, X, z3, z4, dalpha3, p)
+@register_controller
+class Backstepping(Controller):
+    name = "backstepping"
+    schema = BacksteppingConfig
+    reference_order = 4  # α3' contains yr''''
+    complexity_role = "backstepping"
 
-    internals = {"z1": z1, "z2": z2, "z3": z3, "z4": z4,
-                 "alpha1": alpha1, "alpha2": alpha2, "alpha3": alpha3,
-                 "dalpha1": dalpha1, "dalpha2": dalpha2, "dalpha3": dalpha3}
-    none = ca.SX.sym("no_state", 0)
-    return ControllerLaw(none, [], ca.SX(0, 1), u, internals)
+    @classmethod
+    def supports(cls, plant):
+        if not isinstance(plant, FlexibleJointArm):
+            return "it needs a flexible-joint arm's D(q), C(q, q'), g(q), K and J"
+        return None
+
+    def estimator(self):
+        return LUENBERGER if self.cfg.feedback == "observer" else None
+
+    def describe(self) -> str:
+        c = self.cfg
+        return f"backstepping, k = [{c.k1}, {c.k2}, {c.k3}, {c.k4}], feedback = {c.feedback}"
+
+    def build(self, c, sig: LoopSignals) -> ControllerLaw:
+        """The static law u(X, t); X is the true state or the observer's estimate."""
+        plant, p = sig.plant, sig.nominal
+        X = sig.x if c.feedback == "state" else sig.xhat
+        q, dq, theta, dtheta = (plant.coordinate(X, k) for k in range(4))
+        drift = plant.rhs(X, ca.DM.zeros(plant.n_inputs), p)  # the input enters θ'' only; no α depends on θ'
+
+        def d(expr):
+            return total_derivative(expr, X, drift, sig.t)
+
+        z1, alpha1 = step1(c, q, sig.yr)
+        z2 = dq - alpha1
+        dalpha1 = d(alpha1)
+        alpha2 = step2(c, plant, p, q, dq, z1, z2, dalpha1)
+        z3 = theta - alpha2
+        dalpha2 = d(alpha2)
+        alpha3 = step3(c, plant, p, q, z2, z3, dalpha2)
+        z4 = dtheta - alpha3
+        dalpha3 = d(alpha3)
+        u = step4(c, plant, p, q, theta, z3, z4, dalpha3)
+
+        internals = {}
+        for j in range(plant.joints):
+            sfx = plant.suffix(j)
+            for name, v in (("z1", z1), ("z2", z2), ("z3", z3), ("z4", z4), ("alpha1", alpha1), ("alpha2", alpha2),
+                            ("alpha3", alpha3), ("dalpha1", dalpha1), ("dalpha2", dalpha2), ("dalpha3", dalpha3)):
+                internals[f"{name}{sfx}"] = v[j]
+        steps = {"alpha1": alpha1, "alpha2": alpha2, "alpha3": alpha3, "u": u}
+        return ControllerLaw(ca.SX.sym("no_state", 0), [], ca.SX(0, 1), u, internals, steps)

@@ -1,17 +1,19 @@
-"""Extended-state-observer based control (spec §6, the paper's ref. [7], Talole et al. 2010).
+"""Extended-state-observer based control (docs/model.md §6, the paper's ref. [7], Talole et al. 2010).
 
-In link-side coordinates ξ = [q1, q1', q1'', q1'''], ξ4' = f(ξ) + b0 u with
-b0 = K/(I J) (nominal).  A 5th-order ESO on the measured y estimates ξ and the
-lumped term ξ5 = f + (b - b0) u:
+In link-side coordinates ξ = [q, q', q'', q'''] per joint, ξ4' = f(ξ) + (B0 u)
+with B0 the nominal input gain.  A 5th-order ESO per joint on its measured y
+estimates ξ and the lumped term ξ5 = f + (B − B0) u:
 
     ẑ1' = ẑ2 + β1 (y - ẑ1)      ẑ2' = ẑ3 + β2 (y - ẑ1)
-    ẑ3' = ẑ4 + β3 (y - ẑ1)      ẑ4' = ẑ5 + β4 (y - ẑ1) + b0 u
+    ẑ3' = ẑ4 + β3 (y - ẑ1)      ẑ4' = ẑ5 + β4 (y - ẑ1) + (B0 u)
     ẑ5' = β5 (y - ẑ1)
-    u = (yr'''' - Σ_{i=1..4} k_i (ẑ_i - yr^(i-1)) - ẑ5) / b0
+    v = yr'''' - Σ_{i=1..4} k_i (ẑ_i - yr^(i-1)) - ẑ5,     u = B0⁻¹ v
 
-The ESO states are the controller's states.  Gains: explicit ``beta``/``k``,
-or the bandwidth placement β from (s + ω0)^5 and k from (s + ωc)^4.  The ESO
-is fed the applied torque (after the configured actuator limit).
+For the single link B0 = K/(I J).  On an arm **[choice]** ``b0``: ``matrix``
+B0 = D(0)⁻¹ K J⁻¹ (the input coupling at q = 0), or ``diagonal`` (each joint's
+K_i / (D_ii(0) J_i)).  The ESO states are the controller's states.  Gains:
+explicit ``beta``/``k``, or the bandwidth placement β from (s + ω0)^5 and k
+from (s + ωc)^4.  The ESO is fed the applied torque (after the actuator limit).
 """
 
 from __future__ import annotations
@@ -22,42 +24,101 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import ESOConfig
-from flexlab.control.law import ControllerLaw, LoopSignals
+from flexlab.control.base import ESO, Controller, ControllerLaw, EstimatePair, LoopSignals
+from flexlab.model.flexible_joint import FlexibleJointArm
+from flexlab.model.parameters import elements
+from flexlab.model.plant import Signal
+from flexlab.registry import register_controller
 
-REFERENCE_ORDER = 4  # u contains yr''''
+ORDER = 5  # ẑ1 .. ẑ5
+_ESTIMATES = (("q", "rad"), ("q'", "rad/s"), ("q''", "rad/s^2"), ("q'''", "rad/s^3"))
 
 
-def observer_gains(c: ESOConfig) -> np.ndarray:
+def observer_gains(c) -> list:
     """β1..β5: explicit, or the coefficients of (s + ω0)^5 = [5ω0, 10ω0², 10ω0³, 5ω0⁴, ω0⁵]."""
     if c.beta is not None:
-        return np.asarray(c.beta, float)
-    return np.array([comb(5, i) * c.omega0**i for i in range(1, 6)])
+        return elements(c.beta)
+    return [comb(5, i) * c.omega0**i for i in range(1, 6)]
 
 
-def controller_gains(c: ESOConfig) -> np.ndarray:
+def controller_gains(c) -> list:
     """k1..k4: explicit, or from (s + ωc)^4 = [ωc⁴, 4ωc³, 6ωc², 4ωc] (k1 multiplies ẑ1 - yr)."""
     if c.k is not None:
-        return np.asarray(c.k, float)
-    return np.array([comb(4, i) * c.omegac ** (4 - i) for i in range(4)])
+        return elements(c.k)
+    return [comb(4, i) * c.omegac ** (4 - i) for i in range(4)]
 
 
-def build(c: ESOConfig, sig: LoopSignals) -> ControllerLaw:
-    """The ESO (states ẑ1..ẑ5) and the law u."""
-    beta, k = observer_gains(c), controller_gains(c)
-    p = sig.nominal
-    b0 = p.K / (p.I * p.J)
-    zhat = ca.SX.sym("zhat", 5)
+def error_matrix(beta: list) -> ca.SX:
+    """The ESO's error dynamics ε' = A_e ε (ε = ξ - ẑ, lumped term held): [-β | shift]."""
+    A = ca.SX(np.diag(np.ones(ORDER - 1), k=1))
+    for i in range(ORDER):
+        A[i, 0] = -beta[i]
+    return A
 
-    u = (sig.yr[4] - sum(k[i] * (zhat[i] - sig.yr[i]) for i in range(4)) - zhat[4]) / b0
-    innovation = sig.y - zhat[0]
-    dzhat = ca.vertcat(
-        zhat[1] + beta[0] * innovation,
-        zhat[2] + beta[1] * innovation,
-        zhat[3] + beta[2] * innovation,
-        zhat[4] + beta[3] * innovation + b0 * sig.actuator(u),
-        beta[4] * innovation,
-    )
-    names = [f"zhat{i + 1}" for i in range(5)]
-    zhat0 = np.asarray(c.zhat0, float)
-    internals = {n: zhat[i] for i, n in enumerate(names)}
-    return ControllerLaw(zhat, names, dzhat, u, internals, lambda evaluate: zhat0.copy())
+
+@register_controller
+class ESOControl(Controller):
+    name = "eso"
+    schema = ESOConfig
+    reference_order = 4  # u contains yr''''
+
+    @classmethod
+    def supports(cls, plant):
+        if not isinstance(plant, FlexibleJointArm):
+            return "it needs a flexible-joint arm (relative degree four from u to each y)"
+        return None
+
+    def estimator(self):
+        return ESO
+
+    def describe(self) -> str:
+        c = self.cfg
+        gains = f"β = {c.beta}" if c.beta is not None else f"ω0 = {c.omega0}"
+        gains += f", k = {c.k}" if c.k is not None else f", ωc = {c.omegac}"
+        return f"ESO, {gains}, ẑ(0) = {c.zhat0}"
+
+    def input_gain(self, c, sig: LoopSignals):
+        """B0: K/(I J) for one joint; D(0)⁻¹ K J⁻¹ (``b0: matrix``) or its diagonal on an arm."""
+        plant, p = sig.plant, sig.nominal
+        n = plant.joints
+        D0 = plant.inertia(ca.DM.zeros(n), p)
+        if n == 1:
+            return plant.stiffness(p) / (D0 * plant.motor_inertia(p))
+        k, J = plant.stiffness(p), plant.motor_inertia(p)
+        if c.b0 == "diagonal":
+            return ca.diag(ca.vertcat(*(k[j] / (D0[j, j] * J[j]) for j in range(n))))
+        return ca.mtimes(ca.solve(D0, ca.diag(k)), ca.diag(1 / J))
+
+    def build(self, c, sig: LoopSignals) -> ControllerLaw:
+        """The ESO per joint (states ẑ1..ẑ5 joint after joint) and the law u = B0⁻¹ v."""
+        plant = sig.plant
+        n = plant.joints
+        beta, k = observer_gains(c), controller_gains(c)
+        B0 = self.input_gain(c, sig)
+        zhat = ca.SX.sym("zhat", ORDER * n)
+        z = [[zhat[ORDER * j + i] for i in range(ORDER)] for j in range(n)]
+        v = ca.vertcat(*(sig.yr[4][j] - sum(k[i] * (z[j][i] - sig.yr[i][j]) for i in range(4)) - z[j][4]
+                         for j in range(n)))
+        u = v / B0 if n == 1 else ca.solve(B0, v)
+        applied = B0 * sig.actuator(u) if n == 1 else ca.mtimes(B0, sig.actuator(u))
+        dzhat = []
+        for j in range(n):
+            innovation = sig.y[j] - z[j][0]
+            dzhat += [z[j][1] + beta[0] * innovation, z[j][2] + beta[1] * innovation,
+                      z[j][3] + beta[2] * innovation, z[j][4] + beta[3] * innovation + applied[j],
+                      beta[4] * innovation]
+        states, internals, estimates = [], {}, []
+        for j in range(n):
+            sfx = plant.suffix(j)
+            for i in range(ORDER):
+                name = f"zhat{i + 1}{sfx}"
+                group = "estimates" if i < 4 else "lumped"
+                unit = _ESTIMATES[i][1] if i < 4 else ""
+                states.append(Signal(name, unit, f"$\\hat z_{i + 1}$", group))
+                internals[name] = z[j][i]
+            estimates += [EstimatePair(f"zhat{i + 1}{sfx}", f"xi{i + 1}{sfx}", f"ez{i + 1}{sfx}", unit,
+                                       f"$\\xi_{i + 1} = {what}$", output=j, derivative=i)
+                          for i, (what, unit) in enumerate(_ESTIMATES)]
+        start = c.zhat0 if len(elements(c.zhat0)) == ORDER * n else ca.repmat(c.zhat0, n, 1)
+        return ControllerLaw(zhat, states, ca.vertcat(*dzhat), u, internals, initial_state=start,
+                             estimates=estimates, error_matrix=ca.diagcat(*([error_matrix(beta)] * n)))

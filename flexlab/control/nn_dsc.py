@@ -1,98 +1,152 @@
-"""The paper's adaptive neural output-feedback DSC controller (spec §3).
+"""The paper's adaptive neural output-feedback DSC controller (docs/model.md §3).
 
-One function per design step, with the spec's names.  Each filter
+One function per design step, with the paper's names.  Each filter
 τ_i z_i' + z_i = α_{i-1} supplies z_i' = (α_{i-1} - z_i)/τ_i from its own state,
 so no α is ever differentiated: that is the point of dynamic surface control.
+On an arm with several joints every joint runs the four steps on its own
+coordinates, filters, networks and robust terms (a decentralised extension,
+not in the paper); a gain given as one number serves every joint.
 """
 
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
 from flexlab.config.schema import NNDSCConfig
-from flexlab.control.law import ControllerLaw, LoopSignals, StartEvaluator
+from flexlab.control.base import LUENBERGER, Controller, ControllerLaw, LoopSignals
 from flexlab.model import rbf
-from flexlab.model.observer import canonical_F
+from flexlab.model.flexible_joint import FlexibleJointArm
+from flexlab.model.parameters import elements, entry
+from flexlab.model.plant import Signal
+from flexlab.registry import register_controller
 
-REFERENCE_ORDER = 1  # yr and yr'
 
-
-def step1(c: NNDSCConfig, sig: LoopSignals, z2):
+def step1(c, j: int, y, yr, z2, xhat2):
     """s1 = y - yr, α1 = -c1 s1 + ẏr, filter τ2 z2' + z2 = α1, s2 = x̂2 - z2."""
-    s1 = sig.y - sig.yr[0]
-    alpha1 = -c.c1 * s1 + sig.yr[1]
-    dz2 = (alpha1 - z2) / c.tau2
-    s2 = sig.xhat[1] - z2
+    s1 = y - yr[0]
+    alpha1 = -entry(c.c1, j) * s1 + yr[1]
+    dz2 = (alpha1 - z2) / entry(c.tau2, j)
+    s2 = xhat2 - z2
     return s1, alpha1, dz2, s2
 
 
-def step2(c: NNDSCConfig, sig: LoopSignals, s1, s2, dz2, z3, W_hat, eps2_hat, phi, f2_known):
+def step2(c, j: int, l, e1, s1, s2, dz2, z3, xhat3, W_hat, eps2_hat, phi, f2_known):
     """α2 = -c2 s2 - s1 - Ŵᵀφ - ε̂2 tanh(s2/δ2) - l2 e1 + z2', with its adaptive laws."""
-    alpha2 = (-c.c2 * s2 - s1 - f2_known - ca.dot(W_hat, phi)
-              - eps2_hat * ca.tanh(s2 / c.delta2) - sig.L[1] * sig.e1 + dz2)
-    dW_hat = c.gamma2 * (s2 * phi - c.sigma2 * W_hat)
-    deps2_hat = c.eta2 * (s2 * ca.tanh(s2 / c.delta2) - c.sigma2 * eps2_hat)
-    dz3 = (alpha2 - z3) / c.tau3
-    s3 = sig.xhat[2] - z3
+    delta2, sigma2 = entry(c.delta2, j), entry(c.sigma2, j)
+    alpha2 = (-entry(c.c2, j) * s2 - s1 - f2_known - ca.dot(W_hat, phi)
+              - eps2_hat * ca.tanh(s2 / delta2) - l[1] * e1 + dz2)
+    dW_hat = entry(c.gamma2, j) * (s2 * phi - sigma2 * W_hat)
+    deps2_hat = entry(c.eta2, j) * (s2 * ca.tanh(s2 / delta2) - sigma2 * eps2_hat)
+    dz3 = (alpha2 - z3) / entry(c.tau3, j)
+    s3 = xhat3 - z3
     return alpha2, dW_hat, deps2_hat, dz3, s3
 
 
-def step3(c: NNDSCConfig, sig: LoopSignals, s2, s3, dz3, z4):
+def step3(c, j: int, l, e1, s2, s3, dz3, z4, xhat4):
     """α3 = -c3 s3 - s2 - l3 e1 + z3', filter τ4 z4' + z4 = α3, s4 = x̂4 - z4."""
-    alpha3 = -c.c3 * s3 - s2 - sig.L[2] * sig.e1 + dz3
-    dz4 = (alpha3 - z4) / c.tau4
-    s4 = sig.xhat[3] - z4
+    alpha3 = -entry(c.c3, j) * s3 - s2 - l[2] * e1 + dz3
+    dz4 = (alpha3 - z4) / entry(c.tau4, j)
+    s4 = xhat4 - z4
     return alpha3, dz4, s4
 
 
-def step4(c: NNDSCConfig, sig: LoopSignals, s3, s4, dz4, theta_hat, eps4_hat, phi, f4_known):
+def step4(c, j: int, l, e1, J, s3, s4, dz4, theta_hat, eps4_hat, phi, f4_known):
     """u = J(-c4 s4 - s3 - θ̂ᵀφ - ε̂4 tanh(s4/δ4) - l4 e1 + z4'), with its adaptive laws."""
-    u = sig.nominal.J * (-c.c4 * s4 - s3 - f4_known - ca.dot(theta_hat, phi)
-                         - eps4_hat * ca.tanh(s4 / c.delta4) - sig.L[3] * sig.e1 + dz4)
-    dtheta_hat = c.gamma4 * (s4 * phi - c.sigma4 * theta_hat)
-    deps4_hat = c.eta4 * (s4 * ca.tanh(s4 / c.delta4) - c.sigma4 * eps4_hat)
+    delta4, sigma4 = entry(c.delta4, j), entry(c.sigma4, j)
+    u = J * (-entry(c.c4, j) * s4 - s3 - f4_known - ca.dot(theta_hat, phi)
+             - eps4_hat * ca.tanh(s4 / delta4) - l[3] * e1 + dz4)
+    dtheta_hat = entry(c.gamma4, j) * (s4 * phi - sigma4 * theta_hat)
+    deps4_hat = entry(c.eta4, j) * (s4 * ca.tanh(s4 / delta4) - sigma4 * eps4_hat)
     return u, dtheta_hat, deps4_hat
 
 
-def build(c: NNDSCConfig, sig: LoopSignals) -> ControllerLaw:
-    """Assemble the four steps into one law over the states [z2, z3, z4, Ŵ, ε̂2, θ̂, ε̂4]."""
-    n = len(rbf.centres(c.rbf))
-    z2, z3, z4 = ca.SX.sym("z2"), ca.SX.sym("z3"), ca.SX.sym("z4")
-    W_hat, eps2_hat = ca.SX.sym("W_hat", n), ca.SX.sym("eps2_hat")
-    theta_hat, eps4_hat = ca.SX.sym("theta_hat", n), ca.SX.sym("eps4_hat")
+@register_controller
+class NNDSC(Controller):
+    """Output feedback through the Luenberger observer; RBF networks for f2, f4; DSC filters."""
 
-    phi = rbf.basis(ca.vertcat(sig.xhat[0], sig.xhat[2]), c.rbf)
-    if c.nn_target == "residual":
-        F_known = canonical_F(sig.xhat, sig.nominal)
-        f2_known, f4_known = F_known[1], F_known[3]
-    else:
-        f2_known = f4_known = 0
+    name = "nn_dsc"
+    schema = NNDSCConfig
+    reference_order = 1  # yr and yr'
+    complexity_role = "dsc"
 
-    s1, alpha1, dz2, s2 = step1(c, sig, z2)
-    alpha2, dW_hat, deps2_hat, dz3, s3 = step2(c, sig, s1, s2, dz2, z3, W_hat, eps2_hat, phi, f2_known)
-    alpha3, dz4, s4 = step3(c, sig, s2, s3, dz3, z4)
-    u, dtheta_hat, deps4_hat = step4(c, sig, s3, s4, dz4, theta_hat, eps4_hat, phi, f4_known)
+    @classmethod
+    def supports(cls, plant):
+        if not isinstance(plant, FlexibleJointArm):
+            return "it is designed for flexible-joint arms (four states per joint, the paper's canonical form)"
+        return None
 
-    state = ca.vertcat(z2, z3, z4, W_hat, eps2_hat, theta_hat, eps4_hat)
-    names = (["z2", "z3", "z4"] + [f"W_hat{j + 1}" for j in range(n)] + ["eps2_hat"]
-             + [f"theta_hat{j + 1}" for j in range(n)] + ["eps4_hat"])
-    W0 = np.full(n, c.weight_init) if c.W0 is None else np.asarray(c.W0, float)
-    theta0 = np.full(n, c.weight_init) if c.theta0 is None else np.asarray(c.theta0, float)
+    def estimator(self):
+        return LUENBERGER
 
-    def initial_state(evaluate: StartEvaluator) -> np.ndarray:
-        """z2 = α1(0); then z3 = α2(0) with that z2 (so z2' = 0); then z4 = α3(0)."""
-        x0 = np.concatenate([[0.0, 0.0, 0.0], W0, [c.eps2_0], theta0, [c.eps4_0]])
-        for k, alpha in enumerate((alpha1, alpha2, alpha3)):
-            x0[k] = evaluate(alpha, x0).item()
-        return x0
+    def describe(self) -> str:
+        c = self.cfg
+        return (f"NN-DSC, c = [{c.c1}, {c.c2}, {c.c3}, {c.c4}], τ = [{c.tau2}, {c.tau3}, {c.tau4}], "
+                f"{rbf.size(c.rbf)} RBF centres, nn_target = {c.nn_target}")
 
-    internals = {
-        "s1": s1, "s2": s2, "s3": s3, "s4": s4,
-        "z2": z2, "z3": z3, "z4": z4,
-        "alpha1": alpha1, "alpha2": alpha2, "alpha3": alpha3,
-        "W_hat_norm": ca.norm_2(W_hat), "theta_hat_norm": ca.norm_2(theta_hat),
-        "eps2_hat": eps2_hat, "eps4_hat": eps4_hat,
-    }
-    return ControllerLaw(state, names, ca.vertcat(dz2, dz3, dz4, dW_hat, deps2_hat, dtheta_hat, deps4_hat),
-                         u, internals, initial_state)
+    def build(self, c, sig: LoopSignals) -> ControllerLaw:
+        """The four steps per joint over the states [z2, z3, z4, Ŵ, ε̂2, θ̂, ε̂4] (joint after joint)."""
+        plant = sig.plant
+        n, N = plant.joints, rbf.size(c.rbf)
+        form = plant.canonical_form()
+        coord = [plant.coordinate(sig.xhat, k) for k in range(4)]  # x̂1 .. x̂4, one entry per joint
+        e1 = sig.e1
+        J = elements(plant.motor_inertia(sig.nominal)) if n > 1 else [plant.motor_inertia(sig.nominal)]
+        F_known = form.F(sig.xhat, sig.nominal) if c.nn_target == "residual" else None
+        if c.rbf_inputs == "all":
+            Z_all = ca.vertcat(*(ca.vertcat(coord[0][j], coord[2][j]) for j in range(n)))
+
+        states, symbols, rhs, start, u = [], [], [], [], []
+        internals, steps, alphas = {}, {}, []
+        for j in range(n):
+            sfx = plant.suffix(j)
+            z2, z3, z4 = (ca.SX.sym(f"z{k}{sfx}") for k in (2, 3, 4))
+            W_hat, eps2_hat = ca.SX.sym(f"W_hat{sfx}", N), ca.SX.sym(f"eps2_hat{sfx}")
+            theta_hat, eps4_hat = ca.SX.sym(f"theta_hat{sfx}", N), ca.SX.sym(f"eps4_hat{sfx}")
+            Z = Z_all if c.rbf_inputs == "all" else ca.vertcat(coord[0][j], coord[2][j])
+            phi = rbf.basis(Z, c.rbf)
+            f2_known = F_known[4 * j + 1] if F_known is not None else 0
+            f4_known = F_known[4 * j + 3] if F_known is not None else 0
+            yr = [d[j] for d in sig.yr]
+            l = sig.gain(j)
+
+            s1, alpha1, dz2, s2 = step1(c, j, sig.y[j], yr, z2, coord[1][j])
+            alpha2, dW_hat, deps2_hat, dz3, s3 = step2(c, j, l, e1[j], s1, s2, dz2, z3, coord[2][j], W_hat,
+                                                       eps2_hat, phi, f2_known)
+            alpha3, dz4, s4 = step3(c, j, l, e1[j], s2, s3, dz3, z4, coord[3][j])
+            u_j, dtheta_hat, deps4_hat = step4(c, j, l, e1[j], J[j], s3, s4, dz4, theta_hat, eps4_hat, phi,
+                                               f4_known)
+
+            symbols += [z2, z3, z4, W_hat, eps2_hat, theta_hat, eps4_hat]
+            rhs += [dz2, dz3, dz4, dW_hat, deps2_hat, dtheta_hat, deps4_hat]
+            states += ([Signal(f"z{k}{sfx}", "", f"filter $z_{k}$", "filters") for k in (2, 3, 4)]
+                       + [Signal(f"W_hat{i + 1}{sfx}", "", f"$\\hat W_{i + 1}$", "weights") for i in range(N)]
+                       + [Signal(f"eps2_hat{sfx}", "", "$\\hat\\varepsilon_2$", "robust_terms")]
+                       + [Signal(f"theta_hat{i + 1}{sfx}", "", f"$\\hat\\theta_{i + 1}$", "weights") for i in range(N)]
+                       + [Signal(f"eps4_hat{sfx}", "", "$\\hat\\varepsilon_4$", "robust_terms")])
+            W0 = c.W0 if c.W0 is not None else c.weight_init * ca.DM.ones(N)
+            theta0 = c.theta0 if c.theta0 is not None else c.weight_init * ca.DM.ones(N)
+            start += [0, 0, 0, W0, c.eps2_0, theta0, c.eps4_0]
+            alphas.append((alpha1, alpha2, alpha3))
+            u.append(u_j)
+            internals.update({
+                f"s1{sfx}": s1, f"s2{sfx}": s2, f"s3{sfx}": s3, f"s4{sfx}": s4,
+                f"z2{sfx}": z2, f"z3{sfx}": z3, f"z4{sfx}": z4,
+                f"alpha1{sfx}": alpha1, f"alpha2{sfx}": alpha2, f"alpha3{sfx}": alpha3,
+                f"W_hat_norm{sfx}": ca.norm_2(W_hat), f"theta_hat_norm{sfx}": ca.norm_2(theta_hat),
+                f"eps2_hat{sfx}": eps2_hat, f"eps4_hat{sfx}": eps4_hat,
+            })
+        state = ca.vertcat(*symbols)
+        steps = {f"alpha{k + 1}": ca.vertcat(*(a[k] for a in alphas)) for k in range(3)}
+        steps["u"] = ca.vertcat(*u)
+        return ControllerLaw(state, states, ca.vertcat(*rhs), ca.vertcat(*u), internals, steps,
+                             _filter_start(state, ca.vertcat(*start), alphas, 3 + 2 * N + 2))
+
+
+def _filter_start(state, start, alphas, per_joint: int):
+    """z2 = α1(0); then z3 = α2(0) with that z2 (so z2' = 0); then z4 = α3(0) — for every joint, in order."""
+    start = ca.SX(start)
+    for k in range(3):
+        values = [ca.substitute(a[k], state, start) for a in alphas]
+        for j, v in enumerate(values):
+            start[per_joint * j + k] = v
+    return start

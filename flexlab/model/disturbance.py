@@ -2,8 +2,12 @@
 
     d(t) = constant + amplitude sin(omega t + phase),   |d| <= |constant| + |amplitude|
 
-``channel: motor`` adds d to the motor equation (J q2'' - K(q1 - q2) = u + d),
-``channel: link`` to the link equation (I q1'' + MgL sin q1 + K(q1 - q2) = d).
+``channel`` names where it acts, among the plant's disturbance channels: for
+a flexible joint ``motor`` adds d to the motor equation (J q2'' - K(q1 - q2)
+= u + d), ``link`` to the link equation (I q1'' + MgL sin q1 + K(q1 - q2) =
+d); on an arm every joint gets the same d.  A disturbance that is identically
+zero is left out of the loop (structure); otherwise its numbers are runtime
+parameters.
 """
 
 from __future__ import annotations
@@ -13,12 +17,10 @@ import casadi as ca
 from flexlab.config.schema import DisturbanceConfig
 
 
-def torque(t: ca.SX, cfg: DisturbanceConfig) -> ca.SX:
-    """d(t) as an expression of t."""
-    return cfg.constant + cfg.amplitude * ca.sin(cfg.omega * t + cfg.phase)
+def active(cfg: DisturbanceConfig) -> bool:
+    return cfg.constant != 0 or cfg.amplitude != 0
 
 
-def generalized_forces(t: ca.SX, cfg: DisturbanceConfig) -> tuple[ca.SX, ca.SX]:
-    """(torque on the link, torque on the motor) of the configured channel."""
-    d = torque(t, cfg)
-    return (d, ca.SX(0)) if cfg.channel == "link" else (ca.SX(0), d)
+def torque(t: ca.SX, d) -> ca.SX:
+    """d(t) as an expression of t (``d``: the config or a ParamView of it)."""
+    return d.constant + d.amplitude * ca.sin(d.omega * t + d.phase)

@@ -1,15 +1,16 @@
-"""The paper's canonical form and Luenberger observer (spec §2).
+"""The Luenberger observer in the plant's canonical form (docs/model.md §2).
 
-The plant is rewritten as X' = A X + L y + F(X) + B u with A carrying -L in its
-first column and the shift (ones above the diagonal) elsewhere.  F holds the
-rest of the dynamics, including f2's ``+(I/K) x3`` term that cancels A's shift.
-The observer copies that form with the nominal parameters:
+The plant is written as X' = A X + L y + F(X) + B u with A = A0 − L C (A0
+the shift inside each joint's block, C picking q per joint).  The observer
+copies that form with the nominal parameters:
 
     X̂' = A X̂ + L y + F(X̂) + B u
 
-**[choice]** ``sign_convention``: with ``plus_L_in_A`` (A = [L3 I3; l4 0], -L y)
-every statement holds with L negated, so that convention is handled by
-negating L once, in :func:`effective_gain`.
+L has one column per output; output j's gain l_j = [l_j1 .. l_j4] fills the
+rows of joint j's block.  **[choice]** ``sign_convention``: with
+``plus_L_in_A`` (A = [L3 I3; l4 0], −L y) every statement holds with L
+negated, so that convention is handled by negating L once, in
+:func:`effective_gain`.
 """
 
 from __future__ import annotations
@@ -18,35 +19,57 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import ObserverConfig
-from flexlab.model.plant import PlantParams
+from flexlab.model.plant import CanonicalForm
 
 
-def effective_gain(cfg: ObserverConfig) -> np.ndarray:
-    """L in the minus_L_in_A convention used by every formula below."""
-    L = np.asarray(cfg.L, dtype=float)
+def per_block(values, blocks: int, block_size: int, key: str) -> np.ndarray:
+    """(blocks, block_size) from one block's list (used for every block) or a list of one list per block."""
+    arr = np.asarray(values, float)
+    if arr.ndim == 1:
+        arr = np.tile(arr, (blocks, 1))
+    if arr.shape != (blocks, block_size):
+        raise ValueError(f"{key} must be {block_size} numbers or {blocks} lists of {block_size}")
+    return arr
+
+
+def effective_gain(cfg: ObserverConfig, form: CanonicalForm) -> np.ndarray:
+    """The configured gain per block, (blocks, block_size), in the minus_L_in_A convention."""
+    L = per_block(cfg.L, form.blocks, form.block_size, "observer.L")
     return L if cfg.sign_convention == "minus_L_in_A" else -L
 
 
-def canonical_A(L: np.ndarray) -> np.ndarray:
-    """A = [-L | shift]: -l_i in column 1, ones on the superdiagonal."""
-    A = np.diag(np.ones(3), k=1)
-    A[:, 0] = -np.asarray(L, dtype=float)
-    return A
+def in_configured_convention(L: np.ndarray, cfg: ObserverConfig) -> np.ndarray:
+    """L as ``observer.L`` would write it under ``observer.sign_convention``."""
+    return np.asarray(L, float) if cfg.sign_convention == "minus_L_in_A" else -np.asarray(L, float)
 
 
-def input_matrix(p: PlantParams) -> ca.SX:
-    """B = [0, 0, 0, 1/J]^T."""
-    return ca.vertcat(0, 0, 0, 1 / p.J)
+def gain_matrix(L_blocks, form: CanonicalForm):
+    """The (n x n_out) gain from per-block gains: column j holds block j's gain in block j's rows.
+
+    Works on numbers (NumPy, returns an array) and on CasADi expressions (one SX vector of
+    ``blocks * block_size`` entries, block after block)."""
+    n = form.blocks * form.block_size
+    if isinstance(L_blocks, (ca.SX, ca.DM, ca.MX)):
+        cols = []
+        for j in range(form.blocks):
+            col = [0] * n
+            for i in range(form.block_size):
+                col[j * form.block_size + i] = L_blocks[j * form.block_size + i]
+            cols.append(ca.vertcat(*col))
+        return ca.horzcat(*cols)
+    L_blocks = np.asarray(L_blocks, float).reshape(form.blocks, form.block_size)
+    M = np.zeros((n, form.blocks))
+    for j in range(form.blocks):
+        M[j * form.block_size:(j + 1) * form.block_size, j] = L_blocks[j]
+    return M
 
 
-def canonical_F(X: ca.SX, p: PlantParams) -> ca.SX:
-    """F(X) = [0, f2, 0, f4] of the paper's eq. (2)."""
-    f2 = -(p.MgL / p.I) * ca.sin(X[0]) - (p.K / p.I) * (X[0] - X[2] + (p.I / p.K) * X[2])
-    f4 = (p.K / p.J) * (X[0] - X[2])
-    return ca.vertcat(0, f2, 0, f4)
+def error_matrix(L_blocks, form: CanonicalForm) -> np.ndarray:
+    """A = A0 − L C: the observer error's linear part (numbers)."""
+    return form.A0 - gain_matrix(L_blocks, form) @ form.C
 
 
-def observer_rhs(xhat: ca.SX, y: ca.SX, u: ca.SX, L: np.ndarray, p: PlantParams) -> ca.SX:
-    """X̂' = A X̂ + L y + F(X̂) + B u (eq. 4)."""
-    A = ca.DM(canonical_A(L))
-    return ca.mtimes(A, xhat) + ca.DM(L) * y + canonical_F(xhat, p) + input_matrix(p) * u
+def observer_rhs(form: CanonicalForm, xhat, y, u, L, p) -> ca.SX:
+    """X̂' = A X̂ + L y + F(X̂) + B u with A = A0 − L C (eq. 4); L the (n x n_out) gain, p the nominal parameters."""
+    A = ca.DM(form.A0) - ca.mtimes(L, ca.DM(form.C))
+    return ca.mtimes(A, xhat) + ca.mtimes(L, y) + form.F(xhat, p) + ca.mtimes(form.B(p), u)

@@ -1,6 +1,9 @@
 """Gaussian radial-basis-function network (paper eq. 19).
 
     phi_j(Z) = exp(-||Z - c_j||^2 / den),   den = 2 b^2  (**[choice]**: or b^2)
+
+The config may be a :class:`~flexlab.model.parameters.ParamView`: centres and
+width are then runtime parameters; the number of centres is structure.
 """
 
 from __future__ import annotations
@@ -8,19 +11,31 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from flexlab.config.schema import RBFConfig
+from flexlab.model.parameters import elements
 
 
-def centres(cfg: RBFConfig) -> np.ndarray:
-    """N x 2 centres: explicit, or ``nodes`` points on the diagonal over ``span``."""
+def size(cfg) -> int:
+    """Number of centres: ``len(centres)`` if given, else ``nodes``."""
+    centres = cfg.raw("centres") if hasattr(cfg, "raw") else cfg.centres
+    return len(centres) if centres is not None else cfg.nodes
+
+
+def centres(cfg) -> list:
+    """N centres [c_x1, c_x3]: explicit, or ``nodes`` points on the diagonal over ``span``."""
     if cfg.centres is not None:
-        return np.asarray(cfg.centres, dtype=float)
-    v = np.linspace(cfg.span[0], cfg.span[1], cfg.nodes)
-    return np.column_stack([v, v])
+        C = cfg.centres
+        if isinstance(C, (ca.SX, ca.DM)):
+            return [C[j, :].T for j in range(C.size1())]
+        return [ca.DM(c) for c in np.asarray(C, float)]
+    n = cfg.nodes
+    low, high = elements(cfg.span)
+    if isinstance(low, float) and isinstance(high, float):
+        return [ca.DM([v, v]) for v in np.linspace(low, high, n)]
+    values = [low + (high - low) * (k / (n - 1)) for k in range(n)] if n > 1 else [low]
+    return [ca.vertcat(v, v) for v in values]
 
 
-def basis(Z: ca.SX, cfg: RBFConfig) -> ca.SX:
+def basis(Z: ca.SX, cfg) -> ca.SX:
     """phi(Z), an N-vector of Gaussian activations for the input Z (2-vector)."""
-    C = centres(cfg)
     den = 2 * cfg.width**2 if cfg.denominator == "2b2" else cfg.width**2
-    return ca.vertcat(*(ca.exp(-ca.sumsqr(Z - ca.DM(c)) / den) for c in C))
+    return ca.vertcat(*(ca.exp(-ca.sumsqr(Z - c) / den) for c in centres(cfg)))

@@ -16,7 +16,7 @@ from typing import Callable
 
 import casadi as ca
 
-from flexlab.config.schema import MultisineReferenceConfig, SineReferenceConfig, SmoothStepReferenceConfig
+from flexlab.model.parameters import elements, entry
 
 UNBOUNDED_ORDER = 10**6  # smooth references: any order a controller asks for
 
@@ -27,7 +27,7 @@ class ReferenceOrderError(ValueError):
 
 @dataclass(frozen=True)
 class Reference:
-    """yr(t) with derivatives available up to ``max_order``."""
+    """yr(t) (one entry per output) with derivatives available up to ``max_order``."""
 
     expr_of: Callable[[ca.SX], ca.SX]
     max_order: int
@@ -54,28 +54,42 @@ def smoothstep_coefficients(n: int) -> list[float]:
     return [(-1) ** k * math.comb(n + k, k) * math.comb(2 * n + 1, n - k) for k in range(n + 1)]
 
 
-def _smooth_step(cfg: SmoothStepReferenceConfig) -> Callable[[ca.SX], ca.SX]:
+def _smooth_step(cfg, outputs: int) -> Callable[[ca.SX], ca.SX]:
     n = cfg.continuity
     coeffs = smoothstep_coefficients(n)
 
-    def expr_of(t):
-        s = ca.fmin(ca.fmax((t - cfg.t_start) / cfg.duration, 0), 1)
+    def one(t, j):
+        t0, span = entry(cfg.t_start, j), entry(cfg.duration, j)
+        s = ca.fmin(ca.fmax((t - t0) / span, 0), 1)
         S = sum(a * s ** (n + 1 + k) for k, a in enumerate(coeffs))
-        return cfg.initial + (cfg.final - cfg.initial) * S
+        start = entry(cfg.initial, j)
+        return start + (entry(cfg.final, j) - start) * S
 
-    return expr_of
+    return lambda t: ca.vertcat(*(one(t, j) for j in range(outputs)))
 
 
-def make_reference(cfg) -> Reference:
-    """Reference from its config (``reference.kind``)."""
-    if isinstance(cfg, SineReferenceConfig):
-        a, w, ph, off = cfg.amplitude, cfg.omega, cfg.phase, cfg.offset
-        return Reference(lambda t: off + a * ca.sin(w * t + ph), max_order=UNBOUNDED_ORDER, name="sine")
-    if isinstance(cfg, MultisineReferenceConfig):
-        phases = cfg.phases if cfg.phases is not None else [0.0] * len(cfg.amplitudes)
-        terms = list(zip(cfg.amplitudes, cfg.omegas, phases))
-        return Reference(lambda t: cfg.offset + sum(a * ca.sin(w * t + ph) for a, w, ph in terms),
-                         max_order=UNBOUNDED_ORDER, name="multisine")
-    if isinstance(cfg, SmoothStepReferenceConfig):
-        return Reference(_smooth_step(cfg), max_order=cfg.continuity, name="smooth_step")
-    raise TypeError(f"unknown reference config {type(cfg).__name__}")
+def make_reference(cfg, outputs: int = 1) -> Reference:
+    """Reference from its config, or from a :class:`~flexlab.model.parameters.ParamView` of it
+    (then its numbers are runtime parameters); one component per output.  A scalar setting
+    serves every output, a list gives one entry per output."""
+    kind = cfg.kind
+    if kind == "sine":
+        def sine(t):
+            return ca.vertcat(*(entry(cfg.offset, j) + entry(cfg.amplitude, j)
+                                * ca.sin(entry(cfg.omega, j) * t + entry(cfg.phase, j))
+                                for j in range(outputs)))
+
+        return Reference(sine, max_order=UNBOUNDED_ORDER, name="sine")
+    if kind == "multisine":
+        amplitudes, omegas = elements(cfg.amplitudes), elements(cfg.omegas)
+        phases = elements(cfg.phases) if cfg.phases is not None else [0.0] * len(amplitudes)
+        terms = list(zip(amplitudes, omegas, phases))
+
+        def multisine(t):
+            one = cfg.offset + sum(a * ca.sin(w * t + ph) for a, w, ph in terms)
+            return ca.vertcat(*([one] * outputs))
+
+        return Reference(multisine, max_order=UNBOUNDED_ORDER, name="multisine")
+    if kind == "smooth_step":
+        return Reference(_smooth_step(cfg, outputs), max_order=cfg.continuity, name="smooth_step")
+    raise TypeError(f"unknown reference kind {kind!r}")

@@ -1,9 +1,11 @@
-"""The measured output y_meas = q1 + n(t), with seeded, deterministic noise.
+"""The measured output y_meas = y + n(t), with seeded, deterministic noise.
 
 n(t) is drawn once: Gaussian samples of standard deviation ``std`` on the grid
-0, sample_s, 2 sample_s, ... (from ``seed``), linearly interpolated by a CasADi
+0, sample_s, 2 sample_s, ... (from ``seed``; output j > 0 of a multi-output
+plant from the stream ``[seed, j]``), linearly interpolated by a CasADi
 interpolant.  It is a fixed function of t, so the closed loop stays an ODE the
 integrator can step through, and two runs with one seed see the same noise.
+The samples are part of the loop's structure (not runtime parameters).
 """
 
 from __future__ import annotations
@@ -14,16 +16,20 @@ import numpy as np
 from flexlab.config.schema import MeasurementNoiseConfig
 
 
-def noise_samples(cfg: MeasurementNoiseConfig, horizon: float) -> tuple[np.ndarray, np.ndarray]:
+def noise_samples(cfg: MeasurementNoiseConfig, horizon: float, output: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(grid, samples) covering [0, horizon] and one sample beyond it."""
     n = int(np.ceil(horizon / cfg.sample_s)) + 2
     grid = np.arange(n) * cfg.sample_s
-    return grid, np.random.default_rng(cfg.seed).normal(0.0, cfg.std, n)
+    rng = np.random.default_rng(cfg.seed if output == 0 else [cfg.seed, output])
+    return grid, rng.normal(0.0, cfg.std, n)
 
 
-def noise(t: ca.SX, cfg: MeasurementNoiseConfig, horizon: float) -> ca.SX:
-    """n(t) as an expression of t (identically 0 when ``std`` is 0)."""
+def noise(t: ca.SX, cfg: MeasurementNoiseConfig, horizon: float, outputs: int = 1) -> ca.SX:
+    """n(t), one entry per output (identically 0 when ``std`` is 0)."""
     if cfg.std == 0:
-        return ca.SX(0)
-    grid, samples = noise_samples(cfg, horizon)
-    return ca.interpolant("measurement_noise", "linear", [grid], samples)(t)
+        return ca.SX.zeros(outputs)
+    parts = []
+    for j in range(outputs):
+        grid, samples = noise_samples(cfg, horizon, j)
+        parts.append(ca.interpolant(f"measurement_noise_{j}", "linear", [grid], samples)(t))
+    return ca.vertcat(*parts)

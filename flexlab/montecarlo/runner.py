@@ -23,35 +23,44 @@ from flexlab import runfiles
 from flexlab.claims.run_claims import within_bounds
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
-from flexlab.model.plant import PARAM_NAMES
+from flexlab.model.observer import per_block
 from flexlab.provenance import config_hash
 from flexlab.montecarlo import summary
 from flexlab.montecarlo.samples import Sample, draw_samples
 from flexlab.sim import build_closed_loop
 from flexlab.sim.integrate import Simulator
 from flexlab.sim.result import Status
+from flexlab.system import resolve
 
 ROW_METRICS = ("max_abs_s1", "max_abs_s1_final", "rms_s1_final", "max_abs_u")
 
 
+def _sup(values: np.ndarray) -> float:
+    finite = np.abs(values[np.isfinite(values)])
+    return float(finite.max()) if finite.size else np.nan
+
+
 def simulate_sample(simulator: Simulator, cfg: FlexlabConfig, sample: Sample) -> dict:
     """One simulation -> one row: the sample, its status, sup-norms and tracking metrics."""
-    result = simulator.run(p=np.asarray(sample.p), x0=simulator.loop.start_state(sample.x0, sample.xhat0))
-    metrics = compute_metrics(result, cfg)
-    n_plant = 4
-    states = np.abs(result.states)
-    u = np.abs(result.signals["u"])
+    loop = simulator.loop
+    layout = loop.layout
+    p = loop.with_params({f"plant.{name}": value for name, value in sample.params.items()})
+    result = simulator.run(p=p, x0=loop.start_state(sample.x0, sample.xhat0, p))
+    metrics = compute_metrics(result, cfg, layout)
+    n_plant = len(layout.plant_states)
+    estimates = [i for i, s in enumerate(layout.states) if s.group == "estimates"]
+    true = loop.system.plant.true_values()
     row = {"sample": sample.index, "radius": np.nan if sample.radius is None else float(sample.radius),
-           **{n: float(v) for n, v in zip(PARAM_NAMES, sample.p)},
+           **{n: float(sample.params.get(n, v)) for n, v in true.items()},
            **{f"x0_{i + 1}": float(v) for i, v in enumerate(sample.x0)},
            **{f"xhat0_{i + 1}": float(v) for i, v in enumerate(sample.xhat0)},
            "status": result.status.value,
            "t_stop": np.nan if result.t_stop is None else float(result.t_stop),
-           "sup_x": float(np.nanmax(states[:, :n_plant])),
-           "sup_xhat": float(np.nanmax(states[:, n_plant:2 * n_plant])),
-           "sup_state": float(np.nanmax(states)),
-           "sup_u": float(np.nanmax(u)) if np.isfinite(u).any() else np.nan}
-    row["bounded"] = result.status is Status.OK and within_bounds(result, cfg.claims.signal_bounds)
+           "sup_x": _sup(result.states[:, :n_plant]),
+           "sup_xhat": _sup(result.states[:, estimates]) if estimates else np.nan,
+           "sup_state": _sup(result.states),
+           "sup_u": _sup(np.column_stack([result.signals[name] for name in layout.inputs]))}
+    row["bounded"] = result.status is Status.OK and within_bounds(result, layout, cfg.claims.signal_bounds)
     row.update({k: np.nan if metrics[k] is None else float(metrics[k]) for k in ROW_METRICS})
     row["message"] = result.message
     return row
@@ -77,9 +86,18 @@ def worker_count(cfg: FlexlabConfig, n_samples: int) -> int:
     return max(1, min(wanted, n_samples))
 
 
+def starts(cfg: FlexlabConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The configured plant start and, when the loop has the Luenberger observer, its start (the box centres)."""
+    system = resolve(cfg)
+    if system.estimator != "luenberger":
+        return system.plant.x0(), np.zeros(0)
+    form = system.plant.canonical_form()
+    return system.plant.x0(), per_block(cfg.observer.xhat0, form.blocks, form.block_size, "observer.xhat0").ravel()
+
+
 def run(cfg: FlexlabConfig, table: Path, progress: bool = True) -> int:
     """Simulate every sample, streaming rows into ``table``; return the number of rows."""
-    samples = draw_samples(cfg)
+    samples = draw_samples(cfg, *starts(cfg))
     workers = worker_count(cfg, len(samples))
     bar = tqdm(total=len(samples), desc=f"monte carlo ({workers} proc)", unit="sim", file=sys.stderr,
                mininterval=0.5, disable=not progress)

@@ -14,36 +14,32 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexlab.config.schema import FlexlabConfig
-from flexlab.model.plant import PARAM_NAMES
 
 
 @dataclass(frozen=True)
 class Sample:
     index: int
     radius: float | None  # None: no box, the configured start
-    p: tuple[float, ...]  # true plant parameters [I, J, K, MgL]
+    params: dict[str, float]  # sampled true plant parameters (the others as configured)
     x0: tuple[float, ...]  # plant start x(0)
-    xhat0: tuple[float, ...]  # observer start x̂(0)
+    xhat0: tuple[float, ...]  # observer start x̂(0) (empty without an observer in the loop)
 
 
-def draw_samples(cfg: FlexlabConfig) -> list[Sample]:
-    """Every sample of the job, in index order."""
+def draw_samples(cfg: FlexlabConfig, x_centre: np.ndarray, xhat_centre: np.ndarray) -> list[Sample]:
+    """Every sample of the job, in index order; the boxes are around the given starts."""
     mc = cfg.montecarlo
     radii: list[float | None] = list(mc.radii) or [None]
-    base_p = np.array([getattr(cfg.plant, n) for n in PARAM_NAMES], float)
-    x_c, xhat_c = np.asarray(cfg.plant.x0, float), np.asarray(cfg.observer.xhat0, float)
+    x_c, xhat_c = np.asarray(x_centre, float), np.asarray(xhat_centre, float)
     out = []
     for r_index, radius in enumerate(radii):
         for k in range(mc.samples):
             index = r_index * mc.samples + k
             rng = np.random.default_rng([mc.seed, index])
-            p = base_p.copy()
-            for name, (low, high) in sorted(mc.params.items()):
-                p[PARAM_NAMES.index(name)] = rng.uniform(low, high)
+            params = {name: float(rng.uniform(low, high)) for name, (low, high) in sorted(mc.params.items())}
             x0, xhat0 = x_c.copy(), xhat_c.copy()
             if radius is not None:
-                x0 = x_c + rng.uniform(-radius, radius, size=4)
+                x0 = x_c + rng.uniform(-radius, radius, size=x_c.size)
                 if mc.box == "plant_and_observer":
-                    xhat0 = xhat_c + rng.uniform(-radius, radius, size=4)
-            out.append(Sample(index, radius, tuple(p), tuple(x0), tuple(xhat0)))
+                    xhat0 = xhat_c + rng.uniform(-radius, radius, size=xhat_c.size)
+            out.append(Sample(index, radius, params, tuple(x0), tuple(xhat0)))
     return out

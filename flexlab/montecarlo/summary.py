@@ -19,7 +19,7 @@ import pandas as pd  # noqa: E402
 from flexlab import runfiles  # noqa: E402
 from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval  # noqa: E402
 from flexlab.config.schema import FlexlabConfig  # noqa: E402
-from flexlab.report.run_report import config_yaml, fmt, table as md_table  # noqa: E402
+from flexlab.report.run_report import config_yaml, configuration_section, fmt, table as md_table  # noqa: E402
 
 FIGURE = "fraction_bounded.png"
 
@@ -123,10 +123,7 @@ def report(cfg, samples, table, claims, metrics, figures, elapsed_s, overrides) 
                   "Fraction bounded by radius: " + ", ".join(f"r = {r:g}: {fmt(f)}" for r, f in c.value.items())]
     unbounded = samples[~samples["bounded"]].sort_values("sample").head(10)
     if len(unbounded):
-        show = ["sample", "radius", *[c for c in ("I", "J", "K", "MgL") if c in mc.params], "status", "t_stop"]
+        show = ["sample", "radius", *sorted(mc.params), "status", "t_stop"]
         lines += ["", "## First unbounded runs", "", md_table(show, unbounded[show].itertuples(index=False))]
-    lines += ["", "## Configuration used", ""]
-    if overrides:
-        lines += ["Command-line overrides: " + " ".join(f"`{o}`" for o in overrides), ""]
-    lines += ["```yaml", config_yaml(cfg).rstrip(), "```", ""]
+    lines += ["", configuration_section(cfg, overrides)]
     return "\n".join(lines)

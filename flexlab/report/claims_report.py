@@ -13,9 +13,10 @@ import numpy as np
 
 from flexlab.claims.claim import Claim, Verdict
 from flexlab.config.schema import FlexlabConfig
-from flexlab.report.run_report import config_yaml, fmt, table
+from flexlab.report.run_report import configuration_section, fmt, table
 
-VERDICT_MARK = {Verdict.HOLDS: "holds", Verdict.FAILS: "**fails**", Verdict.INCONCLUSIVE: "*inconclusive*"}
+VERDICT_MARK = {Verdict.HOLDS: "holds", Verdict.FAILS: "**fails**", Verdict.INCONCLUSIVE: "*inconclusive*",
+                Verdict.NOT_APPLICABLE: "not applicable"}
 
 
 def verdict_table(claims: Sequence[Claim]) -> str:
@@ -58,7 +59,9 @@ def observer_summary(claims: dict[str, Claim]) -> str:
 def observer_section(claims: Iterable[Claim]) -> str:
     """The numbers behind P1 and P2a/b: gain, A's spectrum, the Jacobian hull, P, α."""
     by_id = {c.id: c for c in claims}
-    if not {"P1", "P2a", "P2b"} <= set(by_id):
+    if not {"P1", "P2a", "P2b"} <= set(by_id) or any(
+            by_id[k].verdict is Verdict.NOT_APPLICABLE or "vertex_max_real" not in by_id["P2b"].evidence
+            for k in ("P1", "P2a", "P2b")):
         return ""
     p1, p2a, p2b = by_id["P1"], by_id["P2a"], by_id["P2b"]
     e1, ea, eb = p1.evidence, p2a.evidence, p2b.evidence
@@ -102,8 +105,5 @@ def certificate_report(cfg: FlexlabConfig, claims: Sequence[Claim], timings: dic
     lines = [f"# flexlab observer certificate: {cfg.run.name}", "",
              f"Observer design for plant `{cfg.plant.name}` (nominal model), from the model alone: no simulation.",
              "", "## Verdicts on the paper's claims", "", verdict_table(claims), "", observer_section(claims),
-             "## Timing", "", table(["stage", "seconds"], timings.items()), "", "## Configuration used", ""]
-    if overrides:
-        lines += ["Command-line overrides: " + " ".join(f"`{o}`" for o in overrides), ""]
-    lines += ["```yaml", config_yaml(cfg).rstrip(), "```", ""]
+             "## Timing", "", table(["stage", "seconds"], timings.items()), "", configuration_section(cfg, overrides)]
     return "\n".join(lines)

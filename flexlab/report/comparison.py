@@ -15,8 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from flexlab.config.schema import BacksteppingConfig, ESOConfig, NNDSCConfig  # noqa: E402
-from flexlab.report.run_report import config_yaml, fmt, table  # noqa: E402
+from flexlab.report.run_report import configuration_section, fmt, table  # noqa: E402
 
 _METRIC_COLUMNS = [
     ("status", "status"),
@@ -24,36 +23,25 @@ _METRIC_COLUMNS = [
     ("rms_s1_final", "final RMS s1 [rad]"),
     ("max_abs_u", "max \\|u\\| [N m]"),
     ("control_energy", "∫u² dt [N² m² s]"),
-    ("est_e1_final", "final max \\|e1\\| of its estimator"),
-    ("est_e2_final", "final max \\|e2\\| of its estimator"),
-    ("max_abs_e1_final", "final max \\|e1\\| Luenberger"),
+    ("est_e1_final", "final max \\|position error\\| of its estimator"),
+    ("est_e2_final", "final max \\|velocity error\\| of its estimator"),
 ]
 
 
-def describe(cfg) -> str:
-    """One line: the controller and its main settings."""
-    c = cfg.controller
-    if isinstance(c, BacksteppingConfig):
-        return f"backstepping, k = [{c.k1:g}, {c.k2:g}, {c.k3:g}, {c.k4:g}], feedback = {c.feedback}"
-    if isinstance(c, ESOConfig):
-        gains = f"β = {c.beta}" if c.beta is not None else f"ω0 = {c.omega0:g}"
-        gains += f", k = {c.k}" if c.k is not None else f", ωc = {c.omegac:g}"
-        return f"ESO, {gains}, ẑ(0) = {c.zhat0}"
-    if isinstance(c, NNDSCConfig):
-        return (f"NN-DSC, c = [{c.c1:g}, {c.c2:g}, {c.c3:g}, {c.c4:g}], τ = [{c.tau2:g}, {c.tau3:g}, {c.tau4:g}], "
-                f"nn_target = {c.nn_target}, Luenberger L = {cfg.observer.L}")
-    return c.name
+def _overlay(comparison, signals, ylabel, title, lower):
+    """Two panels: the signals of every variant (top) and ``lower`` = (transform, ylabel, t_from, yscale).
 
-
-def _overlay(comparison, signal, ylabel, title, lower):
-    """Two panels: the signal of every variant (top) and ``lower`` = (transform, ylabel, t_from, yscale)."""
+    ``signals(result, layout)`` gives (name, values) per output or input of the variant."""
     transform, lower_label, t_from, yscale = lower
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5.6))
     for label, o in comparison.outcomes.items():
-        t, v = o.result.t, signal(o.result.signals)
-        top.plot(t, v, lw=1.3, label=label)
-        keep = t >= t_from
-        bottom.plot(t[keep], transform(v[keep]), lw=1.3, label=label)
+        t = o.result.t
+        parts = signals(o.result, o.loop.layout)
+        for name, v in parts:
+            shown = label if len(parts) == 1 else f"{label} {name}"
+            top.plot(t, v, lw=1.3, label=shown)
+            keep = t >= t_from
+            bottom.plot(t[keep], transform(v[keep]), lw=1.3, label=shown)
     top.set(ylabel=ylabel, title=title)
     bottom.set(xlabel="time t [s]", ylabel=lower_label, yscale=yscale)
     for ax in (top, bottom):
@@ -64,12 +52,18 @@ def _overlay(comparison, signal, ylabel, title, lower):
 
 
 def tracking_error_overlay(comparison):
-    return _overlay(comparison, lambda s: s["y"] - s["yr"], "s1 = y − yr [rad]", "Tracking error, all controllers",
+    def s1(result, layout):
+        return [(y, result.signals[y] - result.signals[r]) for y, r in zip(layout.outputs, layout.references)]
+
+    return _overlay(comparison, s1, "s1 = y − yr [rad]", "Tracking error, all controllers",
                     (np.abs, "|s1| [rad] (log)", 0.0, "log"))
 
 
 def control_overlay(comparison):
-    return _overlay(comparison, lambda s: s["u"], "u [N m]", "Control input, all controllers",
+    def u(result, layout):
+        return [(name, result.signals[name]) for name in layout.inputs]
+
+    return _overlay(comparison, u, "u [N m]", "Control input, all controllers",
                     (lambda v: v, "u [N m], t ≥ 1 s", 1.0, "linear"))
 
 
@@ -134,7 +128,7 @@ def _grid_table(comparison) -> str:
             r = next(r for r in comparison.robustness if (r["label"], r["param"], r["mismatch"]) == (label, param, m))
             v = r["max_abs_s1_final"]
             row.append(fmt(v) if r["status"] == "ok"
-                       else f"{r['status']} at {fmt(r['t_stop'])} s (max \\|s1\\| {fmt(r['max_abs_s1'])} before)")
+                       else f"{r['status']} at {fmt(r['t_stop'])} s (max |s1| {fmt(r['max_abs_s1'])} before)")
         rows.append(row)
     return table(["param", "true − nominal"] + labels, rows)
 
@@ -142,8 +136,7 @@ def _grid_table(comparison) -> str:
 def notes(comparison, metrics: dict[str, dict]) -> list[str]:
     """Caveats a reader needs, derived from what was run and measured."""
     out = []
-    state = [label for label, o in comparison.outcomes.items()
-             if getattr(o.cfg.controller, "feedback", None) == "state"]
+    state = [label for label, o in comparison.outcomes.items() if o.loop.layout.estimator is None]
     if state:
         out.append(f"{', '.join(state)}: the controller uses the full true state; the other variants see only y "
                    "(through the Luenberger observer or the ESO).")
@@ -177,7 +170,7 @@ def markdown(comparison, figure_names: Iterable[str], overrides: Iterable[str] =
              f"{first.sim.dt:g}-s grid, integrator {first.sim.integrator} rtol {first.sim.rtol:g}. "
              f"The claims speak about `{comparison.claimed}`.", "", "## Variants", ""]
     lines += [table(["label", "controller", "overrides"],
-                    [(label, describe(o.cfg), " ".join(f"`{x}`" for x in v.overrides) or "—")
+                    [(label, o.loop.system.controller.describe(), " ".join(f"`{x}`" for x in v.overrides) or "—")
                      for (label, o), v in zip(comparison.outcomes.items(), comparison.settings.variants)])]
     metrics = comparison.variant_metrics()
     rows = [[label] + [m.get(k) for k, _ in _METRIC_COLUMNS] for label, m in metrics.items()]
@@ -187,7 +180,7 @@ def markdown(comparison, figure_names: Iterable[str], overrides: Iterable[str] =
     lines += ["", "## Claims", "", _claims_table(comparison.claims)]
     lines += ["", "## Reading the numbers", ""] + [f"- {note}" for note in notes(comparison, metrics)]
     lines += ["", "## P6: size of each step's law", "",
-              "CasADi SX graph of each law as a function of (t, closed-loop state, plant parameters): "
+              "CasADi SX graph of each law as a function of (t, closed-loop state), every number folded in: "
               "`ops` = operations of the law alone after common-subexpression elimination, `marginal` = "
               "operations the step adds to the steps before it, `raw ops` = operations of the graph as "
               "built (before elimination), `nodes` = graph nodes after elimination.", "", _sizes_table(comparison)]
@@ -197,11 +190,8 @@ def markdown(comparison, figure_names: Iterable[str], overrides: Iterable[str] =
               "", _grid_table(comparison)]
     lines += ["", "## Figures", ""] + [f"![{n}]({figure_dir}/{n})" for n in figure_names]
     lines += ["", "## Timing", "", table(["stage", "seconds"], comparison.timings.items())]
-    lines += ["", "## Configuration", ""]
-    if overrides:
-        lines += ["Command-line overrides: " + " ".join(f"`{o}`" for o in overrides), ""]
-    lines += [f"Variant `{comparison.claimed}` (the others differ by their overrides above):", "",
-              "```yaml", config_yaml(first).rstrip(), "```", ""]
+    lines += ["", configuration_section(first, overrides, title=f"Configuration of variant `{comparison.claimed}` "
+                                                               "(the others differ by their overrides above)")]
     return "\n".join(lines)
 
 

@@ -1,7 +1,12 @@
-"""The paper's Figs. 2–7 from a SimResult, plus the control input.
+"""The paper's Figs. 2–7 from a SimResult, plus the control input — for whatever loop ran.
 
-Figs. 2–5: each state with its estimate (top) and the estimation error
-(bottom); Fig. 6: y against yr; Fig. 7: the tracking error s1 = y - yr.
+Figs. 2–5: each estimated state with its estimate (top) and |estimation
+error| on a log scale (bottom: the errors span decades, down to 1e-6 and
+below); Fig. 6: y against yr; Fig. 7: the tracking error s1 = y - yr; then
+the control input.  Which states, estimates, outputs and inputs exist, with
+their units, comes from the loop's :class:`~flexlab.sim.closed_loop.LoopLayout`:
+the ESO's estimates get the same figures, a state-feedback loop one figure
+of its plant states instead.
 """
 
 from __future__ import annotations
@@ -15,36 +20,39 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 from flexlab import runfiles  # noqa: E402
 from flexlab.sim.result import SimResult  # noqa: E402
 
-STATE_LABELS = {
-    1: ("link angle $x_1 = q_1$", "rad"),
-    2: ("link velocity $x_2 = \\dot q_1$", "rad/s"),
-    3: ("motor angle $x_3 = q_2$", "rad"),
-    4: ("motor velocity $x_4 = \\dot q_2$", "rad/s"),
-}
+TINY = 1e-300  # |error| floor on a log axis (an exact zero has no logarithm)
 
 
-def _finish(ax, result: SimResult) -> None:
-    """Mark where a diverged/failed run stopped; grid and legend."""
+def _finish(ax, result: SimResult, legend: bool = True) -> None:
+    """Mark where a diverged/failed run stopped; grid and legend (placed where it covers least)."""
     if result.status.value != "ok" and result.t_stop is not None:
         ax.axvline(result.t_stop, color="crimson", ls=":", lw=1.2, label=f"{result.status.value} at {result.t_stop:.3g} s")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    if legend:
+        ax.legend(loc="best", fontsize=8)
 
 
-def state_figure(result: SimResult, i: int):
-    """Fig. (i+1) of the paper: x_i with x̂_i, and e_i = x_i - x̂_i."""
-    label, unit = STATE_LABELS[i]
+def estimate_figure(result: SimResult, pair, number: int | None):
+    """One estimated quantity with its estimate (top) and |true − estimate| on a log axis (bottom)."""
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.2), sharex=True)
-    top.plot(result.t, result.signals[f"x{i}"], lw=1.6, label=f"$x_{i}$ (true)")
-    top.plot(result.t, result.signals[f"xhat{i}"], "--", lw=1.4, label=f"$\\hat x_{i}$ (observer)")
-    top.set_ylabel(f"$x_{i}$, $\\hat x_{i}$ [{unit}]")
-    top.set_title(f"Fig. {i + 1}: {label} and its estimate")
-    bottom.plot(result.t, result.signals[f"e{i}"], color="tab:red", lw=1.2, label=f"$e_{i} = x_{i} - \\hat x_{i}$")
-    bottom.set_ylabel(f"estimation error [{unit}]")
+    unit = f" [{pair.unit}]" if pair.unit else ""
+    top.plot(result.t, result.signals[pair.true], lw=1.6, label=f"{pair.true} (true)")
+    top.plot(result.t, result.signals[pair.estimate], "--", lw=1.4, label=f"{pair.estimate} (estimate)")
+    top.set_ylabel(f"{pair.true}, {pair.estimate}{unit}")
+    prefix = f"Fig. {number}: " if number is not None else ""
+    top.set_title(f"{prefix}{pair.label or pair.true} and its estimate")
+    error = np.abs(result.signals[pair.error])
+    bottom.semilogy(result.t, np.maximum(error, TINY), color="tab:red", lw=1.2,
+                    label=f"|{pair.error}| = |{pair.true} − {pair.estimate}|")
+    finite = error[np.isfinite(error) & (error > 0)]
+    if finite.size:
+        bottom.set_ylim(max(finite.min(), finite.max() * 1e-12) / 2, finite.max() * 2)
+    bottom.set_ylabel(f"|estimation error|{unit}")
     bottom.set_xlabel("time t [s]")
     for ax in (top, bottom):
         _finish(ax, result)
@@ -52,44 +60,79 @@ def state_figure(result: SimResult, i: int):
     return fig
 
 
-def tracking_figure(result: SimResult):
-    """Fig. 6: output y = q1 against the reference yr."""
+def plant_states_figure(result: SimResult, layout):
+    """Every plant state over time (a loop without an estimator has nothing to compare them with)."""
+    states = layout.plant_states
+    fig, axes = plt.subplots(len(states), 1, figsize=(7.5, 1.6 * len(states) + 1), sharex=True, squeeze=False)
+    for ax, s in zip(axes[:, 0], states):
+        ax.plot(result.t, result.signals[s.name], lw=1.3, label=s.name)
+        ax.set_ylabel(s.axis(), fontsize=8)
+        _finish(ax, result)
+    axes[0, 0].set_title("Plant states (state feedback: no estimates)")
+    axes[-1, 0].set_xlabel("time t [s]")
+    fig.tight_layout()
+    return fig
+
+
+def tracking_figure(result: SimResult, layout):
+    """Fig. 6: every output y against its reference yr."""
     fig, ax = plt.subplots(figsize=(7.5, 3.4))
-    ax.plot(result.t, result.signals["yr"], "k--", lw=1.4, label="$y_r$ (reference)")
-    ax.plot(result.t, result.signals["y"], lw=1.6, label="$y = q_1$ (output)")
-    ax.set(xlabel="time t [s]", ylabel="link angle [rad]", title="Fig. 6: tracking of the reference")
+    for y, r in zip(layout.outputs, layout.references):
+        ax.plot(result.t, result.signals[r], "k--", lw=1.2, label=f"{r} (reference)")
+        ax.plot(result.t, result.signals[y], lw=1.6, label=f"{y} (output)")
+    unit = layout.output_signals[0].unit
+    ax.set(xlabel="time t [s]", ylabel=f"output [{unit}]", title="Fig. 6: tracking of the reference")
     _finish(ax, result)
     fig.tight_layout()
     return fig
 
 
-def tracking_error_figure(result: SimResult, final_window_s: float, T: float):
-    """Fig. 7: s1 = y - yr, with the final window shaded."""
+def tracking_error_figure(result: SimResult, layout, final_window_s: float, T: float):
+    """Fig. 7: s1 = y - yr per output, with the final window shaded."""
     fig, ax = plt.subplots(figsize=(7.5, 3.4))
-    ax.plot(result.t, result.signals["y"] - result.signals["yr"], color="tab:purple", lw=1.4, label="$s_1 = y - y_r$")
+    for y, r in zip(layout.outputs, layout.references):
+        ax.plot(result.t, result.signals[y] - result.signals[r], lw=1.4, label=f"s1 = {y} − {r}")
     ax.axvspan(T - final_window_s, T, color="0.85", alpha=0.6, label="final window")
-    ax.set(xlabel="time t [s]", ylabel="tracking error [rad]", title="Fig. 7: tracking error")
+    unit = layout.output_signals[0].unit
+    ax.set(xlabel="time t [s]", ylabel=f"tracking error [{unit}]", title="Fig. 7: tracking error")
     _finish(ax, result)
     fig.tight_layout()
     return fig
 
 
-def control_figure(result: SimResult):
+def control_figure(result: SimResult, layout):
     """The control input u (not in the paper, but the first thing to check)."""
     fig, ax = plt.subplots(figsize=(7.5, 3.0))
-    ax.plot(result.t, result.signals["u"], color="tab:green", lw=1.2, label="$u$")
-    ax.set(xlabel="time t [s]", ylabel="input torque u [N m]", title="Control input")
+    for name in layout.inputs:
+        ax.plot(result.t, result.signals[name], lw=1.2, label=name)
+    unit = layout.input_signals[0].unit
+    ax.set(xlabel="time t [s]", ylabel=f"input [{unit}]", title="Control input")
     _finish(ax, result)
     fig.tight_layout()
     return fig
 
 
-def run_figures(result: SimResult, final_window_s: float, T: float) -> dict[str, Callable[[], "plt.Figure"]]:
-    """All figures of one run, by file name, each built when its entry is called."""
-    return {**{f"fig{i + 1}_x{i}.png": functools.partial(state_figure, result, i) for i in range(1, 5)},
-            "fig6_tracking.png": functools.partial(tracking_figure, result),
-            "fig7_tracking_error.png": functools.partial(tracking_error_figure, result, final_window_s, T),
-            "control_input.png": functools.partial(control_figure, result)}
+def run_figures(result: SimResult, layout, final_window_s: float, T: float) -> dict[str, Callable[[], "plt.Figure"]]:
+    """All figures of one run, by file name, each built when its entry is called.
+
+    The Luenberger observer's estimates are the paper's Figs. 2–5 (``fig2_x1.png`` ...);
+    another estimator's are ``estimate_<name>.png``; state feedback gets ``plant_states.png``.
+    """
+    builders: dict[str, Callable] = {}
+    if layout.estimator == "luenberger":
+        for k, pair in enumerate(layout.estimates):
+            number = k + 2 if len(layout.estimates) == 4 else None
+            name = f"fig{k + 2}_{pair.true}.png" if number is not None else f"estimate_{pair.true}.png"
+            builders[name] = functools.partial(estimate_figure, result, pair, number)
+    elif layout.estimates:
+        for pair in layout.estimates:
+            builders[f"estimate_{pair.true}.png"] = functools.partial(estimate_figure, result, pair, None)
+    else:
+        builders["plant_states.png"] = functools.partial(plant_states_figure, result, layout)
+    builders["fig6_tracking.png"] = functools.partial(tracking_figure, result, layout)
+    builders["fig7_tracking_error.png"] = functools.partial(tracking_error_figure, result, layout, final_window_s, T)
+    builders["control_input.png"] = functools.partial(control_figure, result, layout)
+    return builders
 
 
 def write_figures(builders: dict[str, Callable[[], "plt.Figure"]], folder: Path, fork: bool = False,

@@ -23,9 +23,19 @@ METRIC_DESCRIPTIONS = {
     "max_abs_u": "max |u| over the run [N m]",
     "max_abs_u_final": "max |u| over the final window [N m]",
     "control_energy": "∫ u² dt over the run [N² m² s]",
-    **{f"max_abs_e{i}_final": f"max |e{i}| over the final window" for i in range(1, 5)},
     "sim_wall_time_s": "integration wall time [s]",
 }
+
+
+def describe_metric(key: str) -> str | None:
+    """What a metric means: the fixed ones above, and the per-output and per-estimate ones by their name."""
+    if key in METRIC_DESCRIPTIONS:
+        return METRIC_DESCRIPTIONS[key]
+    if key.startswith("max_abs_") and key.endswith("_final"):
+        return f"max |{key[len('max_abs_'):-len('_final')]}| over the final window"
+    if key.startswith("rms_") and key.endswith("_final"):
+        return f"RMS of {key[len('rms_'):-len('_final')]} over the final window"
+    return None
 
 
 def fmt(value: Any) -> str:
@@ -48,19 +58,42 @@ def config_yaml(cfg: FlexlabConfig) -> str:
     return OmegaConf.to_yaml(OmegaConf.structured(cfg))
 
 
+def system_section(system) -> str:
+    """The system simulated, in values: plant parameters (true and nominal), controller, estimator."""
+    plant = system.plant
+    true, nominal = plant.true_values(), plant.nominal_values()
+    rows = [(name, true[name], nominal[name], plant.param_units.get(name, "")) for name in plant.param_names]
+    estimator = system.estimator or "none (the controller uses the true state)"
+    lines = ["## System simulated", "",
+             f"Plant `{plant.name}` ({plant.kind}; {plant.cfg.source or 'no source given'}), "
+             f"{plant.n_states} states, {plant.n_inputs} input(s), {plant.n_outputs} output(s).", "",
+             table(["parameter", "true (simulated)", "nominal (observer, controller)", "unit"], rows), "",
+             f"Controller: {system.controller.describe()}. Estimator in the loop: {estimator}."]
+    return "\n".join(lines)
+
+
+def run_outcome_line(metrics: dict, T: float) -> str:
+    """How the run ended, in words: what completed and what did not."""
+    status = metrics["status"]
+    if status == "ok":
+        return f"the simulation reached T = {T:g} s without leaving sim.divergence_bound (status ok)"
+    if status == "diverged":
+        return f"the loop **diverged** at t = {metrics.get('t_stop'):.4g} s (status diverged)"
+    return f"the solver **failed** at t = {metrics.get('t_stop'):.4g} s (status failed)"
+
+
 def run_report(cfg: FlexlabConfig, metrics: dict, figures: Iterable[str], timings: dict[str, float],
                overrides: Iterable[str] = (), figure_dir: str = "figures",
-               verdicts: str = "", sections: str = "") -> str:
+               verdicts: str = "", sections: str = "", system=None) -> str:
     """The markdown text of one run's report.
 
     ``verdicts`` (the claims' table) goes right after the opening line, so the
-    report opens with it; ``sections`` (more markdown) after the metrics.
+    report opens with it; ``sections`` (more markdown) after the metrics; the
+    full configuration last, folded.
     """
-    status = metrics["status"]
     lines = [f"# flexlab run: {cfg.run.name}", ""]
-    verdict = {"ok": "completed the horizon", "diverged": "**diverged**", "failed": "**failed** (solver)"}[status]
     lines += [f"Controller `{cfg.controller.name}` on plant `{cfg.plant.name}`, reference `{cfg.reference.kind}`, "
-              f"T = {cfg.sim.T:g} s: the run {verdict}."]
+              f"T = {cfg.sim.T:g} s: {run_outcome_line(metrics, cfg.sim.T)}."]
     if metrics.get("message"):
         lines += ["", f"> {metrics['message']}"]
     if verdicts:
@@ -69,14 +102,25 @@ def run_report(cfg: FlexlabConfig, metrics: dict, figures: Iterable[str], timing
               f"Final window: the last {cfg.metrics.final_window_s:g} s "
               f"(t ∈ [{cfg.sim.T - cfg.metrics.final_window_s:g}, {cfg.sim.T:g}] s), on the {cfg.sim.dt:g}-s output grid.",
               "", table(["metric", "value", "meaning"],
-                        [(k, metrics.get(k), d) for k, d in METRIC_DESCRIPTIONS.items() if k in metrics])]
+                        [(k, v, describe_metric(k)) for k, v in metrics.items()
+                         if describe_metric(k) is not None])]
+    if system is not None:
+        lines += ["", system_section(system)]
     if sections:
         lines += ["", sections.rstrip()]
     lines += ["", "## Figures", ""]
     lines += [f"![{name}]({figure_dir}/{name})" for name in figures]
     lines += ["", "## Timing", "", table(["stage", "seconds"], timings.items())]
-    lines += ["", "## Configuration used", ""]
+    lines += ["", configuration_section(cfg, overrides)]
+    return "\n".join(lines)
+
+
+def configuration_section(cfg: FlexlabConfig, overrides: Iterable[str] = (), title: str = "Configuration used") -> str:
+    """The resolved configuration, folded (a reader opens it when needed), with the command-line overrides."""
+    lines = [f"## {title}", ""]
+    overrides = list(overrides)
     if overrides:
         lines += ["Command-line overrides: " + " ".join(f"`{o}`" for o in overrides), ""]
-    lines += ["```yaml", config_yaml(cfg).rstrip(), "```", ""]
+    lines += ["<details><summary>every value (YAML)</summary>", "", "```yaml", config_yaml(cfg).rstrip(), "```", "",
+              "</details>", ""]
     return "\n".join(lines)

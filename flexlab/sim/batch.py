@@ -81,7 +81,7 @@ class Batch:
         start = time.perf_counter()
         self.loop, self.cfg, self.engine = loop, cfg, engine
         self.substeps, self.workers, self.block = substeps, workers, block
-        self.measure = measure or (lambda result: compute_metrics(result, cfg))
+        self.measure = measure or (lambda result: compute_metrics(result, cfg, loop.layout))
         self.grid = output_grid(cfg.sim)
         self.h = cfg.sim.dt / substeps
         if engine == "rk4":
@@ -127,8 +127,7 @@ class Batch:
     def _sample(self, t, X, p):
         """What the metrics need at one output time, plus the two numbers that decide divergence."""
         sig = dict(zip(self.loop.signal_names, ca.vertsplit(self.loop.signals(t, X, p))))
-        return ca.vertcat(sig["y"], sig["yr"], sig["u"], *(sig[f"e{i}"] for i in range(1, 5)),
-                          ca.mmax(ca.fabs(X)), ca.sum1(X))
+        return ca.vertcat(*(sig[name] for name in self.loop.metric_signals), ca.mmax(ca.fabs(X)), ca.sum1(X))
 
     def check_step(self, P: np.ndarray, X0: np.ndarray) -> None:
         """Raise if the RK4 step h is unstable for the linearised loop at some sample's start point."""
@@ -157,13 +156,13 @@ class Batch:
     def _rk4_result(self, s: np.ndarray, wall: float) -> SimResult:
         """A SimResult with the metrics' signals, cut at the first sample beyond the bound."""
         status, message, t_stop, n = Status.OK, "", None, s.shape[1]
-        diverged = first_divergence(s[7], np.isfinite(s[8]), self.cfg.sim.divergence_bound)
+        k = len(self.loop.metric_signals)
+        diverged = first_divergence(s[k], np.isfinite(s[k + 1]), self.cfg.sim.divergence_bound)
         if diverged is not None:
             bad, n = diverged
             t_stop, status = float(self.grid[bad]), Status.DIVERGED
             message = beyond_bound_message(self.cfg.sim.divergence_bound, t_stop)
-        names = ("y", "yr", "u", "e1", "e2", "e3", "e4")
-        signals = {name: s[i, :n] for i, name in enumerate(names)}
+        signals = {name: s[i, :n] for i, name in enumerate(self.loop.metric_signals)}
         return SimResult(t=self.grid[:n], states=np.empty((n, 0)), state_names=[], signals=signals,
                          status=status, message=message, t_stop=t_stop, wall_time_s=wall)
 
@@ -221,7 +220,8 @@ class Batch:
         """One metrics dict per row of P (true plant [I, J, K, MgL]) and X0 (start states), in order."""
         P = np.atleast_2d(np.asarray(P, float))
         if P.shape[1] != self.loop.p.numel():
-            raise ValueError(f"P must have {self.loop.p.numel()} columns [I, J, K, MgL], got shape {P.shape}")
+            raise ValueError(f"P must have {self.loop.p.numel()} columns (the loop's runtime parameters), "
+                             f"got shape {P.shape}")
         X0 = np.tile(self.loop.x0, (len(P), 1)) if X0 is None else np.atleast_2d(np.asarray(X0, float))
         if X0.shape != (len(P), self.loop.X.numel()):
             raise ValueError(f"X0 must have shape ({len(P)}, {self.loop.X.numel()}), got {X0.shape}")

@@ -1,34 +1,71 @@
-"""One CasADi function for the whole closed loop: plant + observer + controller.
+"""One CasADi function for the whole closed loop: plant + estimator + controller, from their declarations.
 
-State X = [x (4), x̂ (4), controller states]; parameters p = the true plant
-[I, J, K, MgL], so one built loop serves every sampled plant.  The observer
-and the controller use the nominal model, fixed at build time.
+State X = [plant state, Luenberger estimate (when the controller uses the
+observer), controller states]; ``p`` = every runtime parameter of the loop
+(the plant's true parameters, the nominal model the observer and controller
+use, observer gain, reference and controller numbers: see
+:mod:`flexlab.model.parameters`), so one built (and compiled) loop serves
+every sampled plant and every swept gain of the same structure.
+
+Nothing here names a state by index: sizes, names, units and P3 groups come
+from the plant model and the controller's law, and the result's
+:class:`LoopLayout` tells every later layer (metrics, claims, figures,
+reports) what the loop holds.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from flexlab.config.schema import FlexlabConfig
+from flexlab.config.schema import ClaimsConfig, FlexlabConfig
 from flexlab.config.validate import ConfigError
-from flexlab.control import LoopSignals, controller_module
+from flexlab.control.base import ESO, LUENBERGER, EstimatePair, LoopSignals
 from flexlab.model import disturbance, sensor
 from flexlab.model.actuator import saturation
-from flexlab.model.observer import observer_rhs
+from flexlab.model.observer import gain_matrix, observer_rhs, per_block
 from flexlab.model.observer_design import observer_gain
-from flexlab.model.plant import PARAM_NAMES, STATE_NAMES, nominal_params, params_from_vector, plant_rhs, true_params
+from flexlab.model.parameters import Parameters
+from flexlab.model.plant import Signal
 from flexlab.model.reference import make_reference
+from flexlab.system import System, resolve
 
-ESTIMATE_NAMES = tuple(f"xhat{i + 1}" for i in range(4))
+
+@dataclass(frozen=True)
+class LoopLayout:
+    """What a loop is made of, by name: what metrics, claims, figures and reports read."""
+
+    plant: str  # the plant preset's name
+    plant_kind: str
+    controller: str
+    estimator: str | None  # "luenberger" | "eso" | None (state feedback)
+    outputs: tuple[str, ...]  # true outputs y (what tracking is measured on)
+    references: tuple[str, ...]  # yr, one per output
+    measured: tuple[str, ...]  # y_meas (what the observer and controller see)
+    inputs: tuple[str, ...]  # applied torques u
+    commands: tuple[str, ...]  # commanded torques u_cmd
+    states: tuple[Signal, ...]  # every loop state with its P3 group
+    estimates: tuple[EstimatePair, ...]  # what the estimator in the loop estimates
+    plant_states: tuple[Signal, ...]
+    input_signals: tuple[Signal, ...]
+    output_signals: tuple[Signal, ...]
+    steps: tuple[str, ...] = ()  # the controller's design steps (P6)
+
+    @property
+    def estimation_errors(self) -> tuple[str, ...]:
+        return tuple(pair.error for pair in self.estimates)
+
+    @property
+    def metric_signals(self) -> list[str]:
+        """The logged signals :func:`flexlab.metrics.compute_metrics` reads."""
+        return [*self.outputs, *self.references, *self.inputs, *self.estimation_errors]
 
 
 @dataclass
 class ClosedLoop:
-    """The assembled loop: symbols, the ODE, the logged signals, the start point."""
+    """The assembled loop: symbols, the ODE, the logged signals, the start point, its layout."""
 
     t: ca.SX
     X: ca.SX
@@ -38,82 +75,174 @@ class ClosedLoop:
     signal_names: list[str]
     signals: ca.Function  # (t, X, p) -> all logged signals, one column
     x0: np.ndarray
-    p0: np.ndarray  # true plant parameters from the config
+    p0: np.ndarray  # the runtime parameters' values from the config
+    param_names: list[str]  # one per entry of p
+    param_slices: dict[str, slice]  # config key -> its entries in p
     u: ca.SX
     logged: dict[str, ca.SX]  # every logged signal as an expression of (t, X, p)
-    # (x(0), x̂(0)) -> the whole closed-loop start, controller states started as its law says
-    start_state: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    start: ca.Function  # (x(0), x̂(0), p) -> the whole closed-loop start
+    layout: LoopLayout
+    system: System
+    steps: dict[str, ca.SX] = field(default_factory=dict)  # the controller's design steps (P6)
+    error_matrix: ca.SX | None = None  # the ESO's error matrix, as an expression of p
 
     @property
     def ode(self) -> ca.Function:
         return ca.Function("closed_loop", [self.t, self.X, self.p], [self.rhs], ["t", "X", "p"], ["Xdot"])
 
+    @property
+    def metric_signals(self) -> list[str]:
+        return self.layout.metric_signals
 
-def check_reference_order(cfg: FlexlabConfig) -> None:
-    """Refuse a reference that cannot provide the derivatives the controller needs."""
-    needed = controller_module(cfg.controller).REFERENCE_ORDER
-    provided = make_reference(cfg.reference).max_order
-    if needed > provided:
-        raise ConfigError("reference.kind", cfg.reference.kind,
-                          f"provides yr derivatives up to order {provided}, but controller "
-                          f"'{cfg.controller.name}' needs order {needed}")
+    def start_state(self, x_start, xhat_start=None, p: np.ndarray | None = None) -> np.ndarray:
+        """The whole closed-loop start from the plant's (and the observer's) start, controller states
+        started as its law says, for the runtime parameters ``p`` (default: the config's)."""
+        xhat_start = np.zeros(0) if xhat_start is None else xhat_start
+        p = self.p0 if p is None else p
+        return np.asarray(self.start(np.asarray(x_start, float), np.asarray(xhat_start, float), p)).ravel()
+
+    def param(self, key: str) -> slice:
+        """Where the runtime parameter ``key`` (e.g. ``plant.K``) sits in ``p``."""
+        try:
+            return self.param_slices[key]
+        except KeyError:
+            raise KeyError(f"{key!r} is not a runtime parameter of this loop") from None
+
+    def with_params(self, values: dict[str, float], p: np.ndarray | None = None) -> np.ndarray:
+        """A copy of ``p`` (default p0) with some parameters set, e.g. ``{"plant.K": 36.0}``."""
+        out = np.array(self.p0 if p is None else p, float)
+        for key, value in values.items():
+            out[self.param(key)] = value
+        return out
+
+    def evaluate(self, expr: ca.SX, p: np.ndarray | None = None) -> np.ndarray:
+        """A numeric value of an expression of the runtime parameters alone."""
+        return np.asarray(ca.Function("at_p", [self.p], [expr])(self.p0 if p is None else p))
 
 
-def build_closed_loop(cfg: FlexlabConfig) -> ClosedLoop:
+def _derived(outputs, prefix: str) -> tuple[str, ...]:
+    """Names beside the outputs y, y_1, ...: ``prefix`` + what follows the 'y' (yr, yr_1, y_meas_1 ...)."""
+    return tuple(f"{prefix}{o[1:]}" for o in outputs)
+
+
+def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> ClosedLoop:
     """Build the symbolic closed loop of a validated config.
 
-    The controller and the observer see the measured output y_meas = q1 + n(t)
+    The controller and the observer see the measured output y_meas = y + n(t)
     and command u_cmd; the plant receives the applied torque sat(u_cmd) plus the
-    disturbance.  The logged ``y`` is the true q1 (tracking metrics use it),
-    ``u`` the applied torque.
+    disturbance.  The logged ``y`` is the true output (tracking metrics use it),
+    ``u`` the applied torque.  ``runtime_params=False`` folds every number into
+    the expressions instead (the same loop, for measuring law sizes and for
+    cross-checks); ``p`` is then empty.
     """
-    check_reference_order(cfg)
-    module = controller_module(cfg.controller)
+    system = resolve(cfg)
+    plant, controller = system.plant, system.controller
+    P = Parameters(symbolic=runtime_params)
     t = ca.SX.sym("t")
-    x = ca.SX.sym("x", 4)
-    xhat = ca.SX.sym("xhat", 4)
-    p = ca.SX.sym("p", len(PARAM_NAMES))
-    y_meas = x[0] + sensor.noise(t, cfg.plant.noise, cfg.sim.T)
-    nominal = nominal_params(cfg.plant)
-    L = observer_gain(cfg.observer, nominal)
-    reference = make_reference(cfg.reference)
-    actuator = saturation(cfg.plant.actuator)
-    signals = LoopSignals(t=t, y=y_meas, x=x, xhat=xhat, yr=reference.derivatives(t, module.REFERENCE_ORDER),
-                          nominal=nominal, L=L, actuator=actuator)
-    law = module.build(cfg.controller, signals)
+    x = ca.SX.sym("x", plant.n_states)
+    true, nominal = plant.params(P, nominal=False), plant.params(P, nominal=True)
+    y_true = plant.output(x)
+    y_meas = y_true + sensor.noise(t, cfg.plant.noise, cfg.sim.T, plant.n_outputs)
+    reference = make_reference(P.view(cfg.reference, "reference"), plant.n_outputs)
+    yr = reference.derivatives(t, controller.reference_order)
+    actuator = saturation(P.view(cfg.plant.actuator, "plant.actuator"))
+
+    estimator = controller.estimator()
+    xhat = ca.SX.sym("xhat", 0)
+    L = None
+    observer_states: list[Signal] = []
+    if estimator == LUENBERGER:
+        form = plant.canonical_form()
+        xhat = ca.SX.sym("xhat", len(form.names))
+        L = P.vector("observer.gain", observer_gain(cfg.observer, form, plant.params(None, nominal=True)).ravel())
+        observer_states = [Signal(s.name.replace("x", "xhat", 1), s.unit, f"estimate of {s.label}", "estimates")
+                           for s in plant.states]
+    sig = LoopSignals(t=t, y=y_meas, x=x, xhat=xhat if estimator == LUENBERGER else None,
+                      yr=yr, plant=plant, nominal=nominal, L=L, actuator=actuator)
+    law = controller.build(P.view(cfg.controller, f"controller"), sig)
     u = actuator(law.u)
-    d_link, d_motor = disturbance.generalized_forces(t, cfg.plant.disturbance)
+    forces = {}
+    if disturbance.active(cfg.plant.disturbance):
+        d = disturbance.torque(t, P.view(cfg.plant.disturbance, "plant.disturbance"))
+        forces[cfg.plant.disturbance.channel] = d
+    else:
+        d = ca.SX(0)
 
     X = ca.vertcat(x, xhat, law.state)
-    rhs = ca.vertcat(plant_rhs(x, u + d_motor, params_from_vector(p), d_link),
-                     observer_rhs(xhat, y_meas, u, L, nominal),
-                     law.rhs)
-    logged = {
-        **{n: x[i] for i, n in enumerate(STATE_NAMES)},
-        **{n: xhat[i] for i, n in enumerate(ESTIMATE_NAMES)},
-        **{f"e{i + 1}": x[i] - xhat[i] for i in range(4)},
-        "y": x[0], "y_meas": y_meas, "yr": signals.yr[0], "u": u, "u_cmd": law.u,
-        "d": disturbance.torque(t, cfg.plant.disturbance),
-        **law.internals,
-    }
+    parts = [plant.rhs(x, u, true, forces)]
+    if estimator == LUENBERGER:
+        parts.append(observer_rhs(form, xhat, y_meas, u, gain_matrix(L, form), nominal))
+    parts.append(law.rhs)
+    rhs = ca.vertcat(*parts)
+
+    outputs = tuple(o.name for o in plant.outputs)
+    inputs = tuple(i.name for i in plant.inputs)
+    logged: dict[str, ca.SX] = {s.name: x[i] for i, s in enumerate(plant.states)}
+    estimates: list[EstimatePair] = []
+    if estimator == LUENBERGER:
+        logged.update({s.name: xhat[i] for i, s in enumerate(observer_states)})
+        for i, (s, h) in enumerate(zip(plant.states, observer_states)):
+            error = f"e{s.name[1:]}"
+            logged[error] = x[i] - xhat[i]
+            estimates.append(EstimatePair(h.name, s.name, error, s.unit, s.label))
+    elif estimator == ESO:
+        estimates = list(law.estimates)
+        for pair in estimates:
+            logged[pair.true] = _output_derivative(y_true[pair.output], pair.derivative, X, rhs, t)
+        for pair in estimates:
+            logged[pair.error] = logged[pair.true] - law.internals[pair.estimate]
+    logged.update({o: y_true[j] for j, o in enumerate(outputs)})
+    logged.update({m: y_meas[j] for j, m in enumerate(_derived(outputs, "y_meas"))})
+    logged.update({r: yr[0][j] for j, r in enumerate(_derived(outputs, "yr"))})
+    logged.update({name: u[j] for j, name in enumerate(inputs)})
+    logged.update({f"{name}_cmd": law.u[j] for j, name in enumerate(inputs)})
+    logged["d"] = d
+    logged.update(law.internals)
+    p = P.symbols
     signals_fn = ca.Function("signals", [t, X, p], [ca.vertcat(*logged.values())])
 
-    at_start: dict[int, ca.Function] = {}  # expression id -> its function of (t, x, x̂, controller state)
+    x_start, xhat_start = ca.SX.sym("x_start", x.numel()), ca.SX.sym("xhat_start", xhat.numel())
+    ctrl_start = law.initial_state if law.initial_state is not None else ca.SX.zeros(law.state.numel())
+    ctrl_start = ca.substitute(ca.substitute(ctrl_start, ca.vertcat(x, xhat), ca.vertcat(x_start, xhat_start)), t, 0)
+    start = ca.Function("start", [x_start, xhat_start, p], [ca.vertcat(x_start, xhat_start, ctrl_start)])
 
-    def start_state(x_start: np.ndarray, xhat_start: np.ndarray) -> np.ndarray:
-        x_start, xhat_start = np.asarray(x_start, float), np.asarray(xhat_start, float)
+    layout = LoopLayout(
+        plant=plant.name, plant_kind=plant.kind, controller=controller.name, estimator=estimator,
+        outputs=outputs, references=_derived(outputs, "yr"), measured=_derived(outputs, "y_meas"),
+        inputs=inputs, commands=tuple(f"{i}_cmd" for i in inputs),
+        states=(*plant.states, *observer_states, *law.states), estimates=tuple(estimates),
+        plant_states=tuple(plant.states), input_signals=tuple(plant.inputs), output_signals=tuple(plant.outputs),
+        steps=tuple(law.steps))
+    check_signal_bounds(cfg, layout)
+    loop = ClosedLoop(
+        t=t, X=X, p=p, rhs=rhs, state_names=[s.name for s in layout.states], signal_names=list(logged),
+        signals=signals_fn, x0=np.zeros(X.numel()), p0=P.values, param_names=P.names, param_slices=P.slices(),
+        u=u, logged=logged, start=start, layout=layout, system=system, steps=law.steps,
+        error_matrix=law.error_matrix)
+    xhat0 = per_block(cfg.observer.xhat0, form.blocks, form.block_size, "observer.xhat0").ravel() \
+        if estimator == LUENBERGER else None
+    loop.x0 = loop.start_state(plant.x0(), xhat0)
+    return loop
 
-        def evaluate(expr: ca.SX, state_value: np.ndarray) -> np.ndarray:
-            if id(expr) not in at_start:
-                at_start[id(expr)] = ca.Function("at_start", [t, x, xhat, law.state], [expr])
-            return np.asarray(at_start[id(expr)](0.0, x_start, xhat_start, state_value)).ravel()
 
-        return np.concatenate([x_start, xhat_start, law.initial_state(evaluate)])
+def check_signal_bounds(cfg: FlexlabConfig, layout: LoopLayout) -> None:
+    """Every P3 group of the loop has a bound in ``claims.signal_bounds``, and every bound names a group
+    that this loop or the default set has (a misspelled group would otherwise bound nothing)."""
+    groups = {s.group for s in layout.states} | {"input"}
+    bounds = cfg.claims.signal_bounds
+    missing = sorted(g for g in groups if g not in bounds)
+    if missing:
+        raise ConfigError("claims.signal_bounds", dict(bounds),
+                          f"has no bound for the signal group(s) {missing} of this loop's states")
+    known = groups | set(ClaimsConfig().signal_bounds)
+    unknown = sorted(set(bounds) - known)
+    if unknown:
+        raise ConfigError(f"claims.signal_bounds.{unknown[0]}", bounds[unknown[0]],
+                          f"is not a signal group; the groups are {sorted(known)}")
 
-    x0 = start_state(cfg.plant.x0, cfg.observer.xhat0)
-    return ClosedLoop(
-        t=t, X=X, p=p, rhs=rhs,
-        state_names=[*STATE_NAMES, *ESTIMATE_NAMES, *law.state_names],
-        signal_names=list(logged), signals=signals_fn,
-        x0=x0, p0=np.asarray(true_params(cfg.plant), float), u=u, logged=logged, start_state=start_state,
-    )
+
+def _output_derivative(y: ca.SX, order: int, X: ca.SX, rhs: ca.SX, t: ca.SX) -> ca.SX:
+    """The ``order``-th time derivative of ``y`` along the closed loop X' = rhs(t, X) (exact, by CasADi)."""
+    for _ in range(order):
+        y = ca.mtimes(ca.jacobian(y, X), rhs) + ca.jacobian(y, t)
+    return y

@@ -60,13 +60,30 @@ class Compiled:
     timings: dict[str, float] = field(default_factory=dict)
 
 
+def blockwise_jacobian(fn: ca.Function) -> ca.Function:
+    """``fn.jacobian()`` (every output by every input, CasADi's ``jac_<name>`` signature) built one
+    block at a time with ``casadi.jacobian``.
+
+    Why: CasADi's own whole-function Jacobian picks forward or reverse mode by its overall
+    shape, so with many parameter inputs its state block is rounded differently from the
+    state Jacobian the evaluator gives the integrator; block by block, the compiled and the
+    evaluated integration stay bit-for-bit the same.
+    """
+    full = fn.jacobian()
+    inputs = [ca.SX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
+    outputs = fn.call(inputs)
+    nominal = [ca.SX.sym(full.name_in(fn.n_in() + i), fn.sparsity_out(i)) for i in range(fn.n_out())]
+    blocks = [ca.jacobian(out, arg) for out in outputs for arg in inputs]
+    return ca.Function(full.name(), inputs + nominal, blocks, full.name_in(), full.name_out())
+
+
 def generate_source(functions: Sequence[ca.Function], with_jacobian: Sequence[bool]) -> str:
     """C source of the functions, each followed by its Jacobian when asked (``jac_<name>``)."""
     gen = ca.CodeGenerator("flexlab_model.c", {"with_header": False})
     for fn, jac in zip(functions, with_jacobian):
         gen.add(fn)
         if jac:
-            gen.add(fn.jacobian())
+            gen.add(blockwise_jacobian(fn))
     return gen.dump()
 
 

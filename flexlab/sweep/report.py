@@ -74,14 +74,16 @@ def ranked(table: SweepTable, primary: str, maximize: bool = False) -> pd.DataFr
     return frame.assign(_v=values).dropna(subset=["_v"]).sort_values(["_v", "job"]).drop(columns="_v")
 
 
+VERDICTS = ("holds", "fails", "inconclusive", "not applicable")
+
+
 def verdict_counts(table: SweepTable) -> list[tuple]:
-    """(claim, holds, fails, inconclusive, no verdict) per claim column."""
+    """(claim, holds, fails, inconclusive, not applicable, no verdict) per claim column."""
     out = []
     for c in table.claims:
         counts = Counter(v for v in table.frame[c] if isinstance(v, str))
         missing = int(table.frame[c].map(lambda v: not isinstance(v, str)).sum())
-        out.append((c[len(CLAIM_PREFIX):], counts.get("holds", 0), counts.get("fails", 0),
-                    counts.get("inconclusive", 0), missing))
+        out.append((c[len(CLAIM_PREFIX):], *(counts.get(v, 0) for v in VERDICTS), missing))
     return out
 
 
@@ -119,7 +121,7 @@ def sweep_report(table: SweepTable, primary: str, figures: list[str], title: str
                            bad.reindex(columns=["job", *table.swept, "status", "message"]).itertuples(index=False))]
     if table.claims:
         lines += ["", "## Claim verdicts", "",
-                  md_table(["claim", "holds", "fails", "inconclusive", "no verdict"], verdict_counts(table))]
+                  md_table(["claim", *VERDICTS, "no verdict"], verdict_counts(table))]
     metric_cols = [c for c in table.metrics if c not in ("message",)]
     lines += ["", "## Every job", "",
               "The same table is in `summary.csv` and `summary.parquet` beside this report.", "",

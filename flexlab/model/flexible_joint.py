@@ -1,0 +1,176 @@
+"""Flexible-joint arms (Spong's reduced model) and the paper's single link (docs/model.md §1–2).
+
+An n-joint arm with link angles q, motor angles θ, joint stiffness K = diag(k),
+motor inertia J = diag(J) and motor torques u:
+
+    D(q) q'' + C(q, q') q' + g(q) = K (θ − q) + d_link
+    J θ'' + K (θ − q) = u + d_motor
+
+Per joint the state is (q, q', θ, θ'); joints are stacked one block after the
+other and y = q.  :class:`FlexibleJointArm` holds everything that follows
+from D, C, g, K and J (the right-hand side, the canonical form of the
+observer, the accessors the controllers use); a subclass gives those five and
+its parameters.  :class:`SingleLink` is the paper's plant (n = 1, D = I,
+C = 0, g = MgL sin q), written exactly as the paper writes it.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import casadi as ca
+import numpy as np
+
+from flexlab.config.schema import SingleLinkConfig
+from flexlab.model.plant import CanonicalForm, PlantModel, PlantParams, Signal
+from flexlab.registry import register_plant
+
+BLOCK = 4  # (q, q', θ, θ') per joint
+_STATE_KINDS = (("link angle", "q", "rad"), ("link velocity", "\\dot q", "rad/s"),
+                ("motor angle", "\\theta", "rad"), ("motor velocity", "\\dot\\theta", "rad/s"))
+
+
+class FlexibleJointArm(PlantModel):
+    """Spong's reduced model with ``joints`` joints; subclasses define D, C, g, K, J."""
+
+    disturbance_channels = ("motor", "link")
+    joints: int = 1
+
+    def __init__(self, cfg):
+        super().__init__(cfg)
+        n = self.joints
+        self.states = tuple(
+            Signal(f"x{k + 1}{self.suffix(j)}", unit,
+                   f"{what}{'' if n == 1 else f' {j + 1}'} ${sym}{'' if n == 1 else f'_{j + 1}'}$", "states")
+            for j in range(n) for k, (what, sym, unit) in enumerate(_STATE_KINDS))
+        self.inputs = tuple(Signal(f"u{self.suffix(j)}", "N m", f"torque $u{'' if n == 1 else f'_{j + 1}'}$",
+                                   "input") for j in range(n))
+        self.outputs = tuple(Signal(f"y{self.suffix(j)}", "rad", f"$y{'' if n == 1 else f'_{j + 1}'}$")
+                             for j in range(n))
+
+    def suffix(self, j: int) -> str:
+        """'' for a single joint, '_<j+1>' otherwise: how per-joint names are written."""
+        return "" if self.joints == 1 else f"_{j + 1}"
+
+    # -- the five model pieces (subclasses) -------------------------------------------------------------
+
+    def inertia(self, q, p: PlantParams):
+        """D(q), n x n."""
+        raise NotImplementedError
+
+    def coriolis(self, q, dq, p: PlantParams):
+        """C(q, q'), n x n (C q' the Coriolis and centrifugal torques)."""
+        raise NotImplementedError
+
+    def gravity(self, q, p: PlantParams):
+        """g(q), n."""
+        raise NotImplementedError
+
+    def stiffness(self, p: PlantParams):
+        """k, the n joint stiffnesses (K = diag(k))."""
+        raise NotImplementedError
+
+    def motor_inertia(self, p: PlantParams):
+        """The n motor inertias (J = diag)."""
+        raise NotImplementedError
+
+    # -- accessors ---------------------------------------------------------------------------------------
+
+    def coordinate(self, x, k: int):
+        """The k-th coordinate of every joint (k = 0: q, 1: q', 2: θ, 3: θ'), an n-vector."""
+        return ca.vertcat(*(x[BLOCK * j + k] for j in range(self.joints)))
+
+    def stack(self, q, dq, theta, dtheta):
+        """Per-joint blocks (q_j, q'_j, θ_j, θ'_j) from the four n-vectors."""
+        return ca.vertcat(*(ca.vertcat(q[j], dq[j], theta[j], dtheta[j]) for j in range(self.joints)))
+
+    # -- dynamics --------------------------------------------------------------------------------------------
+
+    def accelerations(self, x, u, p: PlantParams, disturbance: Mapping[str, ca.SX] | None = None):
+        """(q'', θ'') of the model with parameters p."""
+        d = disturbance or {}
+        q, dq, th, dth = (self.coordinate(x, k) for k in range(BLOCK))
+        k, J = self.stiffness(p), self.motor_inertia(p)
+        spring = k * (th - q)
+        link = spring - ca.mtimes(self.coriolis(q, dq, p), dq) - self.gravity(q, p) + d.get("link", 0)
+        ddq = ca.solve(self.inertia(q, p), link) if self.joints > 1 else link / self.inertia(q, p)
+        ddth = (-spring + u + d.get("motor", 0)) / J
+        return ddq, ddth
+
+    def rhs(self, x, u, p, disturbance=None):
+        ddq, ddth = self.accelerations(x, u, p, disturbance)
+        return self.stack(self.coordinate(x, 1), ddq, self.coordinate(x, 3), ddth)
+
+    def output(self, x):
+        return self.coordinate(x, 0)
+
+    def canonical_form(self) -> CanonicalForm:
+        """The paper's canonical form per joint (docs/model.md §2), F from the whole nominal model.
+
+        A0 has the shift (ones above the diagonal) in every joint's block; F holds the
+        rest: f2 = q'' − θ (the −θ cancels the shift above it), f4 = θ''; B = [0 0 0 1/J] per joint.
+        """
+        n = self.joints
+        A0 = np.kron(np.eye(n), np.diag(np.ones(BLOCK - 1), k=1))
+        C = np.kron(np.eye(n), np.eye(1, BLOCK))
+
+        def F(X, p):
+            ddq, ddth = self.accelerations(X, ca.DM.zeros(n), p)
+            zero = ca.DM.zeros(n)
+            return self.stack(zero, ddq - self.coordinate(X, 2), zero, ddth)
+
+        def B(p):
+            J = self.motor_inertia(p)
+            return ca.vertcat(*(ca.horzcat(*[(1 / J[j] if i == j else 0) * ca.DM([0, 0, 0, 1]) for i in range(n)])
+                                for j in range(n)))
+
+        names = tuple(s.name for s in self.states)
+        return CanonicalForm(A0, C, F, B, n, BLOCK, names)
+
+
+@register_plant
+class SingleLink(FlexibleJointArm):
+    """The paper's single-link flexible joint: I q1'' + MgL sin q1 + K (q1 − q2) = 0, J q2'' − K (q1 − q2) = u.
+
+        x1' = x2,  x2' = −(MgL/I) sin x1 − (K/I)(x1 − x3),  x3' = x4,  x4' = (K/J)(x1 − x3) + u/J
+    """
+
+    kind = "single_link"
+    schema = SingleLinkConfig
+    joints = 1
+    param_names = ("I", "J", "K", "MgL")
+    param_units = {"I": "kg m^2", "J": "kg m^2", "K": "N m/rad", "MgL": "N m"}
+
+    def inertia(self, q, p):
+        return p.I
+
+    def coriolis(self, q, dq, p):
+        return ca.DM.zeros(1, 1)
+
+    def gravity(self, q, p):
+        return p.MgL * ca.sin(q)
+
+    def stiffness(self, p):
+        return p.K
+
+    def motor_inertia(self, p):
+        return p.J
+
+    def rhs(self, x, u, p, disturbance=None):
+        """The paper's four equations, term by term (disturbance: motor side added to u, link side to x2')."""
+        d = disturbance or {}
+        spring = p.K * (x[0] - x[2])
+        return ca.vertcat(x[1], (-p.MgL * ca.sin(x[0]) - spring + d.get("link", 0)) / p.I,
+                          x[3], (spring + u + d.get("motor", 0)) / p.J)
+
+    def canonical_form(self) -> CanonicalForm:
+        """The paper's eq. (2): F = [0, f2, 0, f4], f2 = −(MgL/I) sin x1 − (K/I)(x1 − x3 + (I/K) x3), B = [0 0 0 1/J]."""
+        generic = super().canonical_form()
+
+        def F(X, p):
+            f2 = -(p.MgL / p.I) * ca.sin(X[0]) - (p.K / p.I) * (X[0] - X[2] + (p.I / p.K) * X[2])
+            f4 = (p.K / p.J) * (X[0] - X[2])
+            return ca.vertcat(0, f2, 0, f4)
+
+        return CanonicalForm(generic.A0, generic.C, F, lambda p: ca.vertcat(0, 0, 0, 1 / p.J), 1, BLOCK,
+                             generic.names)
