@@ -14,6 +14,7 @@ each other); the sweep's comparison report is written by
 from __future__ import annotations
 
 import functools
+import os
 import sys
 import time
 from pathlib import Path
@@ -25,6 +26,7 @@ from omegaconf import DictConfig
 
 from flexlab import compare, pipeline
 from flexlab import config as flexlab_config
+from flexlab.config.errors import one_line
 from flexlab.config.schema import FlexlabConfig
 from flexlab.system import resolve
 from flexlab.sweep import job
@@ -135,5 +137,26 @@ def main(cfg: DictConfig) -> None:
     print(f"flexlab: {typed.run.name} -> {folder}")
 
 
+def cli() -> None:
+    """``python -m flexlab``: Hydra's entry, with every configuration error as one line and exit status 2.
+
+    Hydra prints composition errors over several lines; here Hydra re-raises them
+    (``HYDRA_FULL_ERROR``) and they are said in one line that names the key and what
+    is allowed.  A user who sets HYDRA_FULL_ERROR gets Hydra's full trace instead.
+    """
+    if "HYDRA_FULL_ERROR" in os.environ:
+        main()
+        return
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    try:
+        main()
+    except Exception as err:  # noqa: BLE001 - configuration errors become one line, the rest propagate
+        line = one_line(err)
+        if line is None:
+            raise
+        print(f"flexlab: invalid configuration: {line}", file=sys.stderr)
+        sys.exit(2)
+
+
 if __name__ == "__main__":
-    main()
+    cli()
