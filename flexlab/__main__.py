@@ -28,8 +28,12 @@ from flexlab import compare, pipeline
 from flexlab import config as flexlab_config
 from flexlab.config.errors import one_line
 from flexlab.config.schema import FlexlabConfig
+from flexlab.registry import load_plugins
 from flexlab.system import resolve
 from flexlab.sweep import job
+
+
+load_plugins()  # user plants and controllers, here and in every sweep worker that imports this module
 
 
 def verdicts(claims) -> str:

@@ -13,11 +13,17 @@ editing flexlab::
         schema = PDGravityConfig
         ...
 
-plus one YAML option in a config folder on Hydra's search path.
+plus one YAML option in a config folder on Hydra's search path.  For the
+command line, name the module that registers them in ``FLEXLAB_PLUGINS``
+(comma-separated) or as an entry point of the group ``flexlab.plugins``:
+:func:`load_plugins` imports them before the configuration is composed.
 """
 
 from __future__ import annotations
 
+import importlib
+import os
+from importlib import metadata
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -66,3 +72,19 @@ CONTROLLERS = Registry("controller", "name")
 
 register_plant = PLANTS.register
 register_controller = CONTROLLERS.register
+
+
+PLUGINS_ENV = "FLEXLAB_PLUGINS"
+PLUGIN_GROUP = "flexlab.plugins"
+
+
+def load_plugins() -> list[str]:
+    """Import the modules that register user plants and controllers; their names."""
+    names = [n.strip() for n in os.environ.get(PLUGINS_ENV, "").split(",") if n.strip()]
+    for name in names:
+        importlib.import_module(name)
+    loaded = list(names)
+    for entry in metadata.entry_points(group=PLUGIN_GROUP):
+        entry.load()
+        loaded.append(entry.value)
+    return loaded

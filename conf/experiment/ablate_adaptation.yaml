@@ -1,23 +1,18 @@
 # @package _global_
 # Ablation: the adaptation gains and the sigma-modification. The paper prints one
 # r = 0.2 for gamma2, gamma4, eta2, eta4 and one sigma = 0.01 for sigma2, sigma4;
-# here they stay tied (interpolations below) and `controller.gamma2` /
-# `controller.sigma2` sweep all of each group at once.
+# here they stay tied (the option conf/controller/nn_dsc_tied.yaml) and
+# `controller.gamma2` / `controller.sigma2` sweep all of each group at once.
 #   python -m flexlab -m +experiment=ablate_adaptation
 defaults:
   - paper
+  - override /controller: nn_dsc_tied
   - _self_
 
 run:
   name: ablate_adaptation
   publish_dir: null
   figures: false   # per-job figures: add run.figures=true (about 1.3 s per job)
-
-controller:
-  gamma4: ${controller.gamma2}
-  eta2: ${controller.gamma2}
-  eta4: ${controller.gamma2}
-  sigma4: ${controller.sigma2}
 
 hydra:
   sweeper:

@@ -5,13 +5,10 @@
 defaults:
   - override /plant: quanser_rotflex
   - override /observer: luenberger_quanser
-  - override /reference: sine
+  - override /reference: sine_small   # 0.5 sin t
 
 run:
   name: baselines_quanser
-
-reference:
-  amplitude: 0.5          # [rad]
 
 sim:
   # The ESO's lumped state ẑ5 is ~ (K/I)(K/J) q1 ~ 1e5 here: a physical value, not divergence.

@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from flexlab.config.schema import ClaimsConfig, FlexlabConfig
+from flexlab.config.schema import (
+    ActuatorConfig, ClaimsConfig, DisturbanceConfig, FlexlabConfig, MeasurementNoiseConfig)
 from flexlab.config.validate import ConfigError
 from flexlab.control.base import ESO, LUENBERGER, EstimatePair, LoopSignals
 from flexlab.model import disturbance, sensor
@@ -120,6 +121,14 @@ class ClosedLoop:
         return np.asarray(ca.Function("at_p", [self.p], [expr])(self.p0 if p is None else p))
 
 
+def realism(cfg: FlexlabConfig) -> tuple[MeasurementNoiseConfig, ActuatorConfig, DisturbanceConfig]:
+    """The plant's sensor noise, actuator limit and disturbance settings (all off for a plant without them)."""
+    plant = cfg.plant
+    return (getattr(plant, "noise", None) or MeasurementNoiseConfig(),
+            getattr(plant, "actuator", None) or ActuatorConfig(),
+            getattr(plant, "disturbance", None) or DisturbanceConfig())
+
+
 def _derived(outputs, prefix: str) -> tuple[str, ...]:
     """Names beside the outputs y, y_1, ...: ``prefix`` + what follows the 'y' (yr, yr_1, y_meas_1 ...)."""
     return tuple(f"{prefix}{o[1:]}" for o in outputs)
@@ -142,10 +151,11 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     x = ca.SX.sym("x", plant.n_states)
     true, nominal = plant.params(P, nominal=False), plant.params(P, nominal=True)
     y_true = plant.output(x)
-    y_meas = y_true + sensor.noise(t, cfg.plant.noise, cfg.sim.T, plant.n_outputs)
+    noise, actuation, disturbed = realism(cfg)
+    y_meas = y_true + sensor.noise(t, noise, cfg.sim.T, plant.n_outputs)
     reference = make_reference(P.view(cfg.reference, "reference"), plant.n_outputs)
     yr = reference.derivatives(t, controller.reference_order)
-    actuator = saturation(P.view(cfg.plant.actuator, "plant.actuator"))
+    actuator = saturation(P.view(actuation, "plant.actuator"))
 
     estimator = controller.estimator()
     xhat = ca.SX.sym("xhat", 0)
@@ -162,9 +172,9 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     law = controller.build(P.view(cfg.controller, f"controller"), sig)
     u = actuator(law.u)
     forces = {}
-    if disturbance.active(cfg.plant.disturbance):
-        d = disturbance.torque(t, P.view(cfg.plant.disturbance, "plant.disturbance"))
-        forces[cfg.plant.disturbance.channel] = d
+    if disturbance.active(disturbed):
+        d = disturbance.torque(t, P.view(disturbed, "plant.disturbance"))
+        forces[disturbed.channel] = d
     else:
         d = ca.SX(0)
 
