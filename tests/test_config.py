@@ -58,6 +58,9 @@ def test_default_options_are_the_paper_loop():
     ("controller.rbf.denominator=b3", "controller.rbf.denominator"),
     ("observer.sign_convention=sideways", "observer.sign_convention"),
     ("sim.dt=0", "sim.dt"), ("sim.T=-5", "sim.T"), ("sim.integrator=euler", "sim.integrator"),
+    ("sim.dt=0.3", "sim.dt"), ("sim.dt=0.45", "sim.dt"),  # 20 s is not a whole number of steps
+    ("sim.rtol=1", "sim.rtol"), ("sim.rtol=0.1", "sim.rtol"), ("sim.atol=1e-3", "sim.atol"),
+    ("run.name=x/../../../escaped", "run.name"), ("run.name=..", "run.name"),
     ("metrics.final_window_s=30", "metrics.final_window_s"),
 ])
 def test_physically_invalid_values_name_key_and_range(override, key):
@@ -104,3 +107,21 @@ def test_cli_typo_exits_nonzero_naming_the_key(tmp_path):
 def test_finite_check_covers_reference_numbers_too():
     with pytest.raises(ConfigError, match=r"reference\.amplitude"):
         paper_config("reference.amplitude=nan")
+
+
+@pytest.mark.parametrize("overrides, key", [
+    (["sim.T=1e9"], "sim.dt"), (["sim.dt=1e-7"], "sim.dt"),
+    (["plant.noise.std=0.1", "plant.noise.sample_s=1e-9"], "plant.noise.sample_s"),
+])
+def test_runs_beyond_the_memory_budget_are_refused_with_the_estimate(overrides, key):
+    from flexlab.sim import build_closed_loop
+
+    with pytest.raises(ConfigError) as err:
+        build_closed_loop(paper_config(*overrides))
+    assert err.value.key == key and "MiB" in str(err.value) and "sim.memory_budget_mib" in str(err.value)
+
+
+def test_a_whole_number_of_steps_and_tight_enough_tolerances_pass():
+    cfg = paper_config("sim.T=2.1", "sim.dt=0.3", "metrics.final_window_s=1", "sim.rtol=1e-4", "sim.atol=1e-6",
+                       "run.name=my-run_2.a")
+    assert (cfg.sim.T, cfg.sim.dt) == (2.1, 0.3)

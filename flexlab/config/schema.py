@@ -251,6 +251,9 @@ class SimConfig:
     # Linear solver of the integrator's Newton iterations (a CasADi linsol plugin):
     # "lapacklu" (dense LU, fastest on this 27-state loop), "csparse", "qr".
     linear_solver: str = "lapacklu"
+    # Tolerances of the adaptive integrators, at most LOOSEST_RTOL / LOOSEST_ATOL: looser
+    # ones move the reported metrics in their third significant digit (rtol 1e-3 shifts the
+    # paper run's final-window max|s1| by 0.8 %, 1e-4 by 0.3 %, 1e-5 by 0.04 %).
     rtol: float = 1e-9
     atol: float = 1e-11
     max_num_steps: int = 200000
@@ -262,6 +265,12 @@ class SimConfig:
     # "auto": compile the loop to C with the system compiler (cached on disk,
     # see flexlab.sim.compile) when one is found; "never": CasADi's evaluator.
     compile: str = "auto"
+    # Memory a run may hold for its output grid (states and logged signals) and its sensor-noise
+    # samples; a horizon, grid or noise step beyond it is refused before the simulation [MiB].
+    memory_budget_mib: float = 2048.0
+
+
+LOOSEST_RTOL, LOOSEST_ATOL = 1e-4, 1e-6
 
 
 @dataclass

@@ -127,7 +127,14 @@ RULES: dict[type, list[Rule]] = {
     ],
     S.SimConfig: [
         positive("T"), positive("dt"), Rule("dt", lambda v, n: v <= n.T, "must be <= sim.T"),
-        one_of("integrator", [*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS]), positive("rtol"), positive("atol"),
+        Rule("dt", lambda v, n: abs(n.T / v - round(n.T / v)) <= 1e-9 * max(1.0, n.T / v),
+             "must divide sim.T into a whole number of output steps (the last sample is at T)"),
+        one_of("integrator", [*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS]),
+        Rule("rtol", lambda v, _: 0 < v <= S.LOOSEST_RTOL,
+             f"must be in (0, {S.LOOSEST_RTOL:g}]: looser tolerances move the reported metrics in their third "
+             "significant digit"),
+        Rule("atol", lambda v, _: 0 < v <= S.LOOSEST_ATOL, f"must be in (0, {S.LOOSEST_ATOL:g}]"),
+        positive("memory_budget_mib"),
         Rule("compile", lambda v, n: not (v == "never" and n.integrator in S.COMPILED_INTEGRATORS),
              "must be 'auto' with sim.integrator = dopri5, adams or bdf (they run only as compiled C)"),
         Rule("max_num_steps", lambda v, _: v >= 1, "must be >= 1"),
@@ -148,7 +155,10 @@ RULES: dict[type, list[Rule]] = {
         one_of("lmi_solver", ["CLARABEL", "SCS"]),
         Rule("lmi_max_condition", lambda v, _: v > 1, "must be > 1"),
     ],
-    S.RunConfig: [one_of("mode", ["simulate", "certify"])],
+    S.RunConfig: [one_of("mode", ["simulate", "certify"]),
+                  Rule("name", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None and ".." not in v,
+                       "must be a name of letters, digits, '_', '.' or '-' (it names the run's folder: no path "
+                       "separators, no '..')")],
     S.MonteCarloConfig: [
         Rule("samples", lambda v, _: v >= 1, "must be >= 1"),
         Rule("radii", lambda v, _: all(r >= 0 for r in v), "must be a list of radii >= 0"),

@@ -152,6 +152,9 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     true, nominal = plant.params(P, nominal=False), plant.params(P, nominal=True)
     y_true = plant.output(x)
     noise, actuation, disturbed = realism(cfg)
+    if noise.std != 0:
+        _check_memory(cfg, "plant.noise.sample_s", noise.sample_s,
+                      (cfg.sim.T / noise.sample_s + 2) * plant.n_outputs * 3, "sensor-noise samples")
     y_meas = y_true + sensor.noise(t, noise, cfg.sim.T, plant.n_outputs)
     reference = make_reference(P.view(cfg.reference, "reference"), plant.n_outputs)
     yr = reference.derivatives(t, controller.reference_order)
@@ -224,6 +227,8 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
         plant_states=tuple(plant.states), input_signals=tuple(plant.inputs), output_signals=tuple(plant.outputs),
         steps=tuple(law.steps))
     check_signal_bounds(cfg, layout)
+    _check_memory(cfg, "sim.dt", cfg.sim.dt, (cfg.sim.T / cfg.sim.dt + 1) * (X.numel() + len(logged)) * 2,
+                  f"numbers on the output grid ({X.numel()} states and {len(logged)} logged signals per sample)")
     loop = ClosedLoop(
         t=t, X=X, p=p, rhs=rhs, state_names=[s.name for s in layout.states], signal_names=list(logged),
         signals=signals_fn, x0=np.zeros(X.numel()), p0=P.values, param_names=P.names, param_slices=P.slices(),
@@ -233,6 +238,14 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
         if estimator == LUENBERGER else None
     loop.x0 = loop.start_state(plant.x0(), xhat0)
     return loop
+
+
+def _check_memory(cfg: FlexlabConfig, key: str, value: float, numbers: float, what: str) -> None:
+    """Refuse, before the simulation, a run that would hold more than ``sim.memory_budget_mib``."""
+    mib = numbers * 8 / 2**20
+    if mib > cfg.sim.memory_budget_mib:
+        raise ConfigError(key, value, f"needs about {mib:.3g} MiB for {what} with sim.T = {cfg.sim.T:g} s, beyond "
+                          f"sim.memory_budget_mib = {cfg.sim.memory_budget_mib:g}")
 
 
 def check_signal_bounds(cfg: FlexlabConfig, layout: LoopLayout) -> None:
