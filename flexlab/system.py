@@ -18,11 +18,13 @@ import numpy as np
 
 import flexlab.control  # noqa: F401  (registers the built-in controllers)
 import flexlab.model.flexible_joint  # noqa: F401  (registers the built-in plants)
+import flexlab.model.planar_arm  # noqa: F401
 from flexlab.config.schema import FlexlabConfig
-from flexlab.config.validate import ConfigError, apply_rules
+from flexlab.config.validate import ConfigError, apply_rules, numbers
 from flexlab.control.base import LUENBERGER, Controller
 from flexlab.model.observer import per_block
 from flexlab.model.plant import PlantModel
+from flexlab.model.rbf import per_joint_centres
 from flexlab.model.reference import make_reference
 from flexlab.registry import CONTROLLERS, PLANTS
 
@@ -91,6 +93,34 @@ def _check_plant_keys(cfg: FlexlabConfig, plant: PlantModel) -> None:
                     raise ConfigError(f"montecarlo.params.{name}[{k}]", value, err.allowed) from None
 
 
+def _field(node, dotted: str):
+    for part in dotted.split("."):
+        node = getattr(node, part)
+    return node
+
+
+def _check_per_joint(cfg: FlexlabConfig, plant: PlantModel, cls) -> None:
+    """Per-joint settings have one entry or one per joint (output); the RBF centres fit the networks' inputs."""
+    n = plant.n_outputs
+    checks = [(f"controller.{k}", _field(cfg.controller, k)) for k in cls.per_joint]
+    if cfg.reference.kind == "sine":
+        checks += [(f"reference.{k}", getattr(cfg.reference, k)) for k in ("amplitude", "omega", "phase", "offset")]
+    for key, value in checks:
+        entries = numbers(value)
+        if entries is not None and len(entries) not in (1, n):
+            raise ConfigError(key, value, f"must be one number or {n} (one per joint of plant '{plant.name}')")
+    zhat0 = getattr(cfg.controller, "zhat0", None)
+    if zhat0 is not None and len(zhat0) not in (5, 5 * n):
+        raise ConfigError("controller.zhat0", list(zhat0), f"must have 5 entries (every joint) or {5 * n}")
+    rbf = getattr(cfg.controller, "rbf", None)
+    if rbf is not None and rbf.centres is not None:
+        sets = rbf.centres if per_joint_centres(rbf.centres) else [rbf.centres]
+        dim = 2 * n if cfg.controller.rbf_inputs == "all" else 2
+        if len(sets) not in (1, n) or any(len(c) != dim for centres in sets for c in centres):
+            raise ConfigError("controller.rbf.centres", rbf.centres, f"must be centres of {dim} coordinates "
+                              f"(rbf_inputs = {cfg.controller.rbf_inputs}), shared or one list per joint ({n})")
+
+
 def resolve(cfg: FlexlabConfig) -> System:
     """The plant model and controller of ``cfg``, checked to fit together (ConfigError otherwise)."""
     plant = plant_model(cfg)
@@ -100,6 +130,7 @@ def resolve(cfg: FlexlabConfig) -> System:
     if reason:
         raise ConfigError("controller", cfg.controller.name,
                           f"controller '{cls.name}' does not support plant '{plant.name}' ({plant.kind}): {reason}")
+    _check_per_joint(cfg, plant, cls)
     controller = cls(cfg.controller)
     _check_tuned_for("controller.tuned_for", getattr(cfg.controller, "tuned_for", None), plant)
     provided = make_reference(cfg.reference, plant.n_outputs).max_order

@@ -54,7 +54,8 @@ def test_default_options_are_the_paper_loop():
     ("observer.L=[1.0,2.0,3.0]", "observer.L"), ("plant.x0=[0.0,0.0]", "plant.x0"),
     ("observer.xhat0=[0.0,0.5,0.5,0.5,0.5]", "observer.xhat0"),
     ("controller.W0=[1.0,1.0]", "controller.W0"), ("controller.theta0=[1.0]", "controller.theta0"),
-    ("controller.rbf.centres=[[0.0,0.0,1.0]]", "controller.rbf.centres"),
+    ("controller.rbf.centres=[[0.0,0.0],[1.0]]", "controller.rbf.centres"),
+    ("controller.c1=[4.5,3.0]", "controller.c1"),  # two joints' gains for a one-joint plant
     ("controller.rbf.denominator=b3", "controller.rbf.denominator"),
     ("observer.sign_convention=sideways", "observer.sign_convention"),
     ("sim.dt=0", "sim.dt"), ("sim.T=-5", "sim.T"), ("sim.integrator=euler", "sim.integrator"),
@@ -94,7 +95,7 @@ def test_wrong_type_fails_at_composition():
 def test_cli_invalid_value_exits_nonzero_naming_the_key(tmp_path):
     proc = run_flexlab("+experiment=paper", "controller.tau3=0", run_dir=tmp_path)
     assert proc.returncode != 0
-    assert "controller.tau3 = 0.0 is invalid: must be > 0" in proc.stderr
+    assert "controller.tau3 = 0 is invalid: must be a number > 0" in proc.stderr
     assert not (tmp_path / "timeseries.parquet").exists()  # no work was done
 
 

@@ -36,7 +36,7 @@ def test_every_job_is_a_row_with_its_status(sweep):
     assert status[(4, 3.0)] == status[(20, 3.0)] == "ok"
     assert status[(4, -1.0)] == status[(20, -1.0)] == "invalid"
     invalid = table[table["status"] == "invalid"]
-    assert invalid["message"].str.contains("controller.tau3 = -1.0 is invalid: must be > 0").all()
+    assert invalid["message"].str.contains("controller.tau3 = -1 is invalid: must be a number > 0").all()
     parquet = pd.read_parquet(folder / runfiles.SUMMARY_PARQUET)
     assert list(parquet["status"]) == list(table["status"])
 
@@ -147,5 +147,5 @@ def test_an_invalid_value_anywhere_stops_the_sweep_before_any_job(tmp_path):
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     assert "invalid configuration in 2 job(s) of the sweep; no job was started" in out.stderr
-    assert "job 0 (" in out.stderr and "controller.tau3 = -1.0 is invalid: must be > 0" in out.stderr
+    assert "job 0 (" in out.stderr and "controller.tau3 = -1 is invalid: must be a number > 0" in out.stderr
     assert not sweep.exists()

@@ -96,21 +96,62 @@ class SingleLinkConfig:
 
 
 @dataclass
+class PlanarArmNominal:
+    """The model the observer and controllers believe in; ``null`` = the true value (per key)."""
+
+    m: Optional[List[float]] = None
+    l: Optional[List[float]] = None
+    lc: Optional[List[float]] = None
+    I: Optional[List[float]] = None
+    J: Optional[List[float]] = None
+    k: Optional[List[float]] = None
+    g0: Optional[float] = None
+
+
+@dataclass
+class PlanarArmConfig:
+    """An n-link planar arm in a vertical plane with flexible joints (Spong's model, docs/model.md §7).
+
+    One entry per link/joint in each list; angles from the downward vertical.
+    """
+
+    kind: str = "planar_arm"
+    name: str = MISSING
+    m: List[float] = MISSING  # link masses [kg]
+    l: List[float] = MISSING  # link lengths [m]
+    lc: List[float] = MISSING  # joint to the link's centre of mass [m]
+    I: List[float] = MISSING  # link inertias about their centres of mass [kg m^2]
+    J: List[float] = MISSING  # motor inertias [kg m^2]
+    k: List[float] = MISSING  # joint stiffnesses [N m/rad]
+    g0: float = 9.81  # gravity [m/s^2]
+    x0: List[float] = MISSING  # per joint (q, q', θ, θ'), joint after joint
+    nominal: PlanarArmNominal = field(default_factory=PlanarArmNominal)
+    source: str = ""
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    noise: MeasurementNoiseConfig = field(default_factory=MeasurementNoiseConfig)
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+
+
+@dataclass
 class ObserverConfig:
     """Luenberger observer in the plant's canonical form (docs/model.md §2)."""
 
     name: str = "luenberger"
-    L: List[float] = MISSING  # [l1, l2, l3, l4]
+    L: Any = MISSING  # [l1, l2, l3, l4], used for every joint, or one such list per joint
     # [choice] "minus_L_in_A": A = [-L | shift], observer adds +L y (the default);
     # "plus_L_in_A": A = [L3 I3; l4 0], observer adds -L y (every result with L negated).
     sign_convention: str = "minus_L_in_A"
-    xhat0: List[float] = MISSING  # [x̂1, x̂2, x̂3, x̂4](0)
+    xhat0: Any = MISSING  # [x̂1, x̂2, x̂3, x̂4](0), for every joint, or one such list per joint
     # "paper": use L above; "placed": python-control `place` on the linearisation
     # (A0 + dF/dX(0), C) with `poles` (L above is then ignored).
     gain: str = "paper"
     # Distinct real poles of A0 + dF/dX(0) - L C for gain=placed.  Fast enough that
     # A itself is also Hurwitz (slower poles leave A unstable: see the P1 claim).
     poles: List[float] = _list(-16.0, -17.0, -18.0, -19.0)
+    # [choice] on an arm, the known nonlinearity F of each joint's block: "full" (the whole nominal
+    # model, D(x̂1)^-1 (K (x̂3 - x̂1) - C x̂2 - g) - x̂3) | "decentralised" (the joint's own states only,
+    # with D_ii(0), the other joints' terms dropped).
+    coupling: str = "full"
     # The plant option these values were designed for (null: any plant); another plant is refused.
     tuned_for: Optional[str] = None
 
@@ -121,10 +162,11 @@ class RBFConfig:
 
     # Explicit centres (N x 2); null = `nodes` centres evenly on the diagonal
     # c_j = [v_j, v_j], v_j spanning `span` (the paper's printed [-3 ... 3]).
-    centres: Optional[List[List[float]]] = None
+    # On an arm: the same centres for every joint, or one list of centres per joint.
+    centres: Optional[Any] = None
     nodes: int = 7
     span: List[float] = _list(-3.0, 3.0)
-    width: float = 0.5  # b
+    width: Any = 0.5  # b: one number, or one per joint
     # [choice] "2b2": den = 2 b^2 (the default); "b2": den = b^2.
     denominator: str = "2b2"
 
@@ -134,31 +176,32 @@ class NNDSCConfig:
     """The paper's adaptive neural dynamic-surface controller (docs/model.md §3)."""
 
     name: str = "nn_dsc"
-    c1: float = MISSING
-    c2: float = MISSING
-    c3: float = MISSING
-    c4: float = MISSING
+    # Gains, filter constants and robust terms: one number (every joint) or one per joint.
+    c1: Any = MISSING
+    c2: Any = MISSING
+    c3: Any = MISSING
+    c4: Any = MISSING
     # [choice] the printed r2 = r4 = 0.2 read as both adaptation gains gamma and eta.
-    gamma2: float = MISSING
-    gamma4: float = MISSING
-    eta2: float = MISSING
-    eta4: float = MISSING
-    sigma2: float = MISSING
-    sigma4: float = MISSING
-    delta2: float = MISSING
-    delta4: float = MISSING  # not printed: taken equal to delta2
+    gamma2: Any = MISSING
+    gamma4: Any = MISSING
+    eta2: Any = MISSING
+    eta4: Any = MISSING
+    sigma2: Any = MISSING
+    sigma4: Any = MISSING
+    delta2: Any = MISSING
+    delta4: Any = MISSING  # not printed: taken equal to delta2
     # [choice] printed tau1, tau2, tau3 = 0.01, 3, 2 shifted by one index onto
     # the filters of alpha1, alpha2, alpha3 (tau2, tau3, tau4).
-    tau2: float = MISSING
-    tau3: float = MISSING
-    tau4: float = MISSING
+    tau2: Any = MISSING
+    tau3: Any = MISSING
+    tau4: Any = MISSING
     rbf: RBFConfig = field(default_factory=RBFConfig)
     # Initial weights; null = `weight_init` in every entry (the paper: ones).
     W0: Optional[List[float]] = None
     theta0: Optional[List[float]] = None
     weight_init: float = 1.0
-    eps2_0: float = MISSING
-    eps4_0: float = MISSING
+    eps2_0: Any = MISSING
+    eps4_0: Any = MISSING
     # [choice] "full": the networks stand in for all of f2, f4 (the default);
     # "residual": nominal f2, f4 are compensated, the networks learn the mismatch.
     nn_target: str = "full"
@@ -172,10 +215,10 @@ class BacksteppingConfig:
     """Backstepping on the nominal model (docs/model.md §5); every alpha_i' by CasADi, exactly."""
 
     name: str = "backstepping"
-    k1: float = MISSING
-    k2: float = MISSING
-    k3: float = MISSING
-    k4: float = MISSING
+    k1: Any = MISSING  # one number, or one per joint
+    k2: Any = MISSING
+    k3: Any = MISSING
+    k4: Any = MISSING
     # "state": the true x (all four states measured); "observer": the Luenberger x̂.
     feedback: str = "state"
     tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
@@ -186,12 +229,12 @@ class ESOConfig:
     """Extended-state-observer based control (docs/model.md §6, Talole et al. 2010)."""
 
     name: str = "eso"
-    omega0: float = MISSING  # observer bandwidth: beta from (s + omega0)^5
-    omegac: float = MISSING  # controller bandwidth: k from (s + omegac)^4
+    omega0: Any = MISSING  # observer bandwidth: beta from (s + omega0)^5 (one number, or one per joint)
+    omegac: Any = MISSING  # controller bandwidth: k from (s + omegac)^4 (one number, or one per joint)
     # Explicit gains; null = the bandwidth placement above.
     beta: Optional[List[float]] = None  # [beta1 .. beta5]
     k: Optional[List[float]] = None  # [k1 .. k4], k1 multiplies (ẑ1 - yr)
-    zhat0: List[float] = _list(0.0, 0.0, 0.0, 0.0, 0.0)
+    zhat0: List[float] = _list(0.0, 0.0, 0.0, 0.0, 0.0)  # ẑ1..ẑ5(0): five (every joint) or five per joint
     # [choice] on an arm: "matrix" B0 = D(0)^-1 K J^-1 | "diagonal" K_i / (D_ii(0) J_i) per joint.
     b0: str = "matrix"
     tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
@@ -202,10 +245,11 @@ class SineReferenceConfig:
     """yr(t) = offset + amplitude sin(omega t + phase)."""
 
     kind: str = "sine"
-    amplitude: float = 1.0
-    omega: float = 1.0  # [rad/s]
-    phase: float = 0.0
-    offset: float = 0.0
+    # Each: one number (every output), or one per output (joint).
+    amplitude: Any = 1.0
+    omega: Any = 1.0  # [rad/s]
+    phase: Any = 0.0
+    offset: Any = 0.0
 
 
 @dataclass

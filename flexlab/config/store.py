@@ -13,6 +13,7 @@ from flexlab.config import schema
 
 GROUP_SCHEMAS = {
     ("plant", "single_link_schema"): schema.SingleLinkConfig,
+    ("plant", "planar_arm_schema"): schema.PlanarArmConfig,
     ("observer", "observer_schema"): schema.ObserverConfig,
     ("controller", "nn_dsc_schema"): schema.NNDSCConfig,
     ("controller", "backstepping_schema"): schema.BacksteppingConfig,

@@ -66,8 +66,52 @@ def same_length_as_centres(name: str) -> Rule:
     return Rule(name, ok, "must have one entry per RBF centre (rbf.nodes, or len(rbf.centres))")
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def numbers(v: Any) -> list | None:
+    """The numbers of a per-joint setting: [v] for a number, the list for a non-empty list of numbers, else None."""
+    if _is_number(v):
+        return [v]
+    if isinstance(v, (list, tuple)) and v and all(_is_number(x) for x in v):
+        return list(v)
+    return None
+
+
+def positive_per_joint(name: str) -> Rule:
+    return Rule(name, lambda v, _: numbers(v) is not None and all(x > 0 for x in numbers(v)),
+                "must be a number > 0, or a list of one number > 0 per joint")
+
+
+def number_per_joint(name: str) -> Rule:
+    return Rule(name, lambda v, _: numbers(v) is not None, "must be a number, or a list of one number per joint")
+
+
+def _centre_sets(v: Any) -> list | None:
+    """Centres as one list of sets: a list of [c ...] points (shared), or one such list per joint."""
+    if v is None:
+        return None
+    if all(numbers(c) is not None for c in v):
+        return [v]
+    return list(v)
+
+
 def rbf_size(rbf: S.RBFConfig) -> int:
-    return len(rbf.centres) if rbf.centres is not None else rbf.nodes
+    """Centres per network: the length of (each joint's) list of centres, else ``nodes``."""
+    sets = _centre_sets(rbf.centres)
+    return len(sets[0]) if sets else rbf.nodes
+
+
+def _valid_centres(v: Any) -> bool:
+    if v is None:
+        return True
+    if not isinstance(v, (list, tuple)) or not v:
+        return False
+    sets = _centre_sets(v)
+    return all(isinstance(c, (list, tuple)) and c and all(numbers(p) is not None and len(p) == len(c[0]) >= 2
+                                                          for p in c) for c in sets) \
+        and len({len(c) for c in sets}) == 1
 
 
 RULES: dict[type, list[Rule]] = {
@@ -75,21 +119,40 @@ RULES: dict[type, list[Rule]] = {
                       Rule("MgL", lambda v, _: v is None or v >= 0, "must be >= 0 (or null)")],
     S.SingleLinkConfig: [one_of("kind", ["single_link"]), positive("I"), positive("J"), positive("K"),
                          nonnegative("MgL"), length("x0", 4)],
+    S.PlanarArmConfig: [
+        one_of("kind", ["planar_arm"]),
+        Rule("m", lambda v, _: len(v) >= 1, "must list one mass per link (at least one link)"),
+        *(Rule(k, lambda v, n: len(v) == len(n.m), "must have one entry per link (as many as plant.m)")
+          for k in ("l", "lc", "I", "J", "k")),
+        *(Rule(k, lambda v, _: all(x > 0 for x in v), "every entry must be > 0") for k in ("m", "l", "lc", "I", "J", "k")),
+        Rule("lc", lambda v, n: all(c <= length for c, length in zip(v, n.l)),
+             "every entry must be <= the link's length plant.l (the centre of mass lies on the link)"),
+        nonnegative("g0"),
+        Rule("x0", lambda v, n: len(v) == 4 * len(n.m), "must have 4 entries per joint (q, q', θ, θ')"),
+    ],
+    S.PlanarArmNominal: [
+        *(Rule(k, lambda v, _: v is None or all(x > 0 for x in v), "every entry must be > 0 (or null: the true value)")
+          for k in ("m", "l", "lc", "I", "J", "k")),
+        Rule("g0", lambda v, _: v is None or v >= 0, "must be >= 0 (or null)"),
+    ],
     S.ObserverConfig: [one_of("sign_convention", ["minus_L_in_A", "plus_L_in_A"]),
+                       one_of("coupling", ["full", "decentralised"]),
                        one_of("gain", ["paper", "placed"]),
                        Rule("poles", lambda v, _: len(v) == 4 and len(set(v)) == 4,
                             "must be a list of 4 distinct real poles (python-control place)")],
     S.RBFConfig: [
-        Rule("centres", lambda v, _: v is None or (len(v) >= 1 and all(len(c) == 2 for c in v)),
-             "must be a non-empty list of [c_x1, c_x3] pairs (or null)"),
+        Rule("centres", lambda v, _: _valid_centres(v),
+             "must be a non-empty list of centres [c_x1, c_x3] (or one such list per joint, all of one length), "
+             "or null"),
         Rule("nodes", lambda v, _: v >= 1, "must be >= 1"),
         Rule("span", lambda v, _: len(v) == 2 and v[0] <= v[1], "must be [low, high] with low <= high"),
-        positive("width"),
+        positive_per_joint("width"),
         one_of("denominator", ["2b2", "b2"]),
     ],
     S.NNDSCConfig: [
-        *(positive(k) for k in ("c1", "c2", "c3", "c4", "gamma2", "gamma4", "eta2", "eta4",
-                                "sigma2", "sigma4", "delta2", "delta4", "tau2", "tau3", "tau4")),
+        *(positive_per_joint(k) for k in ("c1", "c2", "c3", "c4", "gamma2", "gamma4", "eta2", "eta4",
+                                          "sigma2", "sigma4", "delta2", "delta4", "tau2", "tau3", "tau4")),
+        number_per_joint("eps2_0"), number_per_joint("eps4_0"),
         same_length_as_centres("W0"), same_length_as_centres("theta0"),
         one_of("nn_target", ["full", "residual"]), one_of("rbf_inputs", ["own", "all"]),
     ],
@@ -97,16 +160,19 @@ RULES: dict[type, list[Rule]] = {
     S.MeasurementNoiseConfig: [nonnegative("std"), positive("sample_s"),
                                Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
     S.ActuatorConfig: [positive_or_null("limit"), one_of("kind", ["hard", "smooth"])],
-    S.BacksteppingConfig: [*(positive(k) for k in ("k1", "k2", "k3", "k4")),
+    S.BacksteppingConfig: [*(positive_per_joint(k) for k in ("k1", "k2", "k3", "k4")),
                            one_of("feedback", ["state", "observer"])],
     S.ESOConfig: [
-        positive("omega0"), positive("omegac"), length("zhat0", 5), one_of("b0", ["matrix", "diagonal"]),
+        positive_per_joint("omega0"), positive_per_joint("omegac"), one_of("b0", ["matrix", "diagonal"]),
+        Rule("zhat0", lambda v, _: len(v) % 5 == 0 and len(v) > 0,
+             "must be 5 numbers (ẑ1..ẑ5(0), for every joint) or 5 per joint"),
         Rule("beta", lambda v, _: v is None or (len(v) == 5 and all(b > 0 for b in v)),
              "must be a list of 5 positive numbers (or null: from omega0)"),
         Rule("k", lambda v, _: v is None or (len(v) == 4 and all(g > 0 for g in v)),
              "must be a list of 4 positive numbers (or null: from omegac)"),
     ],
-    S.SineReferenceConfig: [positive("omega"), one_of("kind", ["sine"])],
+    S.SineReferenceConfig: [positive_per_joint("omega"), number_per_joint("amplitude"), number_per_joint("phase"),
+                            number_per_joint("offset"), one_of("kind", ["sine"])],
     S.MultisineReferenceConfig: [
         one_of("kind", ["multisine"]),
         Rule("amplitudes", lambda v, _: len(v) >= 1, "must be a non-empty list"),

@@ -66,6 +66,7 @@ class Backstepping(Controller):
     schema = BacksteppingConfig
     reference_order = 4  # α3' contains yr''''
     complexity_role = "backstepping"
+    per_joint = ("k1", "k2", "k3", "k4")
 
     @classmethod
     def supports(cls, plant):

@@ -99,6 +99,8 @@ class Controller:
     rules: ClassVar[list] = []
     reference_order: ClassVar[int] = 0
     complexity_role: ClassVar[str | None] = None
+    # Config fields (dotted below the controller) that take one number or one number per joint.
+    per_joint: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, cfg):
         self.cfg = cfg

@@ -61,6 +61,7 @@ class ESOControl(Controller):
     name = "eso"
     schema = ESOConfig
     reference_order = 4  # u contains yr''''
+    per_joint = ("omega0", "omegac")
 
     @classmethod
     def supports(cls, plant):

@@ -68,6 +68,8 @@ class NNDSC(Controller):
     schema = NNDSCConfig
     reference_order = 1  # yr and yr'
     complexity_role = "dsc"
+    per_joint = ("c1", "c2", "c3", "c4", "gamma2", "gamma4", "eta2", "eta4", "sigma2", "sigma4", "delta2", "delta4",
+                 "tau2", "tau3", "tau4", "eps2_0", "eps4_0", "rbf.width")
 
     @classmethod
     def supports(cls, plant):
@@ -103,7 +105,7 @@ class NNDSC(Controller):
             W_hat, eps2_hat = ca.SX.sym(f"W_hat{sfx}", N), ca.SX.sym(f"eps2_hat{sfx}")
             theta_hat, eps4_hat = ca.SX.sym(f"theta_hat{sfx}", N), ca.SX.sym(f"eps4_hat{sfx}")
             Z = Z_all if c.rbf_inputs == "all" else ca.vertcat(coord[0][j], coord[2][j])
-            phi = rbf.basis(Z, c.rbf)
+            phi = rbf.basis(Z, c.rbf, j)
             f2_known = F_known[4 * j + 1] if F_known is not None else 0
             f4_known = F_known[4 * j + 3] if F_known is not None else 0
             yr = [d[j] for d in sig.yr]

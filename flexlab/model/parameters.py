@@ -20,6 +20,7 @@ write down, claim P6, and to cross-check the parametric build).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import numbers
 from typing import Any, Sequence
 
@@ -27,18 +28,23 @@ import casadi as ca
 import numpy as np
 
 
-def _is_float(value: Any) -> bool:
-    return isinstance(value, float) or (isinstance(value, numbers.Real) and not isinstance(value, (bool, int)))
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
-def _is_float_list(value: Any) -> bool:
-    return isinstance(value, (list, tuple)) and len(value) > 0 and all(
-        _is_float(v) or (isinstance(v, int) and not isinstance(v, bool)) for v in value)
+def _is_number_list(value: Any) -> bool:
+    return isinstance(value, (list, tuple)) and len(value) > 0 and all(_is_number(v) for v in value)
 
 
-def _is_float_matrix(value: Any) -> bool:
-    return (isinstance(value, (list, tuple)) and len(value) > 0 and all(_is_float_list(row) for row in value)
+def _is_number_matrix(value: Any) -> bool:
+    return (isinstance(value, (list, tuple)) and len(value) > 0 and all(_is_number_list(row) for row in value)
             and len({len(row) for row in value}) == 1)
+
+
+@functools.lru_cache(maxsize=None)
+def _structural_fields(cls: type) -> frozenset[str]:
+    """Fields declared as integers (counts, orders, seeds): structure even though they are numbers."""
+    return frozenset(f.name for f in dataclasses.fields(cls) if str(f.type).split("[")[0].strip() in ("int", "bool"))
 
 
 def elements(value) -> list:
@@ -140,17 +146,25 @@ class ParamView:
         key = f"{self._prefix}.{name}"
         if dataclasses.is_dataclass(value):
             return ParamView(self._params, value, key)
-        if _is_float(value):
+        if name in _structural_fields(type(self._node)):
+            return value
+        if _is_number(value):
             return self._params.scalar(key, value)
-        if _is_float_matrix(value):
+        if _is_number_matrix(value):
             return self._params.matrix(key, value)
-        if _is_float_list(value):
+        if _is_number_list(value):
             return self._params.vector(key, value)
         return value
 
     def raw(self, name: str) -> Any:
         """The config value itself (a number, not a parameter)."""
         return getattr(self._node, name)
+
+    def item(self, name: str, index: int):
+        """Entry ``index`` of a list-of-lists field as a parameter of its own (``prefix.name[index]``)."""
+        value = getattr(self._node, name)[index]
+        key = f"{self._prefix}.{name}[{index}]"
+        return self._params.matrix(key, value) if _is_number_matrix(value) else self._params.vector(key, value)
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("a ParamView is read-only")
