@@ -1,7 +1,8 @@
-"""Batch simulation: both engines stream the metrics Simulator.run would give, in sample order."""
+"""Batch simulation: the engines stream the metrics Simulator.run would give, in sample order."""
 
 from __future__ import annotations
 
+import dataclasses
 import types
 
 import numpy as np
@@ -13,8 +14,9 @@ from flexlab.bench.numpy_loop import NumpyLoop
 from flexlab.config import compose, to_typed
 from flexlab.metrics import compute_metrics
 from flexlab.sim import build_closed_loop
-from flexlab.sim.batch import Batch, rk4_amplification
+from flexlab.sim.batch import Batch
 from flexlab.sim.integrate import Simulator, output_grid
+from flexlab.sim.rk4 import RK4, rk4_amplification
 
 
 def setup(*overrides: str):
@@ -79,6 +81,25 @@ def test_cvodes_engine_is_simulator_run_in_order(paper):
         assert m["max_abs_s1"] == ref["max_abs_s1"]
 
 
+@pytest.mark.parametrize("engine", ["rk4", "idas"])
+def test_an_integrator_serves_simulator_and_batch_alike(paper, engine):
+    """The same integrator object behind both: the same metrics, sample by sample."""
+    cfg, loop, _ = paper
+    single = Simulator(loop, dataclasses.replace(cfg.sim, integrator=engine))
+    expected = [compute_metrics(single.run(p), cfg) for p in PLANTS[[0, 4]]]
+    streamed = list(Batch(loop, cfg, engine=engine, block=2).metrics(PLANTS[[0, 4]]))
+    assert [m["status"] for m in streamed] == ["ok", "diverged"]
+    for got, want in zip(streamed, expected):
+        del got["sim_wall_time_s"], want["sim_wall_time_s"]
+        np.testing.assert_equal(got, want)
+
+
+def test_simulator_checks_the_rk4_step_too():
+    cfg, loop = setup("controller.tau2=0.001")
+    with pytest.raises(ValueError, match="unstable.*raise substeps"):
+        Simulator(loop, dataclasses.replace(cfg.sim, integrator="rk4")).run()
+
+
 def test_start_states_are_per_sample(paper):
     cfg, loop, _ = paper
     X0 = np.tile(loop.x0, (2, 1))
@@ -89,7 +110,7 @@ def test_start_states_are_per_sample(paper):
 
 def test_unstable_fixed_step_is_refused_before_any_work():
     cfg, loop = setup("controller.tau2=0.001")  # filter eigenvalue near -1000
-    batch = Batch(loop, cfg, engine="rk4", substeps=1)
+    batch = Batch(loop, cfg, engine=RK4(substeps=1))
     with pytest.raises(ValueError, match="unstable.*raise substeps"):
         next(batch.metrics(PLANTS[:1]))
     assert rk4_amplification(np.array([-2.7])) < 1 < rk4_amplification(np.array([-2.9]))

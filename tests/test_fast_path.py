@@ -18,7 +18,7 @@ def simulator(*overrides: str) -> Simulator:
 def test_whole_horizon_matches_chunks_on_the_paper_run():
     sim = simulator()
     fast = sim.run()
-    chunked, status, _, _ = sim._chunked(sim.loop.x0, sim.loop.p0)
+    chunked, status, _, _ = sim.solver.chunked(sim.loop.x0, sim.loop.p0)
     assert fast.status.value == status.value == "ok"
     assert fast.states.shape == chunked.shape == (2001, len(sim.loop.x0))
     np.testing.assert_allclose(fast.states, chunked, atol=2e-6)
@@ -27,7 +27,7 @@ def test_whole_horizon_matches_chunks_on_the_paper_run():
 def test_bound_crossing_is_found_at_the_same_sample_by_both_routes():
     sim = simulator("sim.divergence_bound=2.0")
     fast = sim.run()
-    rows, status, message, t_stop = sim._chunked(sim.loop.x0, sim.loop.p0)
+    rows, status, message, t_stop = sim.solver.chunked(sim.loop.x0, sim.loop.p0)
     assert fast.status.value == status.value == "diverged"
     assert fast.t_stop == pytest.approx(t_stop) and len(fast.t) == len(rows)
     assert fast.message == message

@@ -60,7 +60,7 @@ def test_same_work_as_cvodes_with_the_same_method(name, rtol):
     cvodes(x0=loop.x0, p=loop.p0)
     theirs = cvodes.stats()
     out = np.empty((len(grid), loop.X.numel()))
-    code, _, _, (steps, _, evaluations) = METHODS[name](loop, cfg.sim, grid).integrate(loop.p0, loop.x0, out)
+    code, _, _, (steps, _, evaluations) = METHODS[name]().build(loop, cfg.sim, grid).integrate(loop.p0, loop.x0, out)
     assert code == 0
     assert abs(steps / theirs["nsteps"] - 1) < 0.15
     assert abs(evaluations / theirs["nfevals"] - 1) < 0.15
@@ -71,13 +71,14 @@ def test_bdf_takes_large_steps_on_a_stiff_problem_adams_cannot():
     cfg, _ = setup("sim.T=2", "metrics.final_window_s=1", "sim.rtol=1e-8", "sim.atol=1e-10")
     grid, k = output_grid(cfg.sim), 1e4
     t, X, p = ca.SX.sym("t"), ca.SX.sym("X", 1), ca.SX.sym("p", 1)
-    system = types.SimpleNamespace(t=t, X=X, p=p, rhs=-p[0] * (X - ca.cos(t)))
+    system = types.SimpleNamespace(t=t, X=X, p=p, rhs=-p[0] * (X - ca.cos(t)), signals=ca.Function("s", [t, X, p], [X]))
     a, b = k**2 / (1 + k**2), k / (1 + k**2)
     exact = (2.0 - a) * np.exp(-k * grid) + a * np.cos(grid) + b * np.sin(grid)
     steps = {}
     for name, cls in METHODS.items():
         out = np.empty((len(grid), 1))
-        code, n_out, _, (steps[name], _, _) = cls(system, cfg.sim, grid).integrate(np.array([k]), np.array([2.0]), out)
+        solver = cls().build(system, cfg.sim, grid)
+        code, n_out, _, (steps[name], _, _) = solver.integrate(np.array([k]), np.array([2.0]), out)
         assert code == 0 and n_out == len(grid)
         assert np.max(np.abs(out[:, 0] - exact)) < 1e-6
     assert steps["bdf"] < 500 < 5000 < steps["adams"]
@@ -87,7 +88,7 @@ def test_bdf_takes_large_steps_on_a_stiff_problem_adams_cannot():
 def test_newton_solve_equals_a_dense_solve(gamma):
     """BDF's partitioned factorisation solves (I - gamma J) x = b like numpy, for the loop's Jacobian."""
     cfg, loop = setup("sim.integrator=bdf")
-    bdf = BDF(loop, cfg.sim, output_grid(cfg.sim))
+    bdf = BDF().build(loop, cfg.sim, output_grid(cfg.sim))
     jacobian = ca.Function("J", [loop.t, loop.X, loop.p], [ca.densify(ca.jacobian(loop.rhs, loop.X))])
     rng = np.random.default_rng(3)
     for _ in range(3):

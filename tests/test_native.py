@@ -1,4 +1,5 @@
-"""What every compiled C integrator (dopri5, adams, bdf) must do: exact solutions, the stops, batch, no compiler."""
+"""What every compiled C integrator with error control (dopri5, adams, bdf) must do: exact solutions, the stops,
+batch, no compiler; and what the registry and the config must agree on."""
 
 from __future__ import annotations
 
@@ -15,9 +16,12 @@ from flexlab.config.validate import ConfigError, validate
 from flexlab.metrics import compute_metrics
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
-from flexlab.sim.integrate import NATIVE, Simulator, output_grid
+from flexlab.sim.integrate import INTEGRATORS as REGISTRY
+from flexlab.sim.integrate import Simulator, output_grid
+from flexlab.sim.native import NativeIntegrator
+from flexlab.sim.sundials import Sundials
 
-INTEGRATORS = sorted(NATIVE)
+INTEGRATORS = sorted(COMPILED_INTEGRATORS)
 # Worst error each method reaches on the test problems below, at their tolerances.  The multistep
 # methods control the local error only; CVODES's own Adams and BDF at the same tolerances:
 # oscillator 6.5e-9 and 2.1e-8 (ours 6.9e-9 and 1.1e-7), z' = z^2 up to z = 100 1.7e-6 and 7.4e-6 (relative).
@@ -33,21 +37,30 @@ def setup(*overrides: str):
     return cfg, build_closed_loop(cfg)
 
 
+def system(t, X, p, rhs):
+    """The (t, X, p, rhs, signals) a compiled integrator is built from; the state is the one signal."""
+    return types.SimpleNamespace(t=t, X=X, p=p, rhs=rhs, signals=ca.Function("signals", [t, X, p], [X]))
+
+
 def scalar_system(rhs):
-    """x' = rhs(t, x) for one state, as the (t, X, p, rhs) a compiled integrator is built from."""
+    """x' = rhs(t, x) for one state."""
     t, X, p = ca.SX.sym("t"), ca.SX.sym("X", 1), ca.SX.sym("p", 1)
-    return types.SimpleNamespace(t=t, X=X, p=p, rhs=rhs(t, X))
+    return system(t, X, p, rhs(t, X))
 
 
 def forced_oscillator():
     """q'' = -w^2 q (w = p0) and z' = -a z + sin t (a = p1): exact solutions, a time-varying input."""
     t, X, p = ca.SX.sym("t"), ca.SX.sym("X", 3), ca.SX.sym("p", 2)
     rhs = ca.vertcat(X[1], -p[0] ** 2 * X[0], -p[1] * X[2] + ca.sin(t))
-    return types.SimpleNamespace(t=t, X=X, p=p, rhs=rhs)
+    return system(t, X, p, rhs)
 
 
-def test_every_compiled_integrator_the_config_accepts_has_a_driver():
-    assert sorted(COMPILED_INTEGRATORS) == INTEGRATORS
+def test_the_config_offers_the_registered_integrators_with_error_control():
+    """Every name the config accepts is registered as its kind; rk4 (fixed step) is the one it does not offer."""
+    assert all(issubclass(REGISTRY[name], Sundials) for name in SUNDIALS_INTEGRATORS)
+    assert all(issubclass(REGISTRY[name], NativeIntegrator) for name in COMPILED_INTEGRATORS)
+    assert set(REGISTRY) - {*SUNDIALS_INTEGRATORS, *COMPILED_INTEGRATORS} == {"rk4"}
+    assert all(REGISTRY[name].NAME == name for name in REGISTRY)
     for name in SUNDIALS_INTEGRATORS:
         validate(to_typed(compose(["+experiment=paper", f"sim.integrator={name}"])))
     with pytest.raises(ConfigError, match="sim.integrator = 'rk45' is invalid"):
@@ -59,7 +72,7 @@ def test_exact_solution_of_a_linear_system_on_the_grid(name):
     cfg, _ = setup("sim.rtol=1e-10", "sim.atol=1e-12")
     grid = output_grid(cfg.sim)
     w, a, z0 = 2.0, 0.5, 1.0
-    integrator = NATIVE[name](forced_oscillator(), cfg.sim, grid)
+    integrator = REGISTRY[name]().build(forced_oscillator(), cfg.sim, grid)
     out = np.empty((len(grid), 3))
     code, n_out, _, (accepted, _, _) = integrator.integrate(np.array([w, a]), np.array([1.0, 0.0, z0]), out)
     assert code == 0 and n_out == len(grid)
@@ -102,7 +115,7 @@ def test_blow_up_in_finite_time_is_a_step_size_underflow(name):
     """z' = z^2, z(0) = 1 leaves every bound at t = 1, never at a finite sample: the steps shrink to nothing."""
     cfg, _ = setup("sim.divergence_bound=1e300", "sim.T=2", "metrics.final_window_s=1")
     grid = output_grid(cfg.sim)
-    integrator = NATIVE[name](scalar_system(lambda t, X: X**2), cfg.sim, grid)
+    integrator = REGISTRY[name]().build(scalar_system(lambda t, X: X**2), cfg.sim, grid)
     out = np.empty((len(grid), 1))
     states, status, message, t_stop = integrator.judge(out, *integrator.integrate(np.zeros(1), np.ones(1), out)[:3])
     assert status.value == "failed" and "underflow" in message
@@ -115,7 +128,7 @@ def test_right_hand_side_non_finite_past_a_point_is_diverged_there(name):
     """z' = sqrt(0.5 - t) is NaN for t > 0.5: every step past it fails, whatever its size."""
     cfg, _ = setup("sim.T=1", "metrics.final_window_s=0.5")
     grid = output_grid(cfg.sim)
-    integrator = NATIVE[name](scalar_system(lambda t, X: ca.sqrt(0.5 - t) + 0 * X), cfg.sim, grid)
+    integrator = REGISTRY[name]().build(scalar_system(lambda t, X: ca.sqrt(0.5 - t) + 0 * X), cfg.sim, grid)
     out = np.empty((len(grid), 1))
     states, status, message, t_stop = integrator.judge(out, *integrator.integrate(np.zeros(1), np.zeros(1), out)[:3])
     assert status.value == "diverged" and "non-finite" in message
@@ -123,6 +136,21 @@ def test_right_hand_side_non_finite_past_a_point_is_diverged_there(name):
     assert len(states) == np.sum(grid <= t_stop) >= 50  # every sample up to where it stopped
     exact = (0.5**1.5 - (0.5 - grid[:len(states)]) ** 1.5) / 1.5
     np.testing.assert_allclose(states[:, 0], exact, atol=1e-6)
+
+
+@pytest.mark.parametrize("overrides", [(), ALL_TAU_FAST], ids=["paper", "diverging"])
+@pytest.mark.parametrize("name", [*INTEGRATORS, "rk4"])
+def test_the_driver_call_writes_the_signals_with_casadis_numbers(name, overrides):
+    """At every output row it keeps, the driver evaluates the loop's signals: bit for bit CasADi's evaluator."""
+    cfg, loop = setup(*overrides)
+    grid = output_grid(cfg.sim)
+    solver = REGISTRY[name]().build(loop, cfg.sim, grid)
+    out, signals = np.empty((len(grid), loop.X.numel())), np.full((len(loop.signal_names), len(grid)), np.nan)
+    _, n_out, _, _ = solver.integrate(loop.p0, loop.x0, out, signals)
+    assert (n_out == len(grid)) == (not overrides)
+    evaluated = np.array(loop.signals.map(n_out)(grid[:n_out], out[:n_out].T, loop.p0))
+    np.testing.assert_array_equal(signals[:, :n_out], evaluated)
+    assert np.isnan(signals[:, n_out:]).all()  # rows not kept are not written
 
 
 @pytest.mark.parametrize("name", INTEGRATORS)

@@ -28,7 +28,7 @@ from flexlab.config.schema import COMPILED_INTEGRATORS, FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
-from flexlab.sim.compile import CACHE_ENV
+from flexlab.sim.cache import CACHE_ENV
 from flexlab.sim.integrate import Simulator, output_grid
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -106,7 +106,7 @@ def build_times(cfg: FlexlabConfig) -> dict:
             "codegen_s": cold.compiled.timings.get("codegen_s", 0.0),
             "compile_and_load_s": cold.compiled.timings.get("compile_and_load_s", 0.0),
             "simulator_warm_cache_s": warm.build_time_s, "warm_cache_hit": warm.compiled.cache_hit,
-            "simulator_uncompiled_s": never.build_time_s, "bdf_library_cold_s": bdf_cold.native.build_time_s}
+            "simulator_uncompiled_s": never.build_time_s, "bdf_library_cold_s": bdf_cold.solver.build_time_s}
 
 
 def _with(cfg: FlexlabConfig, **sim) -> FlexlabConfig:
@@ -136,7 +136,7 @@ def flexlab_runs(cfg: FlexlabConfig, repeat: int) -> dict:
     next(rk4.metrics(one))
     median, times, metrics, cpu = timed(lambda: next(rk4.metrics(one)), repeat)
     out["rk4"] = {"median_s": median, "min_s": min(times), "cpu_median_s": cpu, "runs": repeat,
-                  "backend": rk4.compiled.backend, "step_s": rk4.h, "status": metrics["status"],
+                  "backend": rk4.compiled.backend, "step_s": rk4.solver.step_s, "status": metrics["status"],
                   "max_abs_s1_final": metrics["max_abs_s1_final"]}
     return out
 
@@ -145,11 +145,11 @@ def native_integration(loop, cfg: FlexlabConfig, repeat: int) -> dict:
     """A compiled integrator's C call alone (states on the grid, no signals, no SimResult): its own cost."""
     sim = Simulator(loop, cfg.sim)
     out = np.empty((len(sim.grid), loop.X.numel()))
-    sim.native.integrate(loop.p0, loop.x0, out)
-    median, times, (code, _, _, stats), cpu = timed(lambda: sim.native.integrate(loop.p0, loop.x0, out), repeat)
+    sim.solver.integrate(loop.p0, loop.x0, out)
+    median, times, (code, _, _, stats), cpu = timed(lambda: sim.solver.integrate(loop.p0, loop.x0, out), repeat)
     return {"median_s": median, "min_s": min(times), "cpu_median_s": cpu, "runs": repeat, "rtol": cfg.sim.rtol,
             "status_code": code, "accepted_steps": int(stats[0]), "rejected_steps": int(stats[1]),
-            "rhs_evaluations": int(stats[2]), "build_s": sim.native.build_time_s}
+            "rhs_evaluations": int(stats[2]), "build_s": sim.solver.build_time_s}
 
 
 def scipy_run(cfg: FlexlabConfig, repeat: int) -> dict:
@@ -206,7 +206,7 @@ def batch_runs(cfg: FlexlabConfig, n: int, workers: int) -> dict:
         finals[engine] = np.array([m["max_abs_s1_final"] if m["max_abs_s1_final"] is not None else np.nan
                                    for m in metrics], float)
         out[engine] = {"sims": n, "workers": workers, "wall_s": wall, "sims_per_s": n / wall,
-                       "build_s": batch.build_time_s, "step_s": batch.h if engine == "rk4" else None,
+                       "build_s": batch.build_time_s, "step_s": batch.solver.step_s if engine == "rk4" else None,
                        "not_ok": sum(m["status"] != "ok" for m in metrics)}
     for engine in BATCH_ENGINES[:-1]:
         ok = np.isfinite(finals[engine]) & np.isfinite(finals["cvodes"])

@@ -7,7 +7,7 @@ and the controller use the nominal model, fixed at build time.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import casadi as ca
@@ -43,6 +43,7 @@ class ClosedLoop:
     logged: dict[str, ca.SX]  # every logged signal as an expression of (t, X, p)
     # (x(0), x̂(0)) -> the whole closed-loop start, controller states started as its law says
     start_state: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    param_names: list[str] = field(default_factory=lambda: list(PARAM_NAMES))  # the entries of p
 
     @property
     def ode(self) -> ca.Function:

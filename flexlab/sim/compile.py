@@ -1,25 +1,16 @@
-"""Compile CasADi functions to a shared library with the system C compiler, cached on disk.
+"""Compile CasADi functions to a shared library with the system C compiler, or fall back to CasADi's evaluator.
 
-CasADi generates C for the functions (plus the Jacobians an implicit
-integrator asks for), the system compiler builds one shared library, and
-``casadi.external`` loads it back as ``Function`` objects with the same names,
-inputs and outputs.  The library is named by a hash of everything that decides
-its contents (the generated source, the compiler, its flags, the CasADi
-version), so a second run with the same model loads it without compiling.
+CasADi generates C for the functions (plus the Jacobians an implicit integrator asks for), the
+on-disk cache of :mod:`flexlab.sim.cache` builds (or finds) one shared library, and
+``casadi.external`` loads it back as ``Function`` objects with the same names, inputs and outputs.
 
-With no compiler (or ``mode = "never"``) the functions are returned as they
-are and CasADi's own evaluator runs them: slower, same numbers.  The flags
-avoid ``-ffast-math`` and fused multiply-add contraction for that reason.
+With no compiler (or ``mode = "never"``), or when the compiler fails, the functions are returned as
+they are and CasADi's own evaluator runs them: slower, same numbers (the flags avoid ``-ffast-math``
+and fused multiply-add contraction for that reason).
 """
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -28,23 +19,12 @@ from typing import Sequence
 
 import casadi as ca
 
+from flexlab.sim.cache import BuildError, Source, find_compiler, load
+
 MODES = ("auto", "never")
-FLAGS = ("-O3", "-fPIC", "-shared", "-ffp-contract=off")
-CACHE_ENV = "FLEXLAB_CACHE_DIR"
+MODEL_FILE = "flexlab_model.c"
 
-
-def cache_dir() -> Path:
-    """Where compiled libraries live: ``$FLEXLAB_CACHE_DIR``, else ``~/.cache/flexlab/casadi``."""
-    root = os.environ.get(CACHE_ENV)
-    return Path(root) if root else Path.home() / ".cache" / "flexlab" / "casadi"
-
-
-def find_compiler() -> str | None:
-    """The C compiler to use: ``$CC`` if set (empty or missing means none), else cc or gcc on PATH."""
-    if "CC" in os.environ:
-        cc = os.environ["CC"].strip()
-        return shutil.which(cc) if cc else None
-    return shutil.which("cc") or shutil.which("gcc")
+__all__ = ["MODES", "Compiled", "compile_functions", "find_compiler", "generate_source"]
 
 
 @dataclass
@@ -61,22 +41,16 @@ class Compiled:
 
 
 def generate_source(functions: Sequence[ca.Function], with_jacobian: Sequence[bool]) -> str:
-    """C source of the functions, each followed by its Jacobian when asked (``jac_<name>``)."""
-    gen = ca.CodeGenerator("flexlab_model.c", {"with_header": False})
+    """C source of the functions, each followed by its Jacobian when asked (``jac_<name>``).
+
+    The C types are fixed (``double``, ``long long``) so that flexlab's own C can call them.
+    """
+    gen = ca.CodeGenerator(MODEL_FILE, {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"})
     for fn, jac in zip(functions, with_jacobian):
         gen.add(fn)
         if jac:
             gen.add(fn.jacobian())
     return gen.dump()
-
-
-def library_key(source: str, compiler: str) -> str:
-    """Hash of what determines the library: source, compiler identity, flags, CasADi version."""
-    digest = hashlib.sha256()
-    for part in (source, compiler, _compiler_version(compiler), " ".join(FLAGS), ca.__version__):
-        digest.update(part.encode())
-        digest.update(b"\0")
-    return digest.hexdigest()[:20]
 
 
 def compile_functions(functions: Sequence[ca.Function], with_jacobian: Sequence[bool] | None = None,
@@ -92,46 +66,14 @@ def compile_functions(functions: Sequence[ca.Function], with_jacobian: Sequence[
     if compiler is None:
         return Compiled(functions, "casadi", reason="no C compiler found (cc/gcc on PATH, or $CC)")
     start = time.perf_counter()
-    source = generate_source(functions, with_jacobian)
+    source = Source(MODEL_FILE, generate_source(functions, with_jacobian), ours=False)
     codegen_s = time.perf_counter() - start
     try:
-        library, hit = shared_library(source, compiler)
-    except (OSError, subprocess.CalledProcessError) as err:
-        detail = getattr(err, "stderr", "") or str(err)
-        warnings.warn(f"flexlab: compiling the model failed, using CasADi's evaluator: {detail}", stacklevel=2)
-        return Compiled(functions, "casadi", reason=f"compiler failed: {str(detail)[:200]}")
-    loaded = [ca.external(fn.name(), str(library)) for fn in functions]
+        loaded, library, hit = load([source], compiler,
+                                    lambda path: [ca.external(fn.name(), str(path)) for fn in functions])
+    except BuildError as err:
+        warnings.warn(f"flexlab: compiling the model failed, using CasADi's evaluator: {err}", stacklevel=2)
+        return Compiled(functions, "casadi", reason=f"compiler failed: {err}")
     total = time.perf_counter() - start
     return Compiled(loaded, "compiled", library, hit, total,
                     timings={"codegen_s": codegen_s, "compile_and_load_s": total - codegen_s})
-
-
-def shared_library(source: str, compiler: str) -> tuple[Path, bool]:
-    """The cached shared library of C ``source`` (built now if the cache lacks it), and whether it was cached.
-
-    Raises ``OSError`` / ``subprocess.CalledProcessError`` when the compiler fails.
-    """
-    library = cache_dir() / f"flexlab_{library_key(source, compiler)}.so"
-    hit = library.exists()
-    if not hit:
-        _build(source, compiler, library)
-    return library, hit
-
-
-def _build(source: str, compiler: str, library: Path) -> None:
-    """Compile into a temporary file beside ``library`` and rename it there (safe for concurrent runs)."""
-    library.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=library.parent, prefix=".build-") as tmp:
-        c_file, so_file = Path(tmp) / "model.c", Path(tmp) / "model.so"
-        c_file.write_text(source)
-        subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(so_file), "-lm"],
-                       check=True, capture_output=True, text=True)
-        os.replace(so_file, library)
-
-
-@functools.lru_cache(maxsize=None)
-def _compiler_version(compiler: str) -> str:
-    try:
-        return subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=10).stdout
-    except (OSError, subprocess.SubprocessError):
-        return ""

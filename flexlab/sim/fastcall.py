@@ -35,3 +35,8 @@ class BufferedCall:
             arg[:] = np.ravel(value, order="F")
         self._eval()
         return self._out.reshape(self._shape).copy()
+
+
+def pad_rows(rows: np.ndarray, n: int) -> np.ndarray:
+    """``rows`` extended to ``n`` rows by repeating the last one (a map has a fixed size)."""
+    return np.vstack([rows, np.repeat(rows[-1:], n - len(rows), axis=0)])

@@ -1,194 +1,227 @@
-"""A whole simulation as one call of a compiled C integrator.
+"""A whole simulation as one call of a compiled C integrator (the drivers in ``flexlab/sim/c``).
 
-The loop's right-hand side is generated as C by CasADi and compiled in the
-same translation unit as a small integrator driver (``flexlab.sim.dopri5``,
-``flexlab.sim.adams``), so a whole run — steps, rejections, the output grid —
-happens in C with no Python per step.  The library is built and cached by
-:func:`flexlab.sim.compile.shared_library` (hash of the source, the compiler,
-its flags and CasADi's version) and loaded with ``ctypes``, which releases the
-GIL during the call: a batch runs samples on several threads.
+The loop's right-hand side (with its Jacobian when the driver needs it) and its logged signals are
+generated as C by CasADi and linked with a fixed C driver (``dopri5.c``, ``multistep.c``, ``rk4.c``)
+and ``common.c``; the few model-dependent numbers (state and signal counts, work-array sizes) are a
+generated header, ``native_model.h``.  A whole run — steps, rejections, the output grid and the
+signals at every output sample — happens in C with no Python per step.  The library is built
+and cached by :mod:`flexlab.sim.cache` and loaded with ``ctypes``, which releases the GIL
+during the call: a batch runs samples on several threads.
 
-Every driver has the same C signature and the same stops.  Divergence is
-judged as in :class:`flexlab.sim.integrate.Simulator`: the run stops at the
-first output sample that is non-finite or beyond ``sim.divergence_bound``.
-A right-hand side that stays non-finite however small the step (the loop left
-its domain) ends the run ``diverged`` too, as a SUNDIALS stop on a non-finite
-right-hand side does.  ``sim.max_num_steps`` bounds the attempted steps of the
-whole run; exhausting it, a step below the rounding of t otherwise, or a step
-the method cannot complete is ``failed``.  A driver needs a C compiler: with none (or ``sim.compile =
-never``) building it raises :class:`flexlab.config.validate.ConfigError`;
-there is no fallback.
+Every driver has the one C signature and the return codes of ``c/native.h``, which this module
+reads from there.  Divergence is judged as in ``Simulator``: the run stops at the first output sample
+that is non-finite or beyond ``sim.divergence_bound``.  A right-hand side that stays non-finite
+however small the step (the loop left its domain) ends the run ``diverged`` too, as a SUNDIALS stop
+on a non-finite right-hand side does.  ``sim.max_num_steps`` bounds the attempted steps of the whole
+run; exhausting it, a step below the rounding of t otherwise, or a step the method cannot complete
+is ``failed``.  A driver needs a C compiler: with none (or ``sim.compile = never``), or a compiler
+that fails, building it raises :class:`flexlab.config.validate.ConfigError` (one line); there is no
+fallback.
 """
 
 from __future__ import annotations
 
 import ctypes
-import subprocess
+import re
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import ClassVar, Iterator
 
 import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import SimConfig
 from flexlab.config.validate import ConfigError
-from flexlab.sim.compile import find_compiler, generate_source, shared_library
+from flexlab.sim.cache import BuildError, Source, find_compiler, load
+from flexlab.sim.compile import MODEL_FILE, Compiled, generate_source
+from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
 from flexlab.sim.result import Status, beyond_bound_message
 
-# Return codes shared by every driver (the C enums repeat them).
-OK, DIVERGED, MAX_STEPS, UNDERFLOW, NONFINITE, STEP_FAILED = 0, 1, 2, 3, 4, 5
-RHS_NAME, JAC_NAME = "flexlab_native_rhs", "flexlab_native_jac"
+C_DIR = Path(__file__).with_name("c")
+RHS_NAME, SIGNALS_NAME, JAC_NAME = "flexlab_native_rhs", "flexlab_native_signals", "flexlab_native_jac"
+_C_TYPES = {"double": ctypes.c_double, "long long": ctypes.c_longlong, "int": ctypes.c_int}
 
 
-def native_functions(loop, jacobian: bool) -> list[ca.Function]:
-    """The functions a driver calls: f(t, x, p), and if asked its dense Jacobian df/dx (column-major)."""
+def read_header(text: str) -> tuple[dict[str, int], list[tuple[str, object]]]:
+    """The return codes (``enum flexlab_status``, without the ``FLEXLAB_`` prefix) and the driver signature
+    (``typedef ... flexlab_driver``) as (parameter name, ctypes type) pairs, pointers as ``c_void_p``."""
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    enum = re.search(r"enum\s+flexlab_status\s*\{(.*?)\}", text, re.S)
+    typedef = re.search(r"typedef\s+int\s+flexlab_driver\s*\((.*?)\)\s*;", text, re.S)
+    if enum is None or typedef is None:
+        raise ValueError("native.h: enum flexlab_status or typedef flexlab_driver not found")
+    codes = {name.removeprefix("FLEXLAB_"): int(value)
+             for name, value in re.findall(r"(\w+)\s*=\s*(\d+)", enum.group(1))}
+    params = []
+    for decl in typedef.group(1).split(","):
+        match = re.fullmatch(r"\s*(?:const\s+)?([a-z ]+?)\s*(\*?)\s*(\w+)\s*", decl)
+        if match is None or (not match.group(2) and match.group(1) not in _C_TYPES):
+            raise ValueError(f"native.h: cannot read the parameter {decl.strip()!r} of flexlab_driver")
+        params.append((match.group(3), ctypes.c_void_p if match.group(2) else _C_TYPES[match.group(1)]))
+    return codes, params
+
+
+CODES, SIGNATURE = read_header((C_DIR / "native.h").read_text())
+
+
+def model_functions(loop, jacobian: bool) -> list[ca.Function]:
+    """The functions a driver calls: f(t, x, p), the logged signals, and if asked the dense df/dx (column-major)."""
+    t, X, p = loop.t, loop.X, loop.p
     rhs = ca.densify(loop.rhs)
-    functions = [ca.Function(RHS_NAME, [loop.t, loop.X, loop.p], [rhs])]
+    functions = [ca.Function(RHS_NAME, [t, X, p], [rhs]),
+                 ca.Function(SIGNALS_NAME, [t, X, p], [ca.densify(loop.signals(t, X, p))])]
     if jacobian:
-        functions.append(ca.Function(JAC_NAME, [loop.t, loop.X, loop.p], [ca.densify(ca.jacobian(rhs, loop.X))]))
+        functions.append(ca.Function(JAC_NAME, [t, X, p], [ca.densify(ca.jacobian(rhs, X))]))
     return functions
 
 
-def driver_header(functions: list[ca.Function]) -> str:
-    """``#define``s that specialise a driver to the functions: names, state size, work-array sizes (the max)."""
-    sizes = {"NX": functions[0].nnz_in(1), "RHS": functions[0].name()}
-    if len(functions) > 1:
-        sizes["JAC"] = functions[1].name()
+def model_header(functions: list[ca.Function]) -> str:
+    """``native_model.h``: the names, the state and signal counts, CasADi's work-array sizes (the max)."""
+    rhs, signals = functions[:2]
+    defines = {"NX": rhs.nnz_in(1), "NSIG": signals.nnz_out(0), "RHS": RHS_NAME, "SIGNALS": SIGNALS_NAME}
+    if len(functions) > 2:
+        defines["JAC"] = JAC_NAME
     for size in ("sz_arg", "sz_res", "sz_iw", "sz_w"):
-        sizes[size.upper()] = max(getattr(f, size)() for f in functions)
-    return "".join(f"#define NATIVE_{k} {v}\n" for k, v in sizes.items())
+        defines[size.upper()] = max(getattr(f, size)() for f in functions)
+    return ("/* generated by flexlab.sim.native for one closed loop */\n"
+            + "".join(f"#define NATIVE_{k} {v}\n" for k, v in defines.items()))
 
 
-# The right-hand side call and the output checks every driver uses (after driver_header).
-COMMON = r"""
-#include <float.h>
-#include <math.h>
-#include <string.h>
+class NativeIntegrator(Integrator):
+    """A compiled C driver: ``C_FILE`` in ``flexlab/sim/c`` defines ``flexlab_<NAME>``.
 
-#define NX NATIVE_NX
-enum { OK = 0, DIVERGED = 1, MAX_STEPS = 2, UNDERFLOW = 3, NONFINITE = 4, STEP_FAILED = 5 };
-
-typedef struct {
-  const double *p;
-  casadi_int iw[NATIVE_SZ_IW + 1];
-  casadi_real w[NATIVE_SZ_W + 1];
-  long long nfev;
-} rhs_ctx;
-
-static void rhs(rhs_ctx *c, double t, const double *x, double *dx) {
-  const casadi_real *arg[NATIVE_SZ_ARG + 1] = {0};
-  casadi_real *res[NATIVE_SZ_RES + 1] = {0};
-  arg[0] = &t; arg[1] = x; arg[2] = c->p; res[0] = dx;
-  NATIVE_RHS(arg, res, c->iw, c->w, 0);
-  c->nfev++;
-}
-
-#ifdef NATIVE_JAC
-/* df/dx at (t, x), NX x NX column-major. */
-static void jacobian(rhs_ctx *c, double t, const double *x, double *J) {
-  const casadi_real *arg[NATIVE_SZ_ARG + 1] = {0};
-  casadi_real *res[NATIVE_SZ_RES + 1] = {0};
-  arg[0] = &t; arg[1] = x; arg[2] = c->p; res[0] = J;
-  NATIVE_JAC(arg, res, c->iw, c->w, 0);
-}
-#endif
-
-/* 1 if every entry is finite and within the bound (NaN fails the comparison). */
-static int within(const double *x, double bound) {
-  int ok = 1;
-  for (int i = 0; i < NX; ++i) ok &= fabs(x[i]) <= bound;
-  return ok;
-}
-
-static int all_finite(const double *x) {
-  for (int i = 0; i < NX; ++i)
-    if (!isfinite(x[i])) return 0;
-  return 1;
-}
-"""
-
-
-class NativeIntegrator:
-    """A compiled integrator of one closed loop on the output grid ``grid``.
-
-    Subclasses give ``NAME`` (the ``sim.integrator`` value and the C entry
-    point ``flexlab_<NAME>``), ``DRIVER`` (its C source, or override
-    :meth:`driver_source` when it depends on the model) and ``STEP_FAILED``
-    (what a step the method cannot complete means, for the message).
+    ``JACOBIAN``: does the driver call the Jacobian; ``STEP_FAILED``: what a step the method cannot
+    complete means, for the message; :meth:`generated`: the driver's own generated headers.
     """
 
-    NAME = ""
-    DRIVER = ""
-    JACOBIAN = False  # does the driver call jacobian()?
-    STEP_FAILED = "the step could not be completed"
+    C_FILE: ClassVar[str] = ""
+    JACOBIAN: ClassVar[bool] = False
+    STEP_FAILED: ClassVar[str] = "the step could not be completed"
 
-    def __init__(self, loop, cfg: SimConfig, grid: np.ndarray):
+    def generated(self, functions: list[ca.Function]) -> dict[str, str]:
+        """Generated headers the driver includes, by file name (none by default)."""
+        return {}
+
+    def sources(self, functions: list[ca.Function]) -> list[Source]:
+        """Every file of the library: CasADi's C, the generated headers, flexlab's fixed C."""
+        generated = {"native_model.h": model_header(functions), **self.generated(functions)}
+        return [Source(MODEL_FILE, generate_source(functions, [False] * len(functions)), ours=False),
+                *(Source(name, text) for name, text in generated.items()),
+                *(Source(name, (C_DIR / name).read_text()) for name in ("native.h", "common.c", self.C_FILE))]
+
+    def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> NativeSolver:
+        return NativeSolver(self, loop, sim_cfg, grid)
+
+
+class NativeSolver(LoopSolver):
+    """A compiled driver's library for one closed loop on the output grid ``grid``."""
+
+    def __init__(self, integrator: NativeIntegrator, loop, cfg: SimConfig, grid: np.ndarray):
         start = time.perf_counter()
+        name = integrator.NAME
         compiler = find_compiler()
         if cfg.compile == "never" or compiler is None:
             why = ("sim.compile = never" if cfg.compile == "never"
                    else "no C compiler was found (cc/gcc on PATH, or $CC)")
-            raise ConfigError("sim.integrator", self.NAME, f"the {self.NAME} integrator runs only as compiled C, "
+            raise ConfigError("sim.integrator", name, f"the {name} integrator runs only as compiled C, "
                               f"and {why}; use sim.integrator = cvodes (CasADi's evaluator works without a compiler)")
-        self.cfg, self.grid = cfg, np.ascontiguousarray(grid, float)
-        self.nx, self.n_p = loop.X.numel(), loop.p.numel()
-        functions = native_functions(loop, self.JACOBIAN)
-        source = (generate_source(functions, [False] * len(functions)) + driver_header(functions) + COMMON
-                  + self.driver_source(functions))
+        self.integrator, self.cfg, self.grid = integrator, cfg, np.ascontiguousarray(grid, float)
+        functions = model_functions(loop, integrator.JACOBIAN)
+        self.nx, self.n_p, self.n_signals = loop.X.numel(), loop.p.numel(), functions[1].nnz_out(0)
         try:
-            self.library, self.cache_hit = shared_library(source, compiler)
-        except (OSError, subprocess.CalledProcessError) as err:
-            detail = getattr(err, "stderr", "") or str(err)
-            raise RuntimeError(f"flexlab: compiling the {self.NAME} integrator failed: {str(detail)[:2000]}") from err
-        self._library_handle = ctypes.CDLL(str(self.library))
-        call = getattr(self._library_handle, f"flexlab_{self.NAME}")
-        vec = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
-        call.restype = ctypes.c_int
-        call.argtypes = [vec, vec, vec, ctypes.c_longlong, ctypes.c_double, ctypes.c_double, ctypes.c_double,
-                         ctypes.c_longlong, vec, ctypes.POINTER(ctypes.c_longlong),
-                         ctypes.POINTER(ctypes.c_double), np.ctypeslib.ndpointer(np.int64)]
-        self._call = call
+            library, self.library, self.cache_hit = load(integrator.sources(functions), compiler,
+                                                         lambda path: ctypes.CDLL(str(path)))
+        except BuildError as err:
+            raise ConfigError("sim.integrator", name, f"the {name} integrator runs only as compiled C, "
+                              f"and building it failed: {err}") from None
+        self._handle = library
+        self._call = getattr(library, f"flexlab_{name}")
+        self._call.restype = ctypes.c_int
+        self._call.argtypes = [kind for _, kind in SIGNATURE]
         self.build_time_s = time.perf_counter() - start
+        self.compiled = Compiled([], "compiled", self.library, self.cache_hit, self.build_time_s)
 
-    def driver_source(self, functions: list[ca.Function]) -> str:
-        """The driver's C source for the loop's functions (by default the same for every loop)."""
-        return self.DRIVER
+    def integrate(self, p: np.ndarray, x0: np.ndarray, out: np.ndarray,
+                  signals: np.ndarray | None = None) -> tuple[int, int, float, np.ndarray]:
+        """Fill ``out`` (n_grid x nx) and, if given, ``signals`` (n_signals x n_grid); return (code, rows
+        written, stop time, [accepted steps, failed attempts, f evaluations]).
 
-    def integrate(self, p: np.ndarray, x0: np.ndarray, out: np.ndarray) -> tuple[int, int, float, np.ndarray]:
-        """Fill ``out`` (n_grid x nx); return (code, rows written, stop time, [accepted, rejected, f evals]).
-
-        Releases the GIL while it runs, so threads may call it concurrently (with distinct ``out``).
+        Releases the GIL while it runs, so threads may call it concurrently (with distinct outputs).
         """
         x0, p = np.ascontiguousarray(x0, float), np.ascontiguousarray(p, float)
-        if x0.shape != (self.nx,) or p.shape != (self.n_p,) or out.shape != (len(self.grid), self.nx):
-            raise ValueError(f"{self.NAME}: x0 must have shape ({self.nx},), p ({self.n_p},) and out "
-                             f"({len(self.grid)}, {self.nx}); got {x0.shape}, {p.shape}, {out.shape}")
-        n_out, t_end, stats = ctypes.c_longlong(0), ctypes.c_double(0.0), np.zeros(3, np.int64)
-        code = self._call(x0, p, self.grid,
-                          len(self.grid), self.cfg.rtol, self.cfg.atol, self.cfg.divergence_bound,
-                          self.cfg.max_num_steps, out, ctypes.byref(n_out), ctypes.byref(t_end), stats)
-        return code, n_out.value, t_end.value, stats
+        n_grid = len(self.grid)
+        if x0.shape != (self.nx,) or p.shape != (self.n_p,) or not _writable(out, (n_grid, self.nx)):
+            raise ValueError(f"{self.integrator.NAME}: x0 must have shape ({self.nx},), p ({self.n_p},) (the loop's "
+                             f"runtime parameters) and out ({n_grid}, {self.nx}), C-contiguous float64; got "
+                             f"{x0.shape}, {p.shape}, {out.shape}")
+        if signals is not None and not _writable(signals, (self.n_signals, n_grid)):
+            raise ValueError(f"{self.integrator.NAME}: signals must have shape ({self.n_signals}, {n_grid}), "
+                             f"C-contiguous float64; got {signals.shape}")
+        n_out, t_end, stats = np.zeros(1, np.int64), np.zeros(1), np.zeros(3, np.int64)
+        cfg = self.cfg
+        values = {"x0": x0.ctypes.data, "p": p.ctypes.data, "grid": self.grid.ctypes.data, "n_grid": n_grid,
+                  "rtol": cfg.rtol, "atol": cfg.atol, "bound": cfg.divergence_bound, "max_steps": cfg.max_num_steps,
+                  "out": out.ctypes.data, "signals": None if signals is None else signals.ctypes.data,
+                  "n_out": n_out.ctypes.data, "t_end": t_end.ctypes.data, "stats": stats.ctypes.data}
+        code = self._call(*(values[name] for name, _ in SIGNATURE))
+        return code, int(n_out[0]), float(t_end[0]), stats
 
     def judge(self, out: np.ndarray, code: int, n_out: int,
               t_end: float) -> tuple[np.ndarray, Status, str, float | None]:
-        """States reached, status, message, stop time — as :meth:`Simulator.judge` reports them."""
-        states, name = out[:n_out], self.NAME
-        if code == OK:
+        """States reached, status, message, stop time — as the SUNDIALS route reports them."""
+        states, name, cfg = out[:n_out], self.integrator.NAME, self.cfg
+        if code == CODES["OK"]:
             return states, Status.OK, "", None
-        if code == DIVERGED:
-            return states, Status.DIVERGED, beyond_bound_message(self.cfg.divergence_bound, t_end), t_end
-        if code == NONFINITE:
+        if code == CODES["DIVERGED"]:
+            return states, Status.DIVERGED, beyond_bound_message(cfg.divergence_bound, t_end), t_end
+        if code == CODES["NONFINITE"]:
             return (states, Status.DIVERGED, f"closed-loop right-hand side became non-finite at t = {t_end:.6g} s "
                     f"({name}: so did every retry with a smaller step)", t_end)
-        if code == MAX_STEPS:
-            return (states, Status.FAILED, f"{name}: sim.max_num_steps = {self.cfg.max_num_steps} steps used up "
-                    f"at t = {t_end:.6g} s (rtol {self.cfg.rtol:g})", t_end)
-        if code == UNDERFLOW:
+        if code == CODES["MAX_STEPS"]:
+            return (states, Status.FAILED, f"{name}: sim.max_num_steps = {cfg.max_num_steps} steps used up "
+                    f"at t = {t_end:.6g} s (rtol {cfg.rtol:g})", t_end)
+        if code == CODES["UNDERFLOW"]:
             return (states, Status.FAILED, f"{name}: step size underflow at t = {t_end:.6g} s "
                     "(the step fell below the rounding of t)", t_end)
-        return states, Status.FAILED, f"{name}: {self.STEP_FAILED} at t = {t_end:.6g} s", t_end
+        return states, Status.FAILED, f"{name}: {self.integrator.STEP_FAILED} at t = {t_end:.6g} s", t_end
 
-    def run(self, p: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, Status, str, float | None]:
-        """One run: states on the grid (cut where it stopped), status, message, stop time."""
-        out = np.empty((len(self.grid), self.nx))
-        code, n_out, t_end, _ = self.integrate(p, x0, out)
-        return self.judge(out, code, n_out, t_end)
+    def run(self, p: np.ndarray, x0: np.ndarray) -> Trajectory:
+        start = time.perf_counter()
+        out, signals = self._buffers()
+        return self._trajectory(out, signals, *self.integrate(p, x0, out, signals)[:3], start)
+
+    def batch(self, P: np.ndarray, X0: np.ndarray, workers: int, block: int) -> Iterator[Trajectory]:
+        """Up to ``block`` samples in flight on the threads while finished ones are yielded, in order."""
+
+        def one(k: int, out: np.ndarray, signals: np.ndarray) -> tuple:
+            start = time.perf_counter()
+            code, n_out, t_end, _ = self.integrate(P[k], X0[k], out, signals)
+            return out, signals, code, n_out, t_end, time.perf_counter() - start
+
+        def finished(future) -> Trajectory:
+            *run, wall = future.result()
+            return self._trajectory(*run, time.perf_counter() - wall)
+
+        with ThreadPoolExecutor(workers) as pool:
+            pending: deque = deque()
+            for k in range(len(P)):
+                pending.append(pool.submit(one, k, *self._buffers()))
+                if len(pending) == block:
+                    yield finished(pending.popleft())
+            while pending:
+                yield finished(pending.popleft())
+
+    def _buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.empty((len(self.grid), self.nx)), np.empty((self.n_signals, len(self.grid)))
+
+    def _trajectory(self, out: np.ndarray, signals: np.ndarray, code: int, n_out: int, t_end: float,
+                    start: float) -> Trajectory:
+        states, status, message, t_stop = self.judge(out, code, n_out, t_end)
+        return Trajectory(states, status, message, t_stop, signals[:, :n_out], time.perf_counter() - start)
+
+
+def _writable(array: np.ndarray, shape: tuple[int, int]) -> bool:
+    return (isinstance(array, np.ndarray) and array.shape == shape and array.dtype == np.float64
+            and array.flags.c_contiguous and array.flags.writeable)

@@ -1,0 +1,77 @@
+/* flexlab's compiled integrators: the one entry-point signature, the return codes and the helpers
+   every driver shares (defined in common.c).  flexlab/sim/native.py reads the return codes and the
+   signature from this file: they are written here only.
+
+   A library is one closed loop: the CasADi-generated functions of the loop (right-hand side, its
+   Jacobian if the driver asks for it, the logged signals) with the sizes and names in the generated
+   native_model.h, one driver (dopri5.c, multistep.c, rk4.c) and common.c. */
+#ifndef FLEXLAB_NATIVE_H
+#define FLEXLAB_NATIVE_H
+
+#include "native_model.h" /* generated: NATIVE_NX, NATIVE_NSIG, NATIVE_SZ_*, NATIVE_RHS, NATIVE_SIGNALS [, NATIVE_JAC] */
+
+#define NX NATIVE_NX
+
+/* How a run ended. */
+enum flexlab_status {
+  FLEXLAB_OK = 0,         /* every grid point reached */
+  FLEXLAB_DIVERGED = 1,   /* an output sample non-finite or beyond the bound */
+  FLEXLAB_MAX_STEPS = 2,  /* max_steps step attempts used up */
+  FLEXLAB_UNDERFLOW = 3,  /* the step fell below the rounding of t */
+  FLEXLAB_NONFINITE = 4,  /* the right-hand side stayed non-finite however small the step */
+  FLEXLAB_STEP_FAILED = 5 /* a step the method could not complete */
+};
+
+/* The entry point flexlab_<name> of every driver.  Integrates x' = f(t, x, p) from x(grid[0]) = x0
+   over the n_grid output times.  out: the states there (n_grid x NX, row-major); signals: NULL, or
+   the logged signals there (NSIG x n_grid: one signal a row); n_out: rows kept; t_end: the time the
+   run stopped; stats: accepted steps, failed step attempts, right-hand-side evaluations.  Returns an
+   enum flexlab_status. */
+typedef int flexlab_driver(const double *x0, const double *p, const double *grid, long long n_grid, double rtol,
+                           double atol, double bound, long long max_steps, double *out, double *signals,
+                           long long *n_out, double *t_end, long long *stats);
+
+#define FLEXLAB_EXPORT __attribute__((visibility("default")))
+FLEXLAB_EXPORT flexlab_driver flexlab_dopri5, flexlab_adams, flexlab_bdf, flexlab_rk4;
+
+/* BDF's Newton solve on its own, to verify it (multistep.c): b <- (I - gamma J)^-1 b, J column-major.
+   Returns 0 if the matrix is singular. */
+FLEXLAB_EXPORT int flexlab_newton_solve(const double *J, double gamma, double *b);
+
+/* The CasADi-generated functions (model.c): arg = {&t, x, p}, res = {the one dense output}. */
+int NATIVE_RHS(const double **arg, double **res, long long *iw, double *w, int mem);
+int NATIVE_SIGNALS(const double **arg, double **res, long long *iw, double *w, int mem);
+#ifdef NATIVE_JAC
+int NATIVE_JAC(const double **arg, double **res, long long *iw, double *w, int mem);
+#endif
+
+/* One run: its parameters and outputs, CasADi's work arrays, the count of right-hand sides. */
+typedef struct {
+  const double *p, *grid;
+  long long n_grid;
+  double bound;
+  double *out, *signals;
+  long long *n_out;
+  long long nfev;
+  long long iw[NATIVE_SZ_IW + 1];
+  double w[NATIVE_SZ_W + 1];
+} flexlab_run;
+
+void flexlab_start(flexlab_run *r, const double *p, const double *grid, long long n_grid, double bound, double *out,
+                   double *signals, long long *n_out);
+/* dx = f(t, x, p) */
+void flexlab_rhs(flexlab_run *r, double t, const double *x, double *dx);
+#ifdef NATIVE_JAC
+/* J = df/dx at (t, x), NX x NX column-major */
+void flexlab_jacobian(flexlab_run *r, double t, const double *x, double *J);
+#endif
+/* Row k of out (the state at grid[k]) has just been written.  Returns 1 if it is finite and within
+   the bound: the row is kept (*n_out = k + 1) with its signals.  Otherwise 0: the run ends DIVERGED
+   at grid[k], and the row is kept only if it is finite (it shows the excursion). */
+int flexlab_keep_row(flexlab_run *r, long long k);
+/* 1 if every entry is finite */
+int flexlab_all_finite(const double *x);
+/* stats = accepted steps, failed attempts, right-hand-side evaluations */
+void flexlab_stats(const flexlab_run *r, long long *stats, long long accepted, long long failed);
+
+#endif

@@ -1,0 +1,65 @@
+"""The one interface of every closed-loop integrator: what Simulator and Batch call, whatever the method.
+
+In diffrax's style an :class:`Integrator` is a small object naming a method and its options
+(``BDF()``, ``RK4(substeps=2)``), registered by its ``NAME`` in
+:data:`flexlab.sim.integrate.INTEGRATORS`.  ``build(loop, sim_cfg, grid)`` prepares it for one closed
+loop on one output grid (generated code, a compiled library, CasADi integrators) and returns a
+:class:`LoopSolver`, whose ``run`` simulates one sample and whose ``batch`` streams many.  Both give
+:class:`Trajectory` values: the states and every logged signal on the grid, up to where the run
+stopped, and how it ended.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar, Iterator, NamedTuple
+
+import numpy as np
+
+from flexlab.config.schema import SimConfig
+from flexlab.sim.compile import Compiled
+from flexlab.sim.result import SimResult, Status
+
+
+class Trajectory(NamedTuple):
+    """One run on the output grid, cut where it stopped (n samples)."""
+
+    states: np.ndarray  # (n, nx)
+    status: Status
+    message: str
+    t_stop: float | None  # time of divergence / failure
+    signals: np.ndarray  # (n_signals, n): the loop's logged signals, in loop.signal_names order
+    wall_time_s: float  # integration and signals
+
+
+class LoopSolver(ABC):
+    """An integrator prepared for one closed loop on one output grid."""
+
+    compiled: Compiled  # how its code came to be: backend, library, cache hit
+    build_time_s: float
+
+    @abstractmethod
+    def run(self, p: np.ndarray, x0: np.ndarray) -> Trajectory:
+        """One run from ``x0`` with the loop's runtime parameters ``p``."""
+
+    @abstractmethod
+    def batch(self, P: np.ndarray, X0: np.ndarray, workers: int, block: int) -> Iterator[Trajectory]:
+        """One trajectory per row of ``P`` and ``X0``, in order, on ``workers`` threads, ``block`` at a time."""
+
+
+class Integrator(ABC):
+    """A method and its options; ``NAME`` is its ``sim.integrator`` value."""
+
+    NAME: ClassVar[str] = ""
+
+    @abstractmethod
+    def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> LoopSolver:
+        """Prepare the method for ``loop`` on the output ``grid`` (code generation, compilation, solvers)."""
+
+
+def sim_result(trajectory: Trajectory, loop, grid: np.ndarray) -> SimResult:
+    """The SimResult of a trajectory of ``loop`` on ``grid``."""
+    n = len(trajectory.states)
+    return SimResult(t=grid[:n], states=trajectory.states, state_names=loop.state_names,
+                     signals=dict(zip(loop.signal_names, trajectory.signals)), status=trajectory.status,
+                     message=trajectory.message, t_stop=trajectory.t_stop, wall_time_s=trajectory.wall_time_s)
