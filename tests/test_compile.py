@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pytest
 
@@ -74,7 +76,10 @@ def test_second_build_loads_the_cached_library_and_another_model_compiles_anew(c
     assert first.library.stat().st_mtime_ns == stamp  # not rebuilt
     other = Simulator(build_closed_loop(config("controller.c1=5.0")), cfg.sim).compiled
     assert not other.cache_hit and other.library != first.library
-    assert sorted(p.name for p in cache.iterdir()) == sorted([first.library.name, other.library.name])
+    assert sorted(p.name for p in cache.glob("*.so")) == sorted([first.library.name, other.library.name])
+    for library in (first.library, other.library):  # each beside its digest
+        digest = hashlib.sha256(library.read_bytes()).hexdigest()
+        assert (cache / f"{library.name}.sha256").read_text().strip() == digest
 
 
 def test_invalid_compile_mode_is_rejected_by_key():

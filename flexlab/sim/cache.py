@@ -1,10 +1,14 @@
-"""Shared libraries built from C sources with the system compiler, cached on disk.
+"""Shared libraries built from C sources with the system compiler, cached on disk, verified before loading.
 
 A library is named by a hash of everything that decides its contents (every source, the compiler and
-its version, the flags, CasADi's version): ``flexlab_<key>.so`` in :func:`cache_dir`, built in a
-temporary folder and renamed into place (safe for concurrent runs), so a second run with the same
-model loads it without compiling.  A compiler that fails, or a library that does not load, is a
-:class:`BuildError` with a one-line message.
+its version, the flags, CasADi's version): ``flexlab_<key>.so`` in :func:`cache_dir`.  Beside it,
+``flexlab_<key>.so.sha256`` holds the sha256 of the library's bytes, written when it was built.  Both
+are written to a temporary file and renamed into place, so no reader sees half a file, and concurrent
+builds of one library are serialised by a lock file (``flexlab_<key>.lock``).  Before a library is
+mapped into the process (``ctypes.CDLL``, ``casadi.external``) its bytes are hashed and compared with
+that digest: a truncated, zeroed or patched file is never loaded (a truncated library would kill the
+process with SIGBUS).  A library that fails the check, or fails to load, is rebuilt once with a
+one-line warning; if that fails too, :class:`BuildError` says why in one line.
 
 Flags: the CasADi-generated file is compiled with :data:`OPTIMISE` + :data:`COMMON_FLAGS`; flexlab's own
 C (``flexlab/sim/c`` and its small generated headers) with :data:`WARNINGS` as well (it compiles
@@ -14,11 +18,17 @@ contraction of multiply-adds: compiled code gives the numbers of CasADi's evalua
 Debug builds: with ``FLEXLAB_DEBUG_BUILD=1`` the libraries are built with ``-g -O0`` (their own cache
 entries), their sources are kept in ``flexlab_<key>.src/`` beside them, and each load prints both
 paths to stderr (``gdb`` finds the sources there).
+
+Pruning, after every build: libraries not loaded for ``FLEXLAB_CACHE_MAX_AGE_DAYS`` days (default 30)
+are removed, then the least recently loaded ones while the cache holds more than
+``FLEXLAB_CACHE_MAX_MB`` megabytes (default 256); the library just built stays.  A load touches the
+digest file: its modification time is the library's last use.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import functools
 import hashlib
 import os
@@ -26,16 +36,21 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence, TypeVar
+from typing import Callable, Iterator, Sequence, TypeVar
 
 import casadi as ca
 
 CACHE_ENV, DEBUG_ENV = "FLEXLAB_CACHE_DIR", "FLEXLAB_DEBUG_BUILD"
+MAX_MB_ENV, MAX_AGE_ENV = "FLEXLAB_CACHE_MAX_MB", "FLEXLAB_CACHE_MAX_AGE_DAYS"
+DEFAULT_MAX_MB, DEFAULT_MAX_AGE_DAYS = 256.0, 30.0
 COMMON_FLAGS = ("-fPIC", "-ffp-contract=off")
 OPTIMISE, DEBUG = ("-O3",), ("-g", "-O0")
 WARNINGS = ("-Wall", "-Wextra")
+STALE_BUILD_S = 86400.0  # a temporary build folder older than this is left from a crashed build
 T = TypeVar("T")
 
 
@@ -88,21 +103,62 @@ def library_key(sources: Sequence[Source], compiler: str) -> str:
 
 
 def load(sources: Sequence[Source], compiler: str, loader: Callable[[Path], T]) -> tuple[T, Path, bool]:
-    """``loader(library)`` of the cached library of ``sources`` (built now if needed), its path, and whether
-    the cache had it.  ``loader`` maps the file into the process and raises ``OSError`` or ``RuntimeError``
-    if it cannot.  Raises :class:`BuildError`."""
+    """``loader(library)`` of the verified cached library of ``sources`` (built now if needed), its path,
+    and whether the cache had it.  ``loader`` maps the file into the process and raises ``OSError`` or
+    ``RuntimeError`` if it cannot.  Raises :class:`BuildError`."""
     library = cache_dir() / f"flexlab_{library_key(sources, compiler)}.so"
-    hit = library.is_file()
-    if not hit:
+    seen = _identity(library)
+    problem = _problem(library)
+    if problem is None:
+        loaded, problem = _try_load(loader, library)
+        if problem is None:
+            return loaded, library, True
+    with _locked(library):
+        if _identity(library) != seen and _problem(library) is None:  # another process rebuilt it meanwhile
+            loaded, error = _try_load(loader, library)
+            if error is None:
+                return loaded, library, True
+        if seen is not None:
+            warnings.warn(f"flexlab: the cached library {library} {problem}; rebuilding it", stacklevel=3)
         _build(sources, compiler, library)
-    loaded, error = _try_load(loader, library)
-    if error is not None:
-        raise BuildError(f"the library {library} {error}")
-    return loaded, library, hit
+        loaded, error = _try_load(loader, library)
+        if error is not None:
+            raise BuildError(f"the library just built ({library}) could not be loaded: {error}")
+        prune(library.parent, keep=library)
+    return loaded, library, False
+
+
+def prune(folder: Path, keep: Path | None = None, max_mb: float | None = None,
+          max_age_days: float | None = None, now: float | None = None) -> list[Path]:
+    """Remove libraries unused for ``max_age_days``, then the least recently used while the folder holds
+    more than ``max_mb`` (defaults: the environment, see the module docstring); never ``keep``, nor one
+    being built.  Also removes temporary build folders left by crashed builds.  Returns the removed."""
+    max_mb = _env_float(MAX_MB_ENV, DEFAULT_MAX_MB) if max_mb is None else max_mb
+    max_age_days = _env_float(MAX_AGE_ENV, DEFAULT_MAX_AGE_DAYS) if max_age_days is None else max_age_days
+    now = time.time() if now is None else now
+    for stale in folder.glob(".build-*"):
+        with contextlib.suppress(OSError):
+            if now - stale.stat().st_mtime > STALE_BUILD_S:
+                shutil.rmtree(stale, ignore_errors=True)
+    entries = []  # (last use, bytes, library), least recently used first
+    for library in folder.glob("flexlab_*.so"):
+        with contextlib.suppress(OSError):
+            used = _digest_path(library).stat().st_mtime if _digest_path(library).exists() else library.stat().st_mtime
+            entries.append((used, _entry_bytes(library), library))
+    entries.sort()
+    total, removed = sum(size for _, size, _ in entries), []
+    for used, size, library in entries:
+        too_old = now - used > max_age_days * 86400
+        if library == keep or not (too_old or total > max_mb * 2**20):
+            continue
+        if _remove_entry(library):
+            total -= size
+            removed.append(library)
+    return removed
 
 
 def _build(sources: Sequence[Source], compiler: str, library: Path) -> None:
-    """Compile every ``.c`` (in parallel), link, and rename the library into place."""
+    """Compile every ``.c`` (in parallel), link, and rename the library and its digest into place."""
     library.parent.mkdir(parents=True, exist_ok=True)
     if debug_build():
         folder = library.with_suffix(".src")
@@ -123,7 +179,9 @@ def _build(sources: Sequence[Source], compiler: str, library: Path) -> None:
         built = folder / "library.so"
         if not built.is_file():
             raise BuildError(f"the C compiler {compiler} reported success but wrote no library")
+        digest = hashlib.sha256(built.read_bytes()).hexdigest()
         os.replace(built, library)
+        _write_atomic(_digest_path(library), digest + "\n")
 
 
 def _run_all(jobs: list[tuple[str, list[str]]], folder: Path) -> None:
@@ -161,10 +219,86 @@ def _try_load(loader: Callable[[Path], T], library: Path) -> tuple[T | None, str
         loaded = loader(library)
     except (OSError, RuntimeError) as err:
         return None, (f"could not be loaded: {_first_error(str(err))}")
+    with contextlib.suppress(OSError):
+        os.utime(_digest_path(library))  # its last use, for pruning
     if debug_build():
         print(f"flexlab: debug build ({DEBUG_ENV}=1): {library}, sources in {library.with_suffix('.src')}",
               file=sys.stderr)
     return loaded, None
+
+
+def _problem(library: Path) -> str | None:
+    """Why ``library`` must not be loaded, or None when its bytes match its digest."""
+    if not library.is_file():
+        return "is missing"
+    try:
+        expected = _digest_path(library).read_text().strip()
+    except OSError:
+        return "has no digest beside it"
+    with open(library, "rb") as f:
+        actual = hashlib.file_digest(f, "sha256").hexdigest()
+    return None if actual == expected else "does not match its sha256 digest (truncated or modified)"
+
+
+def _identity(path: Path) -> tuple[int, int, int] | None:
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return st.st_ino, st.st_mtime_ns, st.st_size
+
+
+def _digest_path(library: Path) -> Path:
+    return library.with_name(library.name + ".sha256")
+
+
+def _lock_path(library: Path) -> Path:
+    return library.with_suffix(".lock")
+
+
+@contextlib.contextmanager
+def _locked(library: Path) -> Iterator[None]:
+    """Hold the library's build lock (a lock file beside it) for the block."""
+    library.parent.mkdir(parents=True, exist_ok=True)
+    with open(_lock_path(library), "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        yield
+
+
+def _remove_entry(library: Path) -> bool:
+    """Delete a library with its digest, sources and lock, unless it is being built now."""
+    with open(_lock_path(library), "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return False
+        for path in (library, _digest_path(library), _lock_path(library)):
+            with contextlib.suppress(OSError):
+                path.unlink()
+        shutil.rmtree(library.with_suffix(".src"), ignore_errors=True)
+    return True
+
+
+def _entry_bytes(library: Path) -> int:
+    sources = library.with_suffix(".src")
+    extra = sum(p.stat().st_size for p in sources.rglob("*") if p.is_file()) if sources.is_dir() else 0
+    return library.stat().st_size + extra
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}-")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.chmod(tmp, 0o644)  # readable as the library is (mkstemp makes it private)
+    os.replace(tmp, path)
+
+
+def _env_float(name: str, default: float) -> float:
+    value = os.environ.get(name, "").strip()
+    try:
+        return float(value) if value else default
+    except ValueError:
+        raise BuildError(f"${name} = {value!r} is not a number") from None
 
 
 @functools.lru_cache(maxsize=None)

@@ -1,7 +1,7 @@
 """Compile CasADi functions to a shared library with the system C compiler, or fall back to CasADi's evaluator.
 
 CasADi generates C for the functions (plus the Jacobians an implicit integrator asks for), the
-on-disk cache of :mod:`flexlab.sim.cache` builds (or finds) one shared library, and
+verified on-disk cache of :mod:`flexlab.sim.cache` builds (or finds) one shared library, and
 ``casadi.external`` loads it back as ``Function`` objects with the same names, inputs and outputs.
 
 With no compiler (or ``mode = "never"``), or when the compiler fails, the functions are returned as

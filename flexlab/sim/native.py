@@ -4,8 +4,8 @@ The loop's right-hand side (with its Jacobian when the driver needs it) and its 
 generated as C by CasADi and linked with a fixed C driver (``dopri5.c``, ``multistep.c``, ``rk4.c``)
 and ``common.c``; the few model-dependent numbers (state and signal counts, work-array sizes) are a
 generated header, ``native_model.h``.  A whole run — steps, rejections, the output grid and the
-signals at every output sample — happens in C with no Python per step.  The library is built
-and cached by :mod:`flexlab.sim.cache` and loaded with ``ctypes``, which releases the GIL
+signals at every output sample — happens in C with no Python per step.  The library is built,
+verified and cached by :mod:`flexlab.sim.cache` and loaded with ``ctypes``, which releases the GIL
 during the call: a batch runs samples on several threads.
 
 Every driver has the one C signature and the return codes of ``c/native.h``, which this module
