@@ -157,6 +157,16 @@ def test_a_failing_compiler_is_one_line_naming_the_integrator(empty_cache, tmp_p
         paper_run("bdf")
 
 
+def test_a_cache_that_cannot_be_written_is_one_line(tmp_path, monkeypatch):
+    (tmp_path / "not_a_folder").write_text("")
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "not_a_folder"))
+    with pytest.raises(ConfigError, match=r"building it failed: the compile cache .*not_a_folder cannot be written"):
+        paper_run("bdf")
+    with pytest.warns(UserWarning, match="using CasADi's evaluator: the compile cache"):
+        sim, tracking = paper_run("cvodes")
+    assert sim.backend == "casadi" and tracking == pytest.approx(PAPER_MAX_ABS_S1_FINAL, abs=5e-6)
+
+
 def test_the_command_line_prints_a_failing_compiler_in_one_line(empty_cache, tmp_path, monkeypatch):
     monkeypatch.setenv("CC", fake_compiler(tmp_path, "echo 'cc1: error: garbage option' >&2; exit 4\n"))
     proc = run_flexlab("+experiment=paper", "sim.integrator=bdf", "run.publish_dir=null", run_dir=tmp_path / "run")

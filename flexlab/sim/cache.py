@@ -113,18 +113,21 @@ def load(sources: Sequence[Source], compiler: str, loader: Callable[[Path], T]) 
         loaded, problem = _try_load(loader, library)
         if problem is None:
             return loaded, library, True
-    with _locked(library):
-        if _identity(library) != seen and _problem(library) is None:  # another process rebuilt it meanwhile
+    try:
+        with _locked(library):
+            if _identity(library) != seen and _problem(library) is None:  # another process rebuilt it meanwhile
+                loaded, error = _try_load(loader, library)
+                if error is None:
+                    return loaded, library, True
+            if seen is not None:
+                warnings.warn(f"flexlab: the cached library {library} {problem}; rebuilding it", stacklevel=3)
+            _build(sources, compiler, library)
             loaded, error = _try_load(loader, library)
-            if error is None:
-                return loaded, library, True
-        if seen is not None:
-            warnings.warn(f"flexlab: the cached library {library} {problem}; rebuilding it", stacklevel=3)
-        _build(sources, compiler, library)
-        loaded, error = _try_load(loader, library)
-        if error is not None:
-            raise BuildError(f"the library just built ({library}) could not be loaded: {error}")
-        prune(library.parent, keep=library)
+            if error is not None:
+                raise BuildError(f"the library just built ({library}) {error}")
+            prune(library.parent, keep=library)
+    except OSError as err:
+        raise BuildError(f"the compile cache {library.parent} cannot be written ({err.strerror or err})") from None
     return loaded, library, False
 
 
