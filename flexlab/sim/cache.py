@@ -7,8 +7,10 @@ are written to a temporary file and renamed into place, so no reader sees half a
 builds of one library are serialised by a lock file (``flexlab_<key>.lock``).  Before a library is
 mapped into the process (``ctypes.CDLL``, ``casadi.external``) its bytes are hashed and compared with
 that digest: a truncated, zeroed or patched file is never loaded (a truncated library would kill the
-process with SIGBUS).  A library that fails the check, or fails to load, is rebuilt once with a
-one-line warning; if that fails too, :class:`BuildError` says why in one line.
+process with SIGBUS).  flexlab replaces files only by rename, so a verified file does not change
+before it is mapped.  A library that fails the check, or fails to load, is rebuilt once with a
+one-line warning; if that fails too, :class:`BuildError` says why in one line.  (A process that has
+already loaded a path keeps its copy: the dynamic loader does not map the same path twice.)
 
 Flags: the CasADi-generated file is compiled with :data:`OPTIMISE` + :data:`COMMON_FLAGS`; flexlab's own
 C (``flexlab/sim/c`` and its small generated headers) with :data:`WARNINGS` as well (it compiles
