@@ -167,7 +167,7 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     if estimator == LUENBERGER:
         form = plant.canonical_form()
         xhat = ca.SX.sym("xhat", len(form.names))
-        L = P.vector("observer.gain", observer_gain(cfg.observer, form, plant.params(None, nominal=True)).ravel())
+        L = P.vector("observer.L_used", observer_gain(cfg.observer, form, plant.params(None, nominal=True)).ravel())
         observer_states = [Signal(s.name.replace("x", "xhat", 1), s.unit, f"estimate of {s.label}", "estimates")
                            for s in plant.states]
     sig = LoopSignals(t=t, y=y_meas, x=x, xhat=xhat if estimator == LUENBERGER else None,
