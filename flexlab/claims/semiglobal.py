@@ -27,13 +27,17 @@ STATEMENT = "all the signals of the closed-loop system are semiglobally uniforml
 
 
 def wilson_interval(bounded: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial fraction bounded / n."""
+    """95% Wilson score interval of a binomial fraction bounded / n; always low <= bounded / n <= high.
+
+    At f = 0 or 1 the interval ends exactly at f in exact arithmetic; in floating point
+    centre ± half can miss it by an ulp (e.g. 0.9999999999999999 for 10/10), so it is clamped.
+    """
     if n == 0:
         return (math.nan, math.nan)
     f = bounded / n
     centre = (f + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(f * (1 - f) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    return (min(f, max(0.0, centre - half)), max(f, min(1.0, centre + half)))
 
 
 def judge_semiglobal(per_radius: pd.DataFrame, bounded_means: str) -> Claim:
