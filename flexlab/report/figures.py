@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import multiprocessing
+import os
 from pathlib import Path
 from typing import Callable
 
@@ -16,7 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from flexlab import runfiles  # noqa: E402
+from flexlab import lifeline, runfiles  # noqa: E402
 from flexlab.sim.result import SimResult  # noqa: E402
 
 STATE_LABELS = {
@@ -100,14 +101,15 @@ def write_figures(builders: dict[str, Callable[[], "plt.Figure"]], folder: Path,
     second of ``python -m flexlab +experiment=paper``, and the machine has a second core.  The
     result never depends on the fork: where the OS cannot fork, the figures are all drawn here,
     and whatever the child did not finish (it failed, or hung past ``child_timeout_s``) is
-    drawn again here.
+    drawn again here.  The child dies with this process (:mod:`flexlab.lifeline`): a killed
+    run leaves no process behind.
     """
     names = list(builders)
     theirs, ours = names[::2], names[1::2]
     child = None
     if fork and len(names) > 1 and "fork" in multiprocessing.get_all_start_methods():
-        child = multiprocessing.get_context("fork").Process(target=_write, args=(builders, theirs, folder),
-                                                            daemon=True)
+        child = multiprocessing.get_context("fork").Process(target=_child_write,
+                                                            args=(os.getpid(), builders, theirs, folder), daemon=True)
         child.start()
     _write(builders, ours if child is not None else names, folder)
     if child is not None:
@@ -121,6 +123,12 @@ def write_figures(builders: dict[str, Callable[[], "plt.Figure"]], folder: Path,
                     tmp.unlink(missing_ok=True)
             _write(builders, theirs, folder)
     return names
+
+
+def _child_write(parent: int, builders: dict[str, Callable[[], "plt.Figure"]], names: list[str],
+                 folder: Path) -> None:
+    lifeline.die_with(parent)
+    _write(builders, names, folder)
 
 
 def _write(builders: dict[str, Callable[[], "plt.Figure"]], names: list[str], folder: Path) -> None:
