@@ -11,10 +11,11 @@ defaults:
   - _self_
 
 hydra:
+  # <pid>-<4 hex digits> (flexlab.runguard): runs started in the same second never share a folder.
   run:
-    dir: experiments/runs/${now:%Y-%m-%d_%H-%M-%S}_${run.name}
+    dir: experiments/runs/${now:%Y-%m-%d_%H-%M-%S}_${run.name}_${flexlab.unique:}
   sweep:
-    dir: experiments/sweeps/${now:%Y-%m-%d_%H-%M-%S}_${run.name}
+    dir: experiments/sweeps/${now:%Y-%m-%d_%H-%M-%S}_${run.name}_${flexlab.unique:}
     subdir: ${hydra.job.num}
   job:
     name: flexlab
@@ -26,5 +27,8 @@ hydra:
       _target_: flexlab.sweep.callback.SweepReportCallback
       primary_metric: max_abs_s1_final
       maximize: false     # true when larger is better (e.g. fraction_bounded of Monte Carlo jobs)
-      publish_dir: null   # also copy the report there (ablations set reports/ablations/<name>)
+      publish_dir: null   # the sweep's publish folder (ablations: reports/ablations/<name>); used with run.publish=true
       validate_first: true   # compose and validate every job before any starts
+    # Every run and sweep: a writable folder held by one process, checked before anything is written.
+    run_guard:
+      _target_: flexlab.runguard.RunGuard

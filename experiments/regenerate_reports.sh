@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Regenerate every committed report under reports/ from the code as it is.
+# The only command that publishes: each run asks for it (run.publish=true), which
+# needs a clean commit (commit the code first; the reports then carry that commit).
 # About 6-8 minutes on 2 cores. Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-run() { echo "+ python -m flexlab $*"; python -m flexlab "$@" > /dev/null; }
+run() { echo "+ python -m flexlab $*"; python -m flexlab "$@" run.publish=true > /dev/null; }
 
 run +experiment=paper                                                        # reports/paper
 run +experiment=observer_check run.publish_dir=reports/observer_check        # reports/observer_check
@@ -16,5 +18,5 @@ for a in tau rbf nn gains adaptation observer controllers; do
 done
 run +experiment=montecarlo                                                   # reports/montecarlo
 if [ "${1:-}" != "--no-bench" ]; then
-  echo "+ python -m flexlab.bench"; python -m flexlab.bench > /dev/null      # reports/bench
+  echo "+ python -m flexlab.bench --publish"; python -m flexlab.bench --publish > /dev/null   # reports/bench
 fi

@@ -6,9 +6,12 @@ variants (``comparison`` set), an observer certificate without simulation
 simulation.  In a multirun (``-m``) every job is guarded: a job whose folder
 already holds a complete result for the same config hash is skipped (resume),
 and a job that is invalid or raises writes its status and message instead of
-stopping the sweep.  Jobs of a multirun never publish (they would overwrite
-each other); the sweep's comparison report is written by
-:mod:`flexlab.sweep.callback`.
+stopping the sweep.  A job writes only into its own folder, which it holds
+alone (:mod:`flexlab.runguard` for a run, :func:`flexlab.sweep.job.claimed` for
+a sweep's job); with ``run.publish=true`` a single run then publishes its
+result (:mod:`flexlab.publish`).  Jobs of a multirun never publish (they would
+overwrite each other); the sweep's report is written, and published when
+asked, by :mod:`flexlab.sweep.callback`.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from flexlab import compare, pipeline
+from flexlab import compare, pipeline, publish, runguard
 from flexlab import config as flexlab_config
 from flexlab.config.schema import FlexlabConfig
 from flexlab.sim.closed_loop import check_reference_order
@@ -35,12 +38,12 @@ def verdicts(claims) -> str:
     return " ".join(f"{c.id}={c.verdict.value}" for c in claims)
 
 
-def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path, publish: Path | None) -> str:
+def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
     """Compose each variant (this run's overrides + its own), run them as one job."""
     variants = {v.label: flexlab_config.to_typed(hydra.compose("config", overrides=[*overrides, *v.overrides]))
                 for v in typed.comparison.variants}
     comparison = compare.run(typed.comparison, variants)
-    compare.write(comparison, folder, overrides=overrides, publish_dir=publish)
+    compare.write(comparison, folder, overrides=overrides)
     for label, o in comparison.outcomes.items():
         m = o.metrics
         print(f"flexlab: {label}: status={m['status']} max|s1|_final={m['max_abs_s1_final']:.4g} "
@@ -50,25 +53,24 @@ def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path, pub
     return "ok"
 
 
-def run_certificate(typed: FlexlabConfig, overrides: list[str], folder: Path, publish: Path | None) -> str:
+def run_certificate(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
     certified = pipeline.certify(typed)
-    pipeline.write_certificate(certified, folder, overrides=overrides, publish_dir=publish)
+    pipeline.write_certificate(certified, folder, overrides=overrides)
     print(f"flexlab: {typed.run.name}: {verdicts(certified.claims)}")
     return "ok"
 
 
-def run_montecarlo(typed: FlexlabConfig, overrides: list[str], folder: Path, publish: Path | None) -> str:
+def run_montecarlo(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
     from flexlab.montecarlo import runner
 
-    summary = runner.run_and_write(typed, folder, overrides=overrides, publish_dir=publish)
+    summary = runner.run_and_write(typed, folder, overrides=overrides)
     print(f"flexlab: {typed.run.name}: {summary}")
     return "ok"
 
 
-def run_simulation(typed: FlexlabConfig, overrides: list[str], folder: Path, publish: Path | None,
-                   fork_figures: bool = False) -> str:
+def run_simulation(typed: FlexlabConfig, overrides: list[str], folder: Path, fork_figures: bool = False) -> str:
     outcome = pipeline.execute(typed)
-    pipeline.write(outcome, folder, overrides=overrides, publish_dir=publish, fork_figures=fork_figures)
+    pipeline.write(outcome, folder, overrides=overrides, fork_figures=fork_figures)
     m = outcome.metrics
     print(f"flexlab: {typed.run.name}: status={m['status']} max|s1|_final={m['max_abs_s1_final']:.4g} "
           f"rms(s1)_final={m['rms_s1_final']:.4g} max|u|={m['max_abs_u']:.4g}")
@@ -94,9 +96,18 @@ def job_kind(typed: FlexlabConfig, sweeping: bool = False):
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     hydra_cfg = HydraConfig.get()
-    sweeping = hydra_cfg.mode == RunMode.MULTIRUN
     folder = Path(hydra_cfg.runtime.output_dir)
     overrides = list(hydra_cfg.overrides.task)
+    if hydra_cfg.mode != RunMode.MULTIRUN:  # the run guard callback already holds the run folder
+        run_job(cfg, folder, overrides, sweeping=False)
+        return
+    with job.claimed(folder) as ours:  # a concurrent resume of the same sweep may be writing it
+        if ours:
+            run_job(cfg, folder, overrides, sweeping=True)
+
+
+def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool) -> None:
+    """Validate, skip (resume) or run one job and record its outcome in ``folder``."""
     start = time.perf_counter()
     try:
         typed = flexlab_config.to_typed(cfg)
@@ -111,11 +122,10 @@ def main(cfg: DictConfig) -> None:
     if sweeping and typed.run.resume and job.already_done(folder, typed):
         print(f"flexlab: {typed.run.name}: complete result for this config already in {folder}, skipped")
         return
-    publish_dir = typed.comparison.publish_dir if typed.comparison is not None else typed.run.publish_dir
-    publish = Path(publish_dir) if publish_dir and not sweeping else None
+    job.begin(folder)
     seeds = {"montecarlo.seed": typed.montecarlo.seed} if typed.montecarlo is not None else {}
     try:
-        status = job_kind(typed, sweeping)(typed, overrides, folder, publish)
+        status = job_kind(typed, sweeping)(typed, overrides, folder)
     except flexlab_config.ConfigError as err:  # a comparison variant that does not validate
         print(f"flexlab: invalid configuration: {err}", file=sys.stderr)
         if not sweeping:
@@ -133,7 +143,14 @@ def main(cfg: DictConfig) -> None:
     job.record_provenance(folder, typed, complete=True, status=status, seeds=seeds,
                           wall_time_s=time.perf_counter() - start, overrides=overrides)
     print(f"flexlab: {typed.run.name} -> {folder}")
+    if typed.run.publish and not sweeping:
+        try:
+            print(f"flexlab: published -> {publish.publish(folder, Path(publish.declared_target(cfg)))}")
+        except publish.PublishError as err:
+            print(f"flexlab: not published: {err}", file=sys.stderr)
+            sys.exit(2)
 
 
 if __name__ == "__main__":
+    runguard.register_resolver()  # the default run folder names use it (conf/config.yaml)
     main()

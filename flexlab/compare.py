@@ -135,8 +135,7 @@ def run(settings: ComparisonConfig, configs: dict[str, FlexlabConfig]) -> Compar
     return Comparison(settings, outcomes, sizes, grid, claims, timings)
 
 
-def write(comparison: Comparison, folder: Path, overrides: Sequence[str] = (),
-          publish_dir: Path | None = None) -> runfiles.ComparisonFolder:
+def write(comparison: Comparison, folder: Path, overrides: Sequence[str] = ()) -> runfiles.ComparisonFolder:
     """Variant run folders, the summary JSON, the figures and the comparison report."""
     out = runfiles.ComparisonFolder(Path(folder))
     for label, outcome in comparison.outcomes.items():
@@ -147,9 +146,6 @@ def write(comparison: Comparison, folder: Path, overrides: Sequence[str] = (),
         runfiles.write_figure(out.figures / name, fig)
     report.close(figures)
     runfiles.write_text(out.report, report.markdown(comparison, list(figures), overrides))
-    if publish_dir is not None:
-        runfiles.publish({runfiles.REPORT: out.report,
-                          **{f"{runfiles.FIGURES}/{n}": out.figures / n for n in figures}}, publish_dir)
     return out
 
 

@@ -70,8 +70,8 @@ def _claims_json(claims: Sequence[Claim]) -> list[dict]:
 
 
 def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
-          publish_dir: Path | None = None, fork_figures: bool = False) -> runfiles.RunFolder:
-    """Write table, metrics, figures and report into ``folder`` (and publish the report).
+          fork_figures: bool = False) -> runfiles.RunFolder:
+    """Write table, metrics, figures and report into ``folder``.
 
     ``fork_figures``: draw half the figures in a forked process (see :func:`flexlab.report.figures.write_figures`).
     """
@@ -90,19 +90,13 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
     runfiles.write_text(run.report, run_report(cfg, outcome.metrics, names, outcome.timings, overrides,
                                                verdicts=verdicts, sections=observer_section(outcome.claims)))
-    if publish_dir is not None:
-        runfiles.publish({runfiles.REPORT: run.report, runfiles.CLAIMS: run.claims,
-                          **{f"{runfiles.FIGURES}/{n}": run.figures / n for n in names}}, publish_dir)
     return run
 
 
-def write_certificate(outcome: CertifyOutcome, folder: Path, overrides: Sequence[str] = (),
-                      publish_dir: Path | None = None) -> runfiles.RunFolder:
-    """Write claims.json, the certificate report and the config into ``folder`` (and publish)."""
+def write_certificate(outcome: CertifyOutcome, folder: Path, overrides: Sequence[str] = ()) -> runfiles.RunFolder:
+    """Write claims.json, the certificate report and the config into ``folder``."""
     run = runfiles.RunFolder(Path(folder))
     runfiles.write_json(run.claims, _claims_json(outcome.claims))
     runfiles.write_text(run.config, config_yaml(outcome.cfg))
     runfiles.write_text(run.report, certificate_report(outcome.cfg, outcome.claims, outcome.timings, overrides))
-    if publish_dir is not None:
-        runfiles.publish({runfiles.REPORT: run.report, runfiles.CLAIMS: run.claims}, publish_dir)
     return run

@@ -5,11 +5,16 @@ validated configuration without the ``run`` section (name, publishing,
 figures, resume), which changes where and how results are written but not
 what they are.  Two jobs with the same hash compute the same metrics, which
 is what lets a resumed sweep skip finished jobs.
+
+A run is *dirty* when tracked files other than the published reports under
+``reports/`` differ from the commit: those reports are outputs, and counting
+them would make every run after the first publication dirty.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from datetime import datetime, timezone
 import hashlib
 import json
 import platform
@@ -27,6 +32,7 @@ PACKAGES = ("flexlab", "casadi", "numpy", "scipy", "pandas", "pyarrow", "control
 SOURCE_ROOT = Path(__file__).resolve().parents[1]
 # Metrics that measure the machine, not the system: kept out of every comparison of results.
 TIMING_KEYS = frozenset({"sim_wall_time_s"})
+PUBLISHED_ROOT = "reports"  # committed outputs of flexlab.publish: not part of the source
 
 
 def config_hash(cfg: FlexlabConfig) -> str:
@@ -47,20 +53,28 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
-def git_state(root: Path = SOURCE_ROOT) -> dict[str, Any]:
-    """Commit of the source tree and whether tracked files differ from it (None outside git)."""
-    def git(*args: str) -> str | None:
-        try:
-            out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10)
-        except (OSError, subprocess.TimeoutExpired):
-            return None
-        return out.stdout.strip() if out.returncode == 0 else None
+def _git(root: Path, *args: str) -> str | None:
+    try:
+        out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
 
-    commit = git("rev-parse", "HEAD")
+
+def changed_files(root: Path = SOURCE_ROOT) -> list[str] | None:
+    """Tracked files that differ from the commit, the published reports aside (None outside git)."""
+    status = _git(root, "status", "--porcelain", "--untracked-files=no", "--", ".",
+                  f":(exclude){PUBLISHED_ROOT}")
+    return None if status is None else [line[3:] for line in status.splitlines() if line.strip()]
+
+
+def git_state(root: Path = SOURCE_ROOT) -> dict[str, Any]:
+    """Commit of the source tree and whether its source differs from it (None outside git)."""
+    commit = _git(root, "rev-parse", "HEAD")
     if commit is None:
         return {"commit": None, "dirty": None}
-    status = git("status", "--porcelain", "--untracked-files=no")
-    return {"commit": commit, "dirty": None if status is None else bool(status)}
+    changed = changed_files(root)
+    return {"commit": commit, "dirty": None if changed is None else bool(changed)}
 
 
 def provenance(cfg: FlexlabConfig | None, *, complete: bool, wall_time_s: float,
@@ -72,6 +86,7 @@ def provenance(cfg: FlexlabConfig | None, *, complete: bool, wall_time_s: float,
         "complete": complete,
         "status": status,
         "wall_time_s": wall_time_s,
+        "finished_at": datetime.now(timezone.utc).isoformat(timespec="microseconds"),
         "seeds": seeds or {},
         "overrides": list(overrides or []),
         "git": git_state(),

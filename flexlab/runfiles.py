@@ -2,7 +2,10 @@
 
 The one place that names a run's files; writers and readers (reports, sweep
 aggregation, resume) both use it.  Every file is written to a temporary name
-in the same folder and renamed, so a crash never leaves a half-written result.
+in the same folder and renamed, so a crash never leaves a half-written result;
+the temporary files a killed writer leaves are removed by the next writer of
+the folder (:func:`remove_stale_tmp`).  Files get the permissions the umask
+allows, as ``open()`` would give them.
 """
 
 from __future__ import annotations
@@ -12,11 +15,14 @@ import math
 import os
 import shutil
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 import pandas as pd
+
+from flexlab import runlock, testhook
 
 TIMESERIES = "timeseries.parquet"
 METRICS = "metrics.json"
@@ -27,7 +33,6 @@ FIGURES = "figures"
 # Written last by every job: its presence (with a matching config hash) means
 # the job's result is complete, so a resumed sweep may skip it.
 PROVENANCE = "provenance.json"
-CLAIMS = "claims.json"  # the claim verdicts of a run, when it judged any
 HYDRA_OVERRIDES = ".hydra/overrides.yaml"  # a job's overrides, written by Hydra before it starts
 # Monte Carlo inside one job
 SAMPLES = "samples.parquet"  # one row per simulation
@@ -69,10 +74,6 @@ class RunFolder:
     @property
     def provenance(self) -> Path:
         return self.root / PROVENANCE
-
-    @property
-    def claims(self) -> Path:
-        return self.root / CLAIMS
 
     @property
     def hydra_overrides(self) -> Path:
@@ -155,19 +156,59 @@ class ComparisonFolder:
         return RunFolder(self.root / VARIANTS / label)
 
 
+TMP_SUFFIX = ".tmp"
+_umask_lock = threading.Lock()
+
+
+def file_mode() -> int:
+    """0o666 less the process umask: the mode ``open()`` gives a new file (mkstemp gives 0o600)."""
+    try:  # Linux: read it without changing it
+        status = Path("/proc/self/status").read_text()
+        umask = int(next(line.split()[1] for line in status.splitlines() if line.startswith("Umask:")), 8)
+    except (OSError, StopIteration, ValueError):
+        with _umask_lock:
+            umask = os.umask(0o022)
+            os.umask(umask)
+    return 0o666 & ~umask
+
+
+def _tmp_beside(path: Path) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
+    os.fchmod(fd, file_mode())
+    os.close(fd)
+    return Path(tmp)
+
+
 def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it over ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    tmp = _tmp_beside(path)
     try:
-        write(Path(tmp))
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+    testhook.reached(f"wrote:{path.name}")
     return path
+
+
+def remove_stale_tmp(folder: Path) -> list[Path]:
+    """Remove the temporary files killed writers left in ``folder`` and below; return them.
+
+    Call it holding the folder's lock (:mod:`flexlab.runlock`): then no live
+    writer owns any of them.  Sub-folders with a lock of their own (the job
+    folders of a sweep) are left to their own writers.
+    """
+    removed = []
+    for root, dirs, files in os.walk(folder):
+        dirs[:] = [d for d in dirs if not (Path(root) / d / runlock.LOCK_NAME).exists()]
+        for name in files:
+            if name.startswith(".") and name.endswith(TMP_SUFFIX):
+                (Path(root) / name).unlink(missing_ok=True)
+                removed.append(Path(root) / name)
+    return removed
 
 
 def write_text(path: Path, text: str) -> Path:
@@ -216,9 +257,7 @@ class TableStream:
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
-        os.close(fd)
-        self._tmp, self._pq, self._writer = Path(tmp), pq, None
+        self._tmp, self._pq, self._writer = _tmp_beside(self.path), pq, None
         self._rows: list[dict] = []
         self.flush_every, self.count = max(1, int(flush_every)), 0
 
@@ -227,6 +266,7 @@ class TableStream:
         self.count += 1
         if len(self._rows) >= self.flush_every:
             self._flush()
+        testhook.reached(f"row:{self.path.name}")
 
     def _flush(self) -> None:
         import pyarrow as pa
@@ -245,6 +285,7 @@ class TableStream:
             raise ValueError(f"no rows were written to {self.path}")
         self._writer.close()
         os.replace(self._tmp, self.path)
+        testhook.reached(f"wrote:{self.path.name}")
         return self.path
 
     def abort(self) -> None:
@@ -268,11 +309,24 @@ def read_yaml(path: Path) -> Any:
     return OmegaConf.to_container(OmegaConf.load(Path(path)), resolve=False)
 
 
+def copy_file(source: Path, path: Path) -> Path:
+    """Copy ``source`` to ``path`` atomically."""
+    return _atomic(path, lambda tmp: shutil.copyfile(source, tmp))
+
+
 def write_figure(path: Path, fig) -> Path:
     return _atomic(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight"))
 
 
-def publish(files: dict[str, Path], target: Path) -> None:
-    """Copy files (name in target -> source) into ``target``, each atomically."""
-    for name, source in files.items():
-        _atomic(Path(target) / name, lambda tmp, s=source: shutil.copyfile(s, tmp))
+def check_writable(folder: Path) -> None:
+    """Raise OSError unless files can be created in ``folder``, or in its nearest existing ancestor
+    if it does not exist yet (nothing is created).  A real probe: permission bits say nothing to
+    root, nor on a read-only mount."""
+    folder = Path(folder).absolute()
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise NotADirectoryError(20, "Not a directory", str(folder))
+    fd, probe = tempfile.mkstemp(prefix=".probe.", suffix=TMP_SUFFIX, dir=folder)
+    os.close(fd)
+    os.unlink(probe)

@@ -101,14 +101,14 @@ def test_comparison_job_end_to_end(tmp_path):
     assert shifted["max_abs_s1_final"] != pytest.approx(nominal["max_abs_s1_final"], rel=1e-6)
     assert [c.id for c in comparison.claims] == ["P6", "P7a", "P7b", "P8"]
 
-    out = compare.write(comparison, tmp_path / "job", publish_dir=tmp_path / "published")
+    out = compare.write(comparison, tmp_path / "job")
     summary = runfiles.read_json(out.summary)
     assert summary["metrics"]["backstepping_state"]["est_e1_final"] is None
     assert summary["metrics"]["eso"]["est_e1_final"] < 1e-3
     assert (out.variant("eso").metrics).exists()
     for name in ("tracking_error.png", "control_input.png", "robustness.png"):
-        assert (tmp_path / "published" / "figures" / name).exists()
-    report = (tmp_path / "published" / "report.md").read_text()
+        assert (out.figures / name).exists()
+    report = out.report.read_text()
     for text in ("## Metrics", "## Claims", "## P6", "## P8", "backstepping_state", "∫u² dt"):
         assert text in report
 
@@ -132,7 +132,8 @@ def test_invalid_comparison_settings_name_the_key(overrides, key):
 
 
 def test_cli_runs_the_baselines_experiment(tmp_path):
-    """``python -m flexlab +experiment=baselines``: variants composed inside the Hydra app."""
+    """``python -m flexlab +experiment=baselines``: variants composed inside the Hydra app; no publishing
+    unless asked (run.publish=true)."""
     cmd = [sys.executable, "-m", "flexlab", "+experiment=baselines", "comparison.mismatch=[0.1]",
            "comparison.mismatch_params=[MgL]", f"comparison.publish_dir={tmp_path / 'pub'}", "run.figures=false",
            f"hydra.run.dir={tmp_path / 'run'}"]
@@ -142,7 +143,7 @@ def test_cli_runs_the_baselines_experiment(tmp_path):
     summary = json.loads((tmp_path / "run" / runfiles.COMPARISON).read_text())
     assert list(summary["metrics"]) == ["nn_dsc", "backstepping_state", "eso", "backstepping_observer"]
     assert summary["metrics"]["eso"]["max_abs_s1_final"] == pytest.approx(0.024, rel=0.05)
-    assert (tmp_path / "pub" / "report.md").exists()
+    assert (tmp_path / "run" / runfiles.REPORT).exists() and not (tmp_path / "pub").exists()
 
 
 def test_cli_refuses_an_order_mismatch_before_running(tmp_path):

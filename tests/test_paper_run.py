@@ -46,8 +46,7 @@ def test_filters_start_on_their_inputs(paper_outcome):
 
 
 def test_run_folder_has_table_metrics_figures_report(paper_outcome, tmp_path):
-    run = pipeline.write(paper_outcome, tmp_path / "run", overrides=["+experiment=paper"],
-                         publish_dir=tmp_path / "published")
+    run = pipeline.write(paper_outcome, tmp_path / "run", overrides=["+experiment=paper"])
     frame = pd.read_parquet(run.timeseries)
     required = ["t", "x1", "x2", "x3", "x4", "xhat1", "xhat2", "xhat3", "xhat4", "yr", "u",
                 "s1", "s2", "s3", "s4", "z2", "z3", "z4", "W_hat_norm", "theta_hat_norm", "eps2_hat", "eps4_hat"]
@@ -66,9 +65,7 @@ def test_run_folder_has_table_metrics_figures_report(paper_outcome, tmp_path):
     assert "simulation" in report  # timing
     for name in pngs:
         assert f"figures/{name}" in report
-    published = tmp_path / "published"
-    assert (published / "report.md").read_text() == report
-    assert (published / "figures" / "fig7_tracking_error.png").stat().st_size > 10_000
+    assert (run.figures / "fig7_tracking_error.png").stat().st_size > 10_000
     assert not list(tmp_path.rglob("*.tmp")), "atomic writes leave no temporary files"
 
 

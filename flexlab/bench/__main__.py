@@ -1,38 +1,71 @@
-"""``python -m flexlab.bench [--quick] [--out DIR]``: measure, print a table, write JSON and markdown."""
+"""``python -m flexlab.bench [--quick] [--out DIR] [--publish]``: measure, print a table, write JSON and markdown.
+
+The numbers go to a folder of their own (default ``experiments/bench/<date>_<time>_<pid>/``).
+Only a full run asked with ``--publish`` also replaces the committed ``reports/bench/``, and
+only from a clean commit, as every published report (:mod:`flexlab.publish`); a ``--quick``
+run is a smoke test, says so, and is never published.
+"""
 
 from __future__ import annotations
 
 import argparse
+import datetime as dt
+import os
 import sys
 from pathlib import Path
 
-from flexlab import runfiles
+from flexlab import provenance, publish, runfiles
 from flexlab.bench.report import markdown
 from flexlab.bench.run import benchmark
 
+PUBLISHED = Path("reports/bench")
+FILES = ("benchmark.json", "benchmark.md")
+
+
+def default_out() -> Path:
+    return Path("experiments/bench") / f"{dt.datetime.now():%Y-%m-%d_%H-%M-%S}_{os.getpid()}"
+
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m flexlab.bench", description=__doc__)
-    parser.add_argument("--out", type=Path, default=Path("reports/bench"),
-                        help="folder for benchmark.json and benchmark.md (default: reports/bench)")
+    parser = argparse.ArgumentParser(prog="python -m flexlab.bench", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=None,
+                        help="folder for benchmark.json and benchmark.md (default: experiments/bench/<date>_<time>_<pid>)")
     parser.add_argument("--quick", action="store_true",
                         help="fewer repetitions, a 1,000-run Monte Carlo (a smoke run, not the reported numbers)")
+    parser.add_argument("--publish", action="store_true",
+                        help=f"also write the full run's numbers to the committed {PUBLISHED}/ (clean commit only)")
     parser.add_argument("--mc-runs", type=int, default=None,
                         help="runs of the memory Monte Carlos, batch and job (default 10000)")
     parser.add_argument("--workers", type=int, default=2, help="threads of the batch engines (default 2)")
     args = parser.parse_args(argv)
+    if args.quick and args.publish:
+        parser.error("--publish is for the full benchmark: --quick numbers are a smoke run")
+    if args.publish:
+        try:
+            publish.check_target(PUBLISHED)
+            publish.refuse_dirty_tree()
+        except publish.PublishError as err:
+            print(f"flexlab.bench: {err}", file=sys.stderr)
+            return 2
     sizes = dict(repeat=5, alt_repeat=1, batch_n=200, mc_n=1_000, mc_cvodes_n=200, cli_repeat=1,
                  mc_job_n=1_000) if args.quick else {}
     if args.mc_runs is not None:
         if args.mc_runs < 1:
             parser.error(f"--mc-runs = {args.mc_runs} is invalid: must be >= 1")
         sizes["mc_n"] = sizes["mc_job_n"] = args.mc_runs
+    out = args.out or default_out()
     result = benchmark(workers=args.workers, **sizes)
+    result["mode"] = "quick (smoke) run" if args.quick else "full"
+    result["git"] = provenance.git_state()
     text = markdown(result)
     print(text)
-    runfiles.write_json(args.out / "benchmark.json", result)
-    runfiles.write_text(args.out / "benchmark.md", text)
-    print(f"flexlab.bench: wrote {args.out / 'benchmark.json'} and {args.out / 'benchmark.md'}", file=sys.stderr)
+    runfiles.write_json(out / FILES[0], result)
+    runfiles.write_text(out / FILES[1], text)
+    print(f"flexlab.bench: {result['mode']}: wrote {out / FILES[0]} and {out / FILES[1]}", file=sys.stderr)
+    if args.publish:
+        for name in FILES:
+            runfiles.copy_file(out / name, PUBLISHED / name)
+        print(f"flexlab.bench: published -> {PUBLISHED}", file=sys.stderr)
     return 0
 
 

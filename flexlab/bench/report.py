@@ -43,7 +43,10 @@ def markdown(r: dict) -> str:
                 f"{mc['sims_per_s']:.0f} sims/s (with tracemalloc on, which slows the per-run Python); "
                 f"{mc['ok']} of {mc['runs']} ok.")
     lines = [
-        "# flexlab benchmark",
+        "# flexlab benchmark" + ("" if r.get("mode", "full") == "full" else
+                                 " — quick (smoke) run, not the reported numbers"),
+        "",
+        _source_line(r.get("git")),
         "",
         f"Command: `{r['command']}`. Machine: {m['cpu']}, {m['cores_available']} cores available, {m['platform']}; "
         f"Python {m['python']}, CasADi {m['casadi']}, scipy {m['scipy']}, python-control {m['control']}. "
@@ -110,3 +113,11 @@ def markdown(r: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _source_line(git: dict | None) -> str:
+    """Which code was measured: the commit, and whether it had uncommitted changes."""
+    if not git or not git.get("commit"):
+        return "Code: not in a git checkout (commit unknown)."
+    changes = "with uncommitted changes" if git.get("dirty") is not False else "no uncommitted changes"
+    return f"Code: commit `{git['commit'][:12]}` ({changes})."

@@ -295,8 +295,12 @@ class RunConfig:
     # "simulate": the full run; "certify": observer design claims P1, P2a, P2b only,
     # from the model alone (no simulation, no figures).
     mode: str = "simulate"
-    # Copy report.md and figures here after the run (null: don't publish).
+    # Where this experiment's report is published (its committed copy under reports/).
     publish_dir: Optional[str] = None
+    # Publish there when the run is complete (python -m flexlab.publish does it later).
+    # Off by default: a run writes only into its own folder.  In a multirun the
+    # sweep report is published (the callback's publish_dir), never a job.
+    publish: bool = False
     figures: bool = True
     # In a multirun, skip a job whose folder already holds a complete result
     # for the same config hash (rerunning a killed sweep finishes it).

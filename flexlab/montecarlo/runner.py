@@ -19,7 +19,7 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
-from flexlab import runfiles
+from flexlab import lifeline, runfiles
 from flexlab.claims.run_claims import within_bounds
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
@@ -68,7 +68,9 @@ def _simulator(cfg: FlexlabConfig) -> Simulator:
     return _LOCAL.simulator
 
 
-def _run_sample(cfg: FlexlabConfig, sample: Sample) -> dict:
+def _run_sample(cfg: FlexlabConfig, sample: Sample, job_pid: int) -> dict:
+    if os.getpid() != job_pid:  # a worker process: it must not outlive a killed job
+        lifeline.die_with(job_pid)
     return simulate_sample(_simulator(cfg), cfg, sample)
 
 
@@ -87,7 +89,7 @@ def run(cfg: FlexlabConfig, table: Path, progress: bool = True) -> int:
     # task since runs take milliseconds to seconds.  Inside a joblib sweep's worker, joblib
     # runs this nested call on threads instead, so the cores are not oversubscribed.
     rows = Parallel(n_jobs=workers, return_as="generator", batch_size=1)(
-        delayed(_run_sample)(cfg, s) for s in samples)
+        delayed(_run_sample)(cfg, s, os.getpid()) for s in samples)
     with runfiles.TableStream(table, cfg.montecarlo.flush_every) as stream:
         _consume(rows, stream, bar)
     bar.close()
@@ -100,11 +102,10 @@ def _consume(rows, stream: runfiles.TableStream, bar) -> None:
         bar.update(1)
 
 
-def run_and_write(cfg: FlexlabConfig, folder: Path, overrides: Sequence[str] = (),
-                  publish_dir: Path | None = None, progress: bool = True) -> str:
+def run_and_write(cfg: FlexlabConfig, folder: Path, overrides: Sequence[str] = (), progress: bool = True) -> str:
     """Run the job and write its table, per-radius summary, figure, claim, metrics and report."""
     run_folder = runfiles.RunFolder(Path(folder))
     start = time.perf_counter()
     n = run(cfg, run_folder.samples, progress=progress)
     elapsed = time.perf_counter() - start
-    return summary.write(cfg, run_folder, n, elapsed, overrides, publish_dir)
+    return summary.write(cfg, run_folder, n, elapsed, overrides)

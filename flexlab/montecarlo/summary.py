@@ -6,7 +6,6 @@ the summary is the same whether it is made right after the run or later.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Sequence
 
 import matplotlib
@@ -49,7 +48,8 @@ def per_radius(samples: pd.DataFrame) -> pd.DataFrame:
 
 def fraction_figure(table: pd.DataFrame):
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
-    err = np.vstack([table["fraction"] - table["ci95_low"], table["ci95_high"] - table["fraction"]])
+    # Error bar lengths; clipped at 0 so an interval end an ulp inside the fraction cannot break the plot.
+    err = np.clip(np.vstack([table["fraction"] - table["ci95_low"], table["ci95_high"] - table["fraction"]]), 0, None)
     ax.errorbar(table["radius"], table["fraction"], yerr=err, fmt="o-", capsize=4, label="fraction bounded (95% CI)")
     ax.set(xlabel="box radius r of the initial plant state", ylabel="fraction of runs bounded",
            ylim=(-0.05, 1.05), title="P3: runs that stay bounded, by initial-condition radius")
@@ -62,7 +62,7 @@ def fraction_figure(table: pd.DataFrame):
 
 
 def write(cfg: FlexlabConfig, run: runfiles.RunFolder, n_rows: int, elapsed_s: float,
-          overrides: Sequence[str] = (), publish_dir: Path | None = None) -> str:
+          overrides: Sequence[str] = ()) -> str:
     """Write summary, figure, claim, metrics and report of a finished Monte Carlo job; return one line."""
     samples = pd.read_parquet(run.samples)
     table = per_radius(samples)
@@ -87,9 +87,6 @@ def write(cfg: FlexlabConfig, run: runfiles.RunFolder, n_rows: int, elapsed_s: f
         plt.close(fig)
         figures.append(FIGURE)
     runfiles.write_text(run.report, report(cfg, samples, table, claims, metrics, figures, elapsed_s, overrides))
-    if publish_dir is not None:
-        runfiles.publish({runfiles.REPORT: run.report, runfiles.RADIUS_SUMMARY: run.radius_summary,
-                          **{f"{runfiles.FIGURES}/{n}": run.figures / n for n in figures}}, publish_dir)
     verdicts = ", ".join(f"{c.id} {c.verdict.value}" for c in claims)
     return f"{n_rows} runs, {bounded} bounded ({bounded / n_rows:.1%})" + (f"; {verdicts}" if verdicts else "")
 

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from flexlab import publish
 from flexlab.sweep.report import PRIMARY_METRIC, write_sweep_report
 
 
@@ -14,14 +15,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("sweep_dir", type=Path, help="a multirun folder (holding multirun.yaml and 0/, 1/, ...)")
     parser.add_argument("--primary", default=PRIMARY_METRIC, help="metric to rank jobs by (smaller is better)")
     parser.add_argument("--maximize", action="store_true", help="larger primary metric is better")
-    parser.add_argument("--publish", type=Path, default=None, help="also copy the report into this folder")
+    parser.add_argument("--publish", type=Path, default=None,
+                        help="then publish the report to this folder (as python -m flexlab.publish SWEEP_DIR --to DIR)")
     args = parser.parse_args(argv)
     try:
-        folder = write_sweep_report(args.sweep_dir, args.primary, args.publish, maximize=args.maximize)
+        folder = write_sweep_report(args.sweep_dir, args.primary, maximize=args.maximize)
     except FileNotFoundError as err:
         print(f"flexlab.report: {err}", file=sys.stderr)
         return 2
     print(f"flexlab.report: {folder.report}")
+    if args.publish is not None:
+        try:
+            print(f"flexlab.report: published -> {publish.publish(folder.root, args.publish)}")
+        except publish.PublishError as err:
+            print(f"flexlab.report: not published: {err}", file=sys.stderr)
+            return 2
     return 0
 
 

@@ -4,7 +4,9 @@ Everything is read from the job folders (through :mod:`flexlab.runfiles`),
 never from memory, so the same table comes out after the sweep (the Hydra
 callback), on demand (``python -m flexlab.report``) and after a resume.  No
 job is dropped: a job that was killed has status ``incomplete``, a planned job
-with no folder ``missing``, and both still count.
+with no folder ``missing``, and a folder whose recorded config hash is not the
+one the sweep now defines for that job ``stale`` (its numbers answer another
+question, so none are shown); all of them still count.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from flexlab import runfiles
+from flexlab import runfiles, runlock
 from flexlab.provenance import TIMING_KEYS
 from flexlab.sweep import job as job_states
 
@@ -92,8 +94,12 @@ def read_claims(path: Path) -> dict[str, str]:
     return {str(c["id"]): str(c.get("verdict")) for c in data if isinstance(c, dict) and "id" in c}
 
 
-def job_row(num: int, run: runfiles.RunFolder | None, overrides: list[str]) -> dict[str, Any]:
-    """One job's row; its metrics are read only if the job recorded an outcome."""
+UNCHECKED = object()  # no expected config hash: the sweep's jobs are not known
+
+
+def job_row(num: int, run: runfiles.RunFolder | None, overrides: list[str],
+            expected: str | None | object = UNCHECKED) -> dict[str, Any]:
+    """One job's row; its metrics are read only if the job recorded an outcome for the ``expected`` config hash."""
     row: dict[str, Any] = {"job": num}
     row.update({override_key(o): override_value(o) for o in overrides})
     if run is None:
@@ -101,7 +107,16 @@ def job_row(num: int, run: runfiles.RunFolder | None, overrides: list[str]) -> d
     row["job_dir"] = str(run.root)
     record = _read(run.provenance)
     if record is None:
-        return {**row, "status": job_states.INCOMPLETE, "message": "no provenance.json: the job did not finish"}
+        pid = runlock.holder(run.root)
+        message = (f"being written by another process (pid {pid})" if pid else
+                   "no provenance.json: the job did not finish")
+        return {**row, "status": job_states.INCOMPLETE, "message": message}
+    if is_stale(record, expected):
+        recorded = " ".join(record.get("overrides") or [])
+        return {**row, "status": job_states.STALE,
+                "message": f"the folder holds the result of another configuration (config hash "
+                           f"{record.get('config_hash')}, not {expected}; run with: {recorded}); "
+                           "rerunning the sweep recomputes it"}
     metrics = _read(run.metrics) or {}
     row.update({k: v for k, v in metrics.items() if k not in row})
     row["status"] = metrics.get("status", record.get("status"))
@@ -110,6 +125,11 @@ def job_row(num: int, run: runfiles.RunFolder | None, overrides: list[str]) -> d
     row.update(config_hash=record.get("config_hash"), wall_time_s=record.get("wall_time_s"),
                git_commit=git.get("commit"), git_dirty=git.get("dirty"))
     return row
+
+
+def is_stale(record: dict | None, expected: str | None | object) -> bool:
+    """Does a job's provenance record another config hash than the sweep now defines for the job?"""
+    return record is not None and expected is not UNCHECKED and record.get("config_hash") != expected
 
 
 def _read(path: Path) -> dict | None:
@@ -125,8 +145,13 @@ def _job_overrides(run: runfiles.RunFolder, planned: list[str] | None) -> list[s
     return list(planned or [])
 
 
-def sweep_table(sweep_dir: Path) -> SweepTable:
-    """Read every job of the sweep in ``sweep_dir`` into one table."""
+def sweep_table(sweep_dir: Path, expected: dict[int, str | None] | None = None) -> SweepTable:
+    """Read every job of the sweep in ``sweep_dir`` into one table.
+
+    ``expected``: job number -> the config hash the sweep defines for it now
+    (:func:`flexlab.sweep.plan.expected_hashes`); a job folder recording
+    another hash is ``stale``.  None: not checked.
+    """
     folder = runfiles.SweepFolder(Path(sweep_dir))
     if not folder.root.is_dir():
         raise FileNotFoundError(f"no sweep folder at {folder.root}")
@@ -143,7 +168,10 @@ def sweep_table(sweep_dir: Path) -> SweepTable:
     for n in numbers:
         planned = plan[n] if plan is not None and n < len(plan) else None
         run = found.get(n)
-        rows.append(job_row(n, run, _job_overrides(run, planned) if run else planned or []))
+        wanted = expected.get(n, UNCHECKED) if expected is not None else UNCHECKED
+        # A stale folder's own overrides are another job's: the row shows what this job is.
+        own = run is not None and not (planned is not None and is_stale(_read(run.provenance), wanted))
+        rows.append(job_row(n, run, _job_overrides(run, planned) if own else planned or [], wanted))
     frame = pd.DataFrame(rows)
     override_keys = _override_keys(plan, found)
     swept = [k for k in override_keys if frame[k].astype(str).nunique(dropna=False) > 1]

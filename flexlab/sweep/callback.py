@@ -5,29 +5,31 @@ Registered in ``conf/config.yaml`` under ``hydra.callbacks.sweep_report``.
 - ``on_multirun_start``: every job's configuration is composed (as the
   launcher will) and validated, so a physically invalid value anywhere in the
   grid stops the sweep (exit status 2) before any job runs, naming the jobs
-  and the key.  Hydra turns exceptions raised by a callback into warnings, so
-  this exits instead of raising.
+  and the key.  With ``run.publish=true`` in the sweep's config the publish
+  folder must be declared, writable, and the source a clean commit.  Hydra
+  turns exceptions raised by a callback into warnings, so this exits instead
+  of raising.
 - ``on_multirun_end`` receives no job results, so the report is built from the
   sweep folder's files (:mod:`flexlab.sweep.report`), exactly as
-  ``python -m flexlab.report <sweep_dir>`` would.
+  ``python -m flexlab.report <sweep_dir>`` would, each job folder checked
+  against the config hash the sweep defines for it.  A report that fails
+  ends the sweep with exit status 1 and says why; with ``run.publish=true``
+  the report is then published to ``publish_dir`` (:mod:`flexlab.publish`).
 """
 
 from __future__ import annotations
 
-import logging
 import sys
 from pathlib import Path
 from typing import Any
 
-from hydra.core.global_hydra import GlobalHydra
 from hydra.experimental.callback import Callback
-from omegaconf import DictConfig, OmegaConf, open_dict, read_write
+from omegaconf import DictConfig, OmegaConf
 
-from flexlab import config as flexlab_config
-from flexlab.sweep.aggregate import sweep_plan
+from flexlab import publish, runguard
+from flexlab.sweep import plan
 from flexlab.sweep.report import PRIMARY_METRIC, write_sweep_report
 
-log = logging.getLogger(__name__)
 SHOWN = 10  # invalid jobs listed in the error
 
 
@@ -36,43 +38,46 @@ class SweepReportCallback(Callback):
                  publish_dir: str | None = None, validate_first: bool = True):
         self.primary_metric, self.maximize, self.publish_dir = primary_metric, maximize, publish_dir
         self.validate_first = validate_first
+        self._jobs: list[plan.PlannedJob] | None = None
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        if self.validate_first and (problems := invalid_jobs(config)):
-            shown = "\n  ".join(problems[:SHOWN])
-            more = f"\n  ... and {len(problems) - SHOWN} more" if len(problems) > SHOWN else ""
-            print(f"flexlab: invalid configuration in {len(problems)} job(s) of the sweep; no job was started:"
-                  f"\n  {shown}{more}\n(hydra.callbacks.sweep_report.validate_first=false runs the valid jobs "
-                  "and records the others with status 'invalid')", file=sys.stderr)
-            sys.exit(2)
+        if self.validate_first:
+            self._jobs = plan.planned_jobs(config)
+            if problems := invalid_jobs(self._jobs or []):
+                shown = "\n  ".join(problems[:SHOWN])
+                more = f"\n  ... and {len(problems) - SHOWN} more" if len(problems) > SHOWN else ""
+                print(f"flexlab: invalid configuration in {len(problems)} job(s) of the sweep; no job was started:"
+                      f"\n  {shown}{more}\n(hydra.callbacks.sweep_report.validate_first=false runs the valid jobs "
+                      "and records the others with status 'invalid')", file=sys.stderr)
+                sys.exit(2)
+        if publishing(config):
+            runguard.publish_allowed(self.publish_dir)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(str(config.hydra.sweep.dir))
         try:
-            folder = write_sweep_report(sweep_dir, self.primary_metric,
-                                        Path(self.publish_dir) if self.publish_dir else None,
-                                        maximize=self.maximize)
-        except Exception:
-            log.error("sweep report failed; the jobs' results are in %s. Regenerate with "
-                      "`python -m flexlab.report %s`", sweep_dir, sweep_dir)
-            raise
-        log.info("sweep report: %s", folder.report)
+            jobs = self._jobs if self._jobs is not None else plan.planned_jobs(config)
+            expected = None if jobs is None else {n: job.config_hash for n, job in enumerate(jobs)}
+            folder = write_sweep_report(sweep_dir, self.primary_metric, maximize=self.maximize,
+                                        expected=expected or {})
+        except Exception as err:  # noqa: BLE001 - Hydra would print a warning and exit 0
+            print(f"flexlab: the sweep report failed ({type(err).__name__}: {err}); the jobs' results are in "
+                  f"{sweep_dir}. Regenerate it with `python -m flexlab.report {sweep_dir}`", file=sys.stderr)
+            sys.exit(1)
         print(f"flexlab: sweep report -> {folder.report}")
+        if publishing(config):
+            try:
+                print(f"flexlab: published -> {publish.publish(sweep_dir, Path(self.publish_dir))}")
+            except publish.PublishError as err:
+                print(f"flexlab: not published: {err}", file=sys.stderr)
+                sys.exit(2)
 
 
-def invalid_jobs(config: DictConfig) -> list[str]:
-    """Compose and validate every job of the sweep; one line per invalid job (job number, overrides, error)."""
-    plan = sweep_plan(OmegaConf.to_container(config, resolve=False))
-    if plan is None:  # another sweeper: its jobs are not known in advance
-        return []
-    loader = GlobalHydra.instance().config_loader()
-    problems = []
-    for num, overrides in enumerate(plan):
-        job_cfg = loader.load_sweep_config(config, list(overrides))
-        with read_write(job_cfg), open_dict(job_cfg):
-            del job_cfg["hydra"]  # as Hydra does before it calls the task function
-        try:
-            flexlab_config.to_typed(job_cfg)
-        except flexlab_config.ConfigError as err:
-            problems.append(f"job {num} ({' '.join(overrides)}): {err}")
-    return problems
+def publishing(config: DictConfig) -> bool:
+    """Did the sweep ask for its report to be published (``run.publish=true``)?"""
+    return bool(OmegaConf.select(config, "run.publish", default=False))
+
+
+def invalid_jobs(jobs: list[plan.PlannedJob]) -> list[str]:
+    """One line per invalid job (job number, overrides, error)."""
+    return [f"job {num} ({' '.join(job.overrides)}): {job.error}" for num, job in enumerate(jobs) if job.error]

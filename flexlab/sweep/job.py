@@ -8,24 +8,56 @@ report:
 - ``invalid``: the configuration was rejected by validation (the message names the key);
 - ``error``: the job raised; the message holds the exception;
 - ``incomplete`` / ``missing`` (seen only by the report): the job was killed
-  before finishing, or never started.
+  before finishing, or never started;
+- ``stale`` (seen only by the report): the folder holds a finished result of
+  another configuration than the one the sweep now defines for this job
+  (a different grid run into the same folder); a rerun recomputes it.
 
 ``invalid`` and ``error`` jobs are not complete, so a rerun tries them again.
+A job holds its folder's lock while it runs (:func:`claimed`): a second
+process resuming the same sweep skips the jobs the first one is writing.
+Before a job writes anything it removes the folder's old completion marker
+(:func:`begin`), so a job killed half-way through rewriting a folder never
+leaves the old marker vouching for the new files.
 """
 
 from __future__ import annotations
 
+import sys
 import traceback
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
-from flexlab import provenance, runfiles
+from flexlab import provenance, runfiles, runlock
 from flexlab.config.schema import FlexlabConfig
 
 INVALID = "invalid"
 ERROR = "error"
 INCOMPLETE = "incomplete"
 MISSING = "missing"
+STALE = "stale"
+
+
+@contextmanager
+def claimed(folder: Path) -> Iterator[bool]:
+    """Hold the job folder's lock while the job runs; False if another process holds it."""
+    try:
+        lock = runlock.FolderLock(Path(folder)).acquire()
+    except runlock.FolderBusy as busy:
+        print(f"flexlab: {busy}; skipped", file=sys.stderr)
+        yield False
+        return
+    try:
+        runfiles.remove_stale_tmp(folder)
+        yield True
+    finally:
+        lock.release()
+
+
+def begin(folder: Path) -> None:
+    """Remove the folder's completion marker before the job writes anything."""
+    runfiles.RunFolder(Path(folder)).provenance.unlink(missing_ok=True)
 
 
 def already_done(folder: Path, cfg: FlexlabConfig) -> bool:
@@ -36,6 +68,7 @@ def already_done(folder: Path, cfg: FlexlabConfig) -> bool:
 def record_failure(folder: Path, status: str, message: str, *, cfg: FlexlabConfig | None = None,
                    wall_time_s: float = 0.0, overrides: list[str] | None = None) -> None:
     """Write the metrics and provenance of a job that produced no result."""
+    begin(folder)
     run = runfiles.RunFolder(Path(folder))
     runfiles.write_json(run.metrics, {"status": status, "message": message})
     record_provenance(folder, cfg, complete=False, status=status, wall_time_s=wall_time_s, overrides=overrides)

@@ -14,20 +14,38 @@ from pathlib import Path
 
 import pandas as pd
 
-from flexlab import runfiles
+from flexlab import runfiles, runlock
 from flexlab.report.run_report import fmt, table as md_table
 from flexlab.sweep import figures as sweep_figs
+from flexlab.sweep import plan
 from flexlab.sweep.aggregate import CLAIM_PREFIX, SweepTable, numeric_metrics, sweep_table
 
 PRIMARY_METRIC = "max_abs_s1_final"
 RANKED = 3  # best and worst configurations shown
 
 
-def write_sweep_report(sweep_dir: Path, primary: str = PRIMARY_METRIC, publish_dir: Path | None = None,
-                       title: str | None = None, maximize: bool = False) -> runfiles.SweepFolder:
-    """Read the sweep, write its table, figures and report (and publish them)."""
+def write_sweep_report(sweep_dir: Path, primary: str = PRIMARY_METRIC, title: str | None = None,
+                       maximize: bool = False, expected: dict[int, str | None] | None = None) -> runfiles.SweepFolder:
+    """Read the sweep, write its table, figures and report.
+
+    ``expected``: each job's config hash as the sweep defines it now (default:
+    composed from the folder's ``multirun.yaml``), to tell stale job folders.
+    The sweep folder is locked while the report is written (two resumes of one
+    sweep may end at the same time).
+    """
     folder = runfiles.SweepFolder(Path(sweep_dir))
-    table = sweep_table(folder.root)
+    if not folder.root.is_dir():
+        raise FileNotFoundError(f"no sweep folder at {folder.root}")
+    with runlock.FolderLock(folder.root).acquire(wait=True):
+        runfiles.remove_stale_tmp(folder.root)
+        _write_report(folder, primary, title, maximize, plan.expected_hashes(folder.root) if expected is None
+                      else expected)
+    return folder
+
+
+def _write_report(folder: runfiles.SweepFolder, primary: str, title: str | None, maximize: bool,
+                  expected: dict[int, str | None] | None) -> None:
+    table = sweep_table(folder.root, expected)
     _write_table(table.frame, folder)
     metrics = numeric_metrics(table)
     figures = sweep_figs.sweep_figures(table, metrics, primary)
@@ -36,11 +54,6 @@ def write_sweep_report(sweep_dir: Path, primary: str = PRIMARY_METRIC, publish_d
     sweep_figs.close(figures)
     runfiles.write_text(folder.report, sweep_report(table, primary, list(figures), title or _title(folder),
                                                            maximize))
-    if publish_dir is not None:
-        runfiles.publish({runfiles.REPORT: folder.report, runfiles.SUMMARY_CSV: folder.summary_csv,
-                          runfiles.SUMMARY_PARQUET: folder.summary_parquet,
-                          **{f"{runfiles.FIGURES}/{n}": folder.figures / n for n in figures}}, Path(publish_dir))
-    return folder
 
 
 def _title(folder: runfiles.SweepFolder) -> str:

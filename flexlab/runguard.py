@@ -1,0 +1,92 @@
+"""A run's folder before Hydra writes into it: a unique default name, one writer, writable.
+
+Hydra creates the run folder, opens its log file there and saves ``.hydra/``
+before the task function starts, so a read-only folder used to fail inside
+Hydra's logging set-up (a long traceback) and a second run into a busy folder
+overwrote the first one's records.  These checks therefore run in the Hydra
+callback that comes before all that (``hydra.callbacks.run_guard`` in
+``conf/config.yaml``); each failure is one line naming the folder, exit status 2:
+
+- ``on_run_start``: the run folder is writable and no other process holds it;
+  it is then locked for the whole run (:mod:`flexlab.runlock`) and the
+  temporary files a killed run left there are removed.  With
+  ``run.publish=true`` the publish folder must be writable and the source one
+  clean commit (:mod:`flexlab.publish`).
+- ``on_multirun_start``: the sweep folder is writable (each job locks its own
+  folder, :func:`flexlab.sweep.job.claimed`).
+
+The ``${flexlab.unique:}`` resolver gives default folder names a suffix (pid
+and four random hex digits, fixed for the process): two runs started in the
+same second with the same ``run.name`` never share a folder.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import sys
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
+
+from flexlab import publish, runfiles, runlock
+
+UNIQUE = "flexlab.unique"
+
+
+def register_resolver() -> None:
+    """``${flexlab.unique:}``; cached, so every resolution in a run and its sweep's jobs agree."""
+    if not OmegaConf.has_resolver(UNIQUE):
+        OmegaConf.register_new_resolver(UNIQUE, lambda: f"{os.getpid()}-{secrets.token_hex(2)}", use_cache=True)
+
+
+register_resolver()
+
+
+def refuse(message: str) -> None:
+    print(f"flexlab: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def writable(folder: Path, what: str) -> None:
+    """Exit 2 naming ``folder`` unless files can be created in it."""
+    try:
+        runfiles.check_writable(folder)
+    except OSError as err:
+        refuse(f"cannot write the {what} {folder}: {err.strerror or err}")
+
+
+def publish_allowed(target: str | None) -> None:
+    """Exit 2 unless a ``run.publish=true`` job could publish at its end (target declared, writable, clean)."""
+    if not target:
+        refuse("run.publish=true, but the config declares no publish folder (run.publish_dir)")
+    try:
+        publish.check_target(Path(target))
+        publish.refuse_dirty_tree()
+    except publish.PublishError as err:
+        refuse(str(err))
+
+
+class RunGuard(Callback):
+    def __init__(self) -> None:
+        self._lock: runlock.FolderLock | None = None
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        folder = Path(str(config.hydra.run.dir))
+        writable(folder, "run folder")
+        try:
+            self._lock = runlock.FolderLock(folder).acquire()
+        except runlock.FolderBusy as busy:
+            refuse(f"{busy}; wait for it or choose another hydra.run.dir")
+        runfiles.remove_stale_tmp(folder)
+        if OmegaConf.select(config, "run.publish", default=False):
+            publish_allowed(publish.declared_target(config))
+
+    def on_run_end(self, config: DictConfig, **kwargs: Any) -> None:
+        if self._lock is not None:
+            self._lock.release()
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        writable(Path(str(config.hydra.sweep.dir)), "sweep folder")
