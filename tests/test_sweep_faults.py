@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
 import sys
 import time
+from collections import Counter
+from datetime import datetime, timezone
 
 import pandas as pd
 
 from flexlab import config, pipeline, provenance, runfiles
+from processes import kill_group, start_paused, wait_paused
 from sweep_helpers import REPO, TINY, flexlab
 
 
@@ -42,33 +42,38 @@ def _complete(folder):
 
 
 def test_sigkill_then_resume(tmp_path):
+    """Killed (the sweep and its workers) once exactly two jobs are complete; the resume runs each of the
+    other four exactly once and leaves the two untouched."""
     sweep = tmp_path / "sweep"
-    args = [*TINY, "run.figures=true", "controller.c1=3,4,5", "controller.c4=8,9"]  # 6 jobs, ~1.5 s each
-    cmd = [sys.executable, "-m", "flexlab", "-m", *args, f"hydra.sweep.dir={sweep}", "hydra.launcher.n_jobs=2"]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    args = [*TINY, "run.figures=true", "controller.c1=3,4,5", "controller.c4=8,9"]  # 6 jobs
+    cmd = ["-m", *args, f"hydra.sweep.dir={sweep}", "hydra.launcher.n_jobs=2"]
+    # Each of the two workers stops right after its first job's completion marker: exactly 2 complete.
+    proc = start_paused(cmd, tmp_path, f"wrote:{runfiles.PROVENANCE}", tmp_path / "paused")
     try:
+        wait_paused(proc, tmp_path / "paused")
         deadline = time.monotonic() + 120
-        while not sweep.exists() or len(_complete(sweep)) < 2:
-            assert proc.poll() is None, "the sweep ended before it could be killed"
-            assert time.monotonic() < deadline
+        while len(_complete(sweep)) < 2:
+            assert time.monotonic() < deadline, "the second worker never finished its first job"
             time.sleep(0.05)
     finally:
-        os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its joblib workers
-        proc.wait()
+        kill_group(proc)  # the sweep and its joblib workers
     done_before = _complete(sweep)
-    assert 2 <= len(done_before) < 6
+    assert len(done_before) == 2
     assert not (sweep / runfiles.SUMMARY_CSV).exists()  # killed before its report
     snapshot = {n: r.provenance.read_bytes() for n, r in done_before.items()}
 
-    out = flexlab("-m", *args, f"hydra.sweep.dir={sweep}", "hydra.launcher.n_jobs=2", cwd=tmp_path)
-    assert out.stdout.count("already in") == len(done_before)
+    resumed_at = datetime.now(timezone.utc)
+    out = flexlab(*cmd, cwd=tmp_path)
+    assert out.stdout.count("already in") == 2
+    ran = Counter(line.rsplit("/", 1)[1] for line in out.stdout.splitlines() if line.startswith("flexlab: paper -> "))
+    assert ran == {str(n): 1 for n in range(6) if n not in done_before}  # every other job exactly once
     jobs = runfiles.SweepFolder(sweep).jobs()
     assert sorted(jobs) == list(range(6))
     for num, run in jobs.items():
         cfg = config.to_typed(config.compose(runfiles.read_yaml(run.hydra_overrides)))
         assert run.complete_hash() == provenance.config_hash(cfg), num
-        assert len(list(run.root.glob(runfiles.METRICS))) == 1
+        finished = datetime.fromisoformat(runfiles.read_json(run.provenance)["finished_at"])
+        assert (finished < resumed_at) == (num in done_before), num  # the resume's jobs finished after it began
     for num, data in snapshot.items():  # finished jobs were not recomputed
         assert jobs[num].provenance.read_bytes() == data
     table = pd.read_csv(sweep / runfiles.SUMMARY_CSV)
