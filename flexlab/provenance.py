@@ -58,7 +58,7 @@ def _git(root: Path, *args: str) -> str | None:
         out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.TimeoutExpired):
         return None
-    return out.stdout.strip() if out.returncode == 0 else None
+    return out.stdout if out.returncode == 0 else None
 
 
 def changed_files(root: Path = SOURCE_ROOT) -> list[str] | None:
@@ -73,6 +73,7 @@ def git_state(root: Path = SOURCE_ROOT) -> dict[str, Any]:
     commit = _git(root, "rev-parse", "HEAD")
     if commit is None:
         return {"commit": None, "dirty": None}
+    commit = commit.strip()
     changed = changed_files(root)
     return {"commit": commit, "dirty": None if changed is None else bool(changed)}
 
