@@ -1,0 +1,81 @@
+"""The README's commands leave a fresh clone clean: a run writes only into its own folder (issue 11).
+
+The commands are read from README.md's ```bash blocks at test time, shortened where they allow it
+(2-s horizon, no per-job figures, tiny robustness grids, 2 Monte Carlo samples in the job's process, a
+100-run benchmark Monte Carlo), so a new command in the README is tested too (~100 s in all).  Skipped,
+each for a reason: the Ray and SLURM launcher lines (a Ray instance takes ~30 s to start, the others need
+a cluster); the full benchmark (`python -m flexlab.bench`, minutes; its `--quick` form runs); the README's
+9-job example sweep (25 s here), since the sweep that matters is one with a publish folder: the ablations,
+a README table rather than a bash block, so one runs here on a 2-job grid; `pip` and `pytest`.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from clone import porcelain, run, snapshot_clone
+
+SHORT = ["sim.T=2", "metrics.final_window_s=1", "run.figures=false"]
+SKIPPED = {"hydra/launcher=ray_local": "starting a Ray instance takes ~30 s",
+           "hydra/launcher=ray_cluster": "needs a Ray cluster",
+           "hydra/launcher=slurm": "needs SLURM",
+           "controller.c1=3.5,4.5,5.5 controller.tau4=1,2,3": "9 jobs; the ablation below is the sweep that publishes"}
+EXTRA = ["python -m flexlab -m +experiment=ablate_tau controller.tau3=1,3 controller.tau4=2"]
+
+
+def readme_commands(readme: str) -> list[str]:
+    """Every ``python -m flexlab...`` line of the README's bash blocks, comments removed."""
+    lines = [line.split("#", 1)[0].strip() for block in re.findall(r"```bash\n(.*?)```", readme, re.S)
+             for line in block.splitlines()]
+    return [line for line in lines if line.startswith("python -m flexlab")]
+
+
+def shortened(command: str) -> list[str] | None:
+    """The command's arguments (after ``python``) with short-horizon overrides; None if it is skipped."""
+    args = command.split()[1:]
+    if any(key in command for key in SKIPPED) or args == ["-m", "flexlab.bench"]:
+        return None
+    if args[1] == "flexlab.bench":
+        return [*args, "--mc-runs", "100"]
+    if "--cfg" in args:
+        return args
+    extra = list(SHORT)
+    if "+experiment=baselines" in command or "+experiment=baselines_quanser" in command:
+        extra += ["comparison.mismatch=[0.1]", "comparison.mismatch_params=[MgL]"]
+    if "+experiment=montecarlo" in command or "+experiment=montecarlo_params" in command:
+        extra += ["montecarlo.samples=2", "montecarlo.workers=1"]
+    return [*args, *extra]
+
+
+@pytest.fixture(scope="module")
+def clone(tmp_path_factory):
+    return snapshot_clone(tmp_path_factory.mktemp("clean") / "flexlab")
+
+
+def test_readme_commands_are_found(clone):
+    commands = readme_commands((clone / "README.md").read_text())
+    assert "python -m flexlab +experiment=paper" in commands
+    assert any(c.startswith("python -m flexlab -m ") for c in commands)
+    assert "python -m flexlab.bench --quick" in commands
+
+
+def test_readme_commands_leave_the_clone_clean(clone):
+    assert porcelain(clone) == ""
+    commands = readme_commands((clone / "README.md").read_text()) + EXTRA
+    ran = 0
+    for command in commands:
+        args = shortened(command)
+        if args is None:
+            continue
+        out = run(*args, cwd=clone)
+        assert out.returncode == 0, f"{command}:\n{out.stderr[-3000:]}"
+        assert porcelain(clone) == "", f"{command} changed the clone:\n{porcelain(clone)}"
+        if args[1] == "flexlab.bench":
+            assert "quick (smoke) run" in out.stdout and "quick (smoke) run" in out.stderr
+            assert "published" not in out.stderr
+        ran += 1
+    assert ran >= 16
+    refused = run("-m", "flexlab.bench", "--quick", "--publish", cwd=clone)
+    assert refused.returncode == 2 and "--quick numbers are a smoke run" in refused.stderr
