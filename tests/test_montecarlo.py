@@ -5,14 +5,17 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from flexlab import config, pipeline, runfiles
 from flexlab.claims.claim import Verdict
 from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval
 from flexlab.montecarlo import runner
+from flexlab.montecarlo import summary as mc_summary
 from flexlab.montecarlo.samples import draw_samples
 
 # A bound of 50 makes the 10-rad box leave it within 2 s (with the dense-LU solver nothing diverges
@@ -111,6 +114,26 @@ def test_wilson_interval_known_values():
     assert low == 0.0 and math.isclose(high, 0.27753, abs_tol=1e-5)
     low, high = wilson_interval(5, 10)
     assert math.isclose(low, 0.23659, abs_tol=1e-5) and math.isclose(high, 0.76341, abs_tol=1e-5)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.integers(1, 500).flatmap(lambda n: st.tuples(st.just(n), st.sampled_from([0, n]) | st.integers(0, n))))
+def test_wilson_interval_contains_the_fraction(case):
+    """Every sample count (1-500) and fraction, 0 and 1 above all (10/10 gave an upper end below 1)."""
+    bounded, n = case[1], case[0]
+    low, high = wilson_interval(bounded, n)
+    assert 0.0 <= low <= bounded / n <= high <= 1.0
+
+
+@pytest.mark.parametrize("n", [1, 10, 57, 200])
+def test_fraction_figure_draws_every_sample_count(n):
+    """All runs bounded, none, and some: the figure of each (the job died drawing 10 of 10)."""
+    samples = pd.DataFrame({"radius": np.repeat([0.1, 0.5, 1.0], n), "status": "ok", "sup_x": 1.0, "sup_u": 1.0,
+                            "bounded": np.concatenate([np.ones(n, bool), np.zeros(n, bool), np.arange(n) % 2 == 0])})
+    table = mc_summary.per_radius(samples)
+    assert list(table["bounded"]) == [n, 0, (n + 1) // 2]
+    fig = mc_summary.fraction_figure(table)
+    plt.close(fig)
 
 
 def test_bad_montecarlo_config_names_the_key():
