@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
+
 from flexlab import pipeline, runfiles
 from flexlab.claims.claim import Claim
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
@@ -80,13 +82,14 @@ def robustness_grid(label: str, outcome: pipeline.RunOutcome, settings: Comparis
     rows = []
     for param in settings.mismatch_params:
         for m in sorted({0.0, *settings.mismatch}):
-            if m == 0.0 and true[param] == nominal[param]:
-                metrics, true_value = outcome.metrics, true[param]
-            else:
-                true_value = nominal[param] * (1 + m)
+            if m == 0.0 and np.array_equal(true[param], nominal[param]):
+                metrics, true_value = outcome.metrics, np.asarray(true[param], float)
+            else:  # a parameter with one value per joint (an arm's k, m) is scaled on every joint
+                true_value = np.asarray(nominal[param], float) * (1 + m)
                 p = loop.with_params({f"plant.{param}": true_value})
                 metrics = compute_metrics(simulator.run(p), cfg, loop.layout)
-            rows.append({"label": label, "param": param, "mismatch": m, "true_value": float(true_value),
+            rows.append({"label": label, "param": param, "mismatch": m,
+                         "true_value": true_value.tolist() if true_value.ndim else float(true_value),
                          "status": metrics["status"], "t_stop": metrics["t_stop"],
                          "max_abs_s1_final": metrics["max_abs_s1_final"], "rms_s1_final": metrics["rms_s1_final"],
                          "max_abs_s1": metrics["max_abs_s1"], "max_abs_u": metrics["max_abs_u"]})

@@ -186,6 +186,7 @@ def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
     tmp = _tmp_beside(path)
     try:
         write(tmp)
+        testhook.reached(f"writing:{path.name}")
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)

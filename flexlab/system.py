@@ -56,7 +56,7 @@ def _check_tuned_for(key: str, tuned_for: str | None, plant: PlantModel) -> None
 
 
 def _check_observer(cfg: FlexlabConfig, plant: PlantModel) -> None:
-    form = plant.canonical_form()
+    form = plant.canonical_form(cfg.observer.coupling)
     if form is None:
         raise ConfigError("controller", cfg.controller.name, f"uses the Luenberger observer, but plant "
                           f"'{plant.name}' ({plant.kind}) has no canonical form for it")
@@ -108,7 +108,8 @@ def _check_per_joint(cfg: FlexlabConfig, plant: PlantModel, cls) -> None:
     for key, value in checks:
         entries = numbers(value)
         if entries is not None and len(entries) not in (1, n):
-            raise ConfigError(key, value, f"must be one number or {n} (one per joint of plant '{plant.name}')")
+            raise ConfigError(key, value, f"has {len(entries)} entries, but plant '{plant.name}' has {n} joint(s): "
+                              f"must be one number (every joint) or {n}")
     zhat0 = getattr(cfg.controller, "zhat0", None)
     if zhat0 is not None and len(zhat0) not in (5, 5 * n):
         raise ConfigError("controller.zhat0", list(zhat0), f"must have 5 entries (every joint) or {5 * n}")
@@ -145,7 +146,7 @@ def resolve(cfg: FlexlabConfig) -> System:
 
 def operating_box(cfg: FlexlabConfig, plant: PlantModel) -> tuple[np.ndarray, np.ndarray]:
     """The operating box of the canonical coordinates (claims.box_*, one block repeated per joint)."""
-    form = plant.canonical_form()
+    form = plant.canonical_form(cfg.observer.coupling)
     lower, upper = (np.asarray(getattr(cfg.claims, k), float) for k in ("box_lower", "box_upper"))
     reps = len(form.names) // len(lower)
     return np.tile(lower, reps), np.tile(upper, reps)

@@ -4,8 +4,9 @@ Crash-safety tests must interrupt a job at a known point, not after a guessed
 delay.  A process that reaches the stage named in ``FLEXLAB_TEST_PAUSE_AT``
 writes its pid into the file ``$FLEXLAB_TEST_PAUSED`` (if set) and waits there
 until it is killed, so the test kills it exactly at that point.  Stages:
-``wrote:<file name>`` after a file is renamed into place and ``row:<table name>``
-after a row is streamed (:mod:`flexlab.runfiles`).  With the variable unset
+``writing:<file name>`` when a file's temporary copy is complete but not yet
+renamed, ``wrote:<file name>`` after it is renamed into place and
+``row:<table name>`` after a row is streamed (:mod:`flexlab.runfiles`).  With the variable unset
 (always, outside tests) :func:`reached` returns at once.
 """
 

@@ -67,11 +67,11 @@ def test_outputs_honour_the_umask(tmp_path):
 
 def test_temporary_files_of_a_killed_run_are_removed_by_the_next(tmp_path):
     run = tmp_path / "run"
-    first = start_paused([*SHORT, f"hydra.run.dir={run}"], tmp_path, "wrote:fig3_x2.png", tmp_path / "paused")
+    first = start_paused([*SHORT, f"hydra.run.dir={run}"], tmp_path, "writing:fig3_x2.png", tmp_path / "paused")
     try:
         wait_paused(first, tmp_path / "paused")
     finally:
-        kill_group(first)  # the run and its figure process, each with a figure half written
+        kill_group(first)  # the run stopped with fig3's temporary copy written, not yet renamed
     left = sorted(p.relative_to(run) for p in run.rglob("*.tmp"))
     left_over = run / ".metrics.json.abc123.tmp"
     left_over.write_text("{")

@@ -34,7 +34,6 @@ import numpy as np
 
 from flexlab.model.plant import CanonicalForm, PlantParams
 
-MAX_VARYING_ENTRIES = 10  # 2**10 vertices; beyond that the interval hull is the wrong tool
 
 
 @dataclass(frozen=True)
@@ -45,10 +44,19 @@ class JacobianPolytope:
     upper: np.ndarray  # (n, n) entrywise maximum over the box
     varying: list[tuple[int, int]]  # entries that depend on X
     depends_on: dict[tuple[int, int], list[int]]  # entry -> indices of X it depends on
-    vertices: list[np.ndarray]  # the 2**len(varying) corner matrices
+    vertices: list[np.ndarray]  # the 2**len(varying) corner matrices (empty: more than max_vertices)
     samples: int  # random Jacobians checked against the hull
     hull_violation: float  # largest distance of a sampled entry outside [lower, upper]
     sampled_gamma: float  # largest ‖∂F/∂X‖₂ seen at the samples (<= the vertices' max)
+
+    @property
+    def vertex_count(self) -> int:
+        return 2 ** len(self.varying)
+
+    @property
+    def entrywise_bound(self) -> np.ndarray:
+        """M with |D_ij| <= M_ij for every D in the hull: ‖D‖₂ <= ‖M‖₂ bounds the norm without the vertices."""
+        return np.maximum(np.abs(self.lower), np.abs(self.upper))
 
 
 @dataclass(frozen=True)
@@ -117,7 +125,7 @@ def _entry_range(expr: ca.SX, X: ca.SX, deps: list[int], lower: np.ndarray, uppe
 
 
 def jacobian_polytope(J: ca.SX, X: ca.SX, lower, upper, grid: int = 401, samples: int = 2000,
-                      seed: int = 0) -> JacobianPolytope:
+                      seed: int = 0, max_vertices: int = 1024) -> JacobianPolytope:
     """The interval hull of the symbolic Jacobian ``J(X)`` over the box [lower, upper]."""
     lower, upper = np.asarray(lower, float), np.asarray(upper, float)
     n_rows, n_cols = J.shape
@@ -132,11 +140,9 @@ def jacobian_polytope(J: ca.SX, X: ca.SX, lower, upper, grid: int = 401, samples
             depends[(i, j)] = deps
             lo[i, j], hi[i, j] = _entry_range(J[i, j], X, deps, lower, upper, grid, samples, rng)
     varying = list(depends)
-    if len(varying) > MAX_VARYING_ENTRIES:
-        raise ValueError(f"∂F/∂X has {len(varying)} varying entries; the interval hull would have "
-                         f"2**{len(varying)} vertices (at most {MAX_VARYING_ENTRIES} varying entries supported)")
     vertices = []
-    for corner in itertools.product((0, 1), repeat=len(varying)):
+    corners = itertools.product((0, 1), repeat=len(varying)) if 2 ** len(varying) <= max_vertices else ()
+    for corner in corners:
         D = centre_value.copy()
         for (i, j), pick in zip(varying, corner):
             D[i, j] = hi[i, j] if pick else lo[i, j]
@@ -163,7 +169,8 @@ def norm_bound_test(A: np.ndarray, polytope: JacobianPolytope) -> NormBound:
     """λmin(Q) > 2 γ ‖P‖ with Aᵀ P + P A = -Q, Q = I, P from python-control's ``lyap``."""
     import control  # slow to import (scipy.signal, matplotlib): only the certificate needs it
 
-    gamma = float(max(np.linalg.norm(D, 2) for D in polytope.vertices))
+    gamma = float(max(np.linalg.norm(D, 2) for D in polytope.vertices) if polytope.vertices
+                  else np.linalg.norm(polytope.entrywise_bound, 2))
     Q = np.eye(A.shape[0])
     if not is_hurwitz(A):
         return NormBound(False, None, 1.0, math.nan, gamma, math.nan)

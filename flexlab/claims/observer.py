@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from flexlab.analysis.observer_certificate import (
@@ -40,6 +41,7 @@ P2C_STATEMENT = "The observer error decays at least at the certified rate α of 
 P2C_CHECK = ("‖E(t)‖_P <= ‖E(0)‖_P e^(-αt) along the simulation, where ‖E‖ > claims.decay_noise_floor "
              "and x, x̂ stay in the box; value = slowest average rate min_t -ln(‖E(t)‖_P/‖E(0)‖_P)/t; "
              "least-squares fit of ln‖E(t)‖ in the detail")
+EVIDENCE_VERTICES = 16  # vertex matrices written out in the evidence (beyond: their count only)
 P1_CHECK = "eigenvalues of A = A0 - L C for the gain the observer uses; holds if max Re λ(A) < 0"
 
 
@@ -54,21 +56,23 @@ class ObserverAnalysis:
     box: tuple[np.ndarray, np.ndarray]
     polytope: JacobianPolytope
     norm_bound: NormBound
-    lmi: LMICertificate
+    lmi: LMICertificate | None  # None: the hull has more vertices than claims.max_hull_vertices
 
 
 def analyse_observer(cfg: FlexlabConfig) -> ObserverAnalysis:
     """Gain, A, Jacobian hull over the box and both certificates, from the nominal model."""
     c = cfg.claims
     plant = plant_model(cfg)
-    form = plant.canonical_form()
+    form = plant.canonical_form(cfg.observer.coupling)
     nominal = plant.params(None, nominal=True)
     L = observer_gain(cfg.observer, form, nominal)
     A = error_matrix(L, form)
     box = operating_box(cfg, plant)
-    polytope = observer_polytope(form, nominal, *box, grid=c.jacobian_grid, samples=c.hull_samples, seed=c.seed)
-    return ObserverAnalysis(L, A, nominal, form, box, polytope, norm_bound_test(A, polytope),
-                            polytopic_lmi(A, polytope.vertices, c.lmi_solver, c.lmi_alpha_tol, c.lmi_max_condition))
+    polytope = observer_polytope(form, nominal, *box, grid=c.jacobian_grid, samples=c.hull_samples, seed=c.seed,
+                                 max_vertices=c.max_hull_vertices)
+    lmi = (polytopic_lmi(A, polytope.vertices, c.lmi_solver, c.lmi_alpha_tol, c.lmi_max_condition)
+           if polytope.vertices else None)
+    return ObserverAnalysis(L, A, nominal, form, box, polytope, norm_bound_test(A, polytope), lmi)
 
 
 def _gain_list(L: np.ndarray) -> list:
@@ -126,7 +130,8 @@ def _hull_evidence(a: ObserverAnalysis) -> dict:
         "box_lower": a.box[0].tolist(), "box_upper": a.box[1].tolist(), "coordinates": list(a.form.names),
         "varying_entries": [{"entry": [i + 1, j + 1], "depends_on": [a.form.names[k] for k in p.depends_on[(i, j)]],
                              "min": float(p.lower[i, j]), "max": float(p.upper[i, j])} for i, j in p.varying],
-        "vertices": [D.tolist() for D in p.vertices],
+        "vertex_count": p.vertex_count,
+        "vertices": [D.tolist() for D in p.vertices] if len(p.vertices) <= EVIDENCE_VERTICES else None,
         "hull_samples": p.samples, "hull_violation": p.hull_violation,
     }
 
@@ -171,6 +176,13 @@ def _all(n: int) -> str:
 def judge_polytopic(cfg: FlexlabConfig, a: ObserverAnalysis) -> Claim:
     """P2b: one quadratic Lyapunov function for every Jacobian in the box, with decay rate α."""
     lmi = a.lmi
+    if lmi is None:
+        count = a.polytope.vertex_count
+        return Claim("P2b", P2B_STATEMENT, P2B_CHECK, Verdict.INCONCLUSIVE, None, 0.0,
+                     f"the Jacobian's interval hull has 2^{len(a.polytope.varying)} = {count} vertices "
+                     f"({len(a.polytope.varying)} entries of ∂F/∂X vary over the box), more than "
+                     f"claims.max_hull_vertices = {cfg.claims.max_hull_vertices}: the LMI was not attempted",
+                     {"status": "too_many_vertices", "vertex_count": count, **_hull_evidence(a)})
     systems = [a.A + D for D in a.polytope.vertices]
     evidence = {"status": lmi.status, "alpha": lmi.alpha, "alpha_solver": lmi.alpha_solver,
                 "alpha_upper": lmi.alpha_upper, "solves": lmi.solves, "solver": cfg.claims.lmi_solver,
@@ -207,8 +219,25 @@ def judge_polytopic(cfg: FlexlabConfig, a: ObserverAnalysis) -> Claim:
 
 
 def _mismatch(nominal: PlantParams, true: dict[str, float]) -> list[str]:
-    return [f"{name} {nominal[name]:g} vs {value:g}" for name, value in true.items()
-            if not np.allclose(nominal[name], value, rtol=1e-12, atol=0)]
+    def numbers(v):
+        return ca.DM(v).full().ravel()
+
+    return [f"{name} {numbers(nominal[name]).tolist()} vs {numbers(value).tolist()}" for name, value in true.items()
+            if not np.allclose(numbers(nominal[name]), numbers(value), rtol=1e-12, atol=0)]
+
+
+def _forcing(cfg: FlexlabConfig) -> list[str]:
+    """What besides model mismatch drives E' = (A + D) E: sensor noise (- L n(t)), an unmodelled disturbance."""
+    from flexlab.model.disturbance import active
+    from flexlab.sim.closed_loop import realism
+
+    noise, _, disturbance = realism(cfg)
+    out = []
+    if noise.std != 0:
+        out.append(f"sensor noise (std {noise.std:g}) through -L n(t)")
+    if active(disturbance):
+        out.append(f"the {disturbance.channel} disturbance d(t)")
+    return out
 
 
 def judge_decay(cfg: FlexlabConfig, a: ObserverAnalysis, result: SimResult, layout, true: dict[str, float]) -> Claim:
@@ -217,7 +246,8 @@ def judge_decay(cfg: FlexlabConfig, a: ObserverAnalysis, result: SimResult, layo
     ``layout`` names the estimated states, their estimates and errors; ``true`` the plant
     parameters the loop ran with.
     """
-    alpha = a.lmi.alpha if a.lmi.status == "certified" else math.nan
+    status = a.lmi.status if a.lmi is not None else "too_many_vertices"
+    alpha = a.lmi.alpha if status == "certified" else math.nan
     sig = result.signals
     pairs = layout.estimates
     E = np.column_stack([sig[pair.error] for pair in pairs])
@@ -237,13 +267,14 @@ def judge_decay(cfg: FlexlabConfig, a: ObserverAnalysis, result: SimResult, layo
     evidence = {"alpha_certified": alpha, "fitted_rate": fit, "t_used": float(t[-1]) if len(t) else 0.0,
                 "noise_floor": cfg.claims.decay_noise_floor}
     mismatch = _mismatch(a.nominal, true)
+    forcing = _forcing(cfg)
     if len(t) < 3:
         return Claim("P2c", P2C_STATEMENT, P2C_CHECK, Verdict.INCONCLUSIVE, math.nan, alpha,
                      "; ".join(["fewer than 3 samples of E above the noise floor inside the box: nothing to fit",
                                 *notes]), evidence)
     if math.isnan(alpha):
         return Claim("P2c", P2C_STATEMENT, P2C_CHECK, Verdict.INCONCLUSIVE, fit, alpha,
-                     "; ".join([f"no certified α (P2b: {a.lmi.status}) to compare with; fitted decay rate of "
+                     "; ".join([f"no certified α (P2b: {status}) to compare with; fitted decay rate of "
                                 f"‖E‖ {fit:.4g}/s", *notes]), evidence)
     P = a.lmi.P
     V = np.einsum("ti,ij,tj->t", E, P, E)
@@ -253,11 +284,14 @@ def judge_decay(cfg: FlexlabConfig, a: ObserverAnalysis, result: SimResult, layo
     evidence.update(observed_rate=observed, t_slowest=float(t[1:][worst]))
     comparison = (f"slowest average decay of ‖E‖_P {observed:.4g}/s (at t = {t[1:][worst]:.4g} s) vs certified "
                   f"α = {alpha:.4g}/s; least-squares fit of ln‖E‖: {fit:.4g}/s")
-    if mismatch:
+    if mismatch or forcing:
         verdict = Verdict.INCONCLUSIVE
-        comparison += ("; nominal ≠ true parameters (" + ", ".join(mismatch) + ") add a forcing term "
-                       "F_true(X) - F_nominal(X) + (B_true - B_nominal) u to the error dynamics, which the "
-                       "certificate does not cover")
+        if mismatch:
+            comparison += ("; nominal ≠ true parameters (" + ", ".join(mismatch) + ") add a forcing term "
+                           "F_true(X) - F_nominal(X) + (B_true - B_nominal) u to the error dynamics, which the "
+                           "certificate does not cover")
+        if forcing:
+            comparison += "; " + " and ".join(forcing) + " force the error dynamics, which the certificate does not cover"
     elif observed >= alpha * (1 - cfg.claims.decay_rtol):
         verdict = Verdict.HOLDS
     else:

@@ -348,6 +348,9 @@ class ClaimsConfig:
     jacobian_grid: int = 401  # grid points per varying variable for each Jacobian entry's range
     hull_samples: int = 2000  # random Jacobians checked against the vertices' hull
     hull_tol: float = 1e-9  # allowed distance of a sampled Jacobian entry outside the hull
+    # P2b: the LMI is attempted only on a hull of at most this many vertices (2^varying entries);
+    # above it P2b is inconclusive with the count (P2a bounds γ by the hull's entrywise bound).
+    max_hull_vertices: int = 1024
     seed: int = 0
     # P2b: the polytopic LMI, maximised over alpha by bisection.
     lmi_solver: str = "CLARABEL"  # CLARABEL | SCS (through cvxpy)

@@ -218,6 +218,7 @@ RULES: dict[type, list[Rule]] = {
              "must have as many entries as claims.box_lower, each > its entry there"),
         Rule("jacobian_grid", lambda v, _: v >= 3, "must be >= 3"),
         Rule("hull_samples", lambda v, _: v >= 1, "must be >= 1"),
+        Rule("max_hull_vertices", lambda v, _: v >= 2, "must be >= 2"),
         one_of("lmi_solver", ["CLARABEL", "SCS"]),
         Rule("lmi_max_condition", lambda v, _: v > 1, "must be > 1"),
     ],

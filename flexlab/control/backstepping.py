@@ -24,17 +24,13 @@ import casadi as ca
 
 from flexlab.config.schema import BacksteppingConfig
 from flexlab.control.base import LUENBERGER, Controller, ControllerLaw, LoopSignals
-from flexlab.model.flexible_joint import FlexibleJointArm
+from flexlab.model.flexible_joint import FlexibleJointArm, solve
 from flexlab.registry import register_controller
 
 
 def total_derivative(expr: ca.SX, X: ca.SX, drift: ca.SX, t: ca.SX) -> ca.SX:
     """d expr/dt = (∂expr/∂X) X' + ∂expr/∂t along X' = drift (t enters through the reference)."""
     return ca.mtimes(ca.jacobian(expr, X), drift) + ca.jacobian(expr, t)
-
-
-def _solve(D, b, joints: int):
-    return b / D if joints == 1 else ca.solve(D, b)
 
 
 def step1(c, q, yr):
@@ -52,7 +48,7 @@ def step2(c, plant, p, q, dq, z1, z2, dalpha1):
 
 def step3(c, plant, p, q, z2, z3, dalpha2):
     """α3 = α2' - k3 z3 - K D(q)⁻¹ z2."""
-    return dalpha2 - c.k3 * z3 - plant.stiffness(p) * _solve(plant.inertia(q, p), z2, plant.joints)
+    return dalpha2 - c.k3 * z3 - plant.stiffness(p) * solve(plant.inertia(q, p), z2)
 
 
 def step4(c, plant, p, q, theta, z3, z4, dalpha3):

@@ -22,7 +22,7 @@ from typing import Any, Callable, ClassVar
 import casadi as ca
 
 from flexlab.model.parameters import ParamView
-from flexlab.model.plant import PlantModel, PlantParams, Signal
+from flexlab.model.plant import CanonicalForm, PlantModel, PlantParams, Signal
 
 LUENBERGER, ESO = "luenberger", "eso"
 
@@ -32,8 +32,9 @@ class LoopSignals:
     """Symbols a controller may use; ``x`` (the true state) is for state-feedback laws only.
 
     ``y`` is the *measured* output (with the configured sensor noise); ``xhat``
-    the Luenberger estimate when the controller asked for the observer;
-    ``L`` its gain per block (block after block, minus_L_in_A convention);
+    the Luenberger estimate when the controller asked for the observer, ``form``
+    the canonical form it is built on and ``L`` its gain per block (block after
+    block, minus_L_in_A convention);
     ``actuator`` maps a commanded torque to the applied one (the configured
     saturation), for laws whose internal model uses the input (the ESO).
     """
@@ -45,17 +46,18 @@ class LoopSignals:
     yr: list  # [yr, yr', ...] (each an n_out vector) up to the order the controller declared
     plant: PlantModel
     nominal: PlantParams
+    form: CanonicalForm | None = None
     L: Any = None
     actuator: Callable[[ca.SX], ca.SX] = lambda u: u
 
     @property
     def e1(self) -> ca.SX:
         """Output estimation error y − C x̂ (measured), one entry per output."""
-        return self.y - ca.mtimes(ca.DM(self.plant.canonical_form().C), self.xhat)
+        return self.y - ca.mtimes(ca.DM(self.form.C), self.xhat)
 
     def gain(self, block: int) -> list:
         """The observer gains l_1 .. l_4 of one block (joint)."""
-        size = self.plant.canonical_form().block_size
+        size = self.form.block_size
         return [self.L[block * size + i] for i in range(size)]
 
 

@@ -100,7 +100,7 @@ class ESOControl(Controller):
         z = [[zhat[ORDER * j + i] for i in range(ORDER)] for j in range(n)]
         v = ca.vertcat(*(sig.yr[4][j] - sum(k[i] * (z[j][i] - sig.yr[i][j]) for i in range(4)) - z[j][4]
                          for j in range(n)))
-        u = v / B0 if n == 1 else ca.solve(B0, v)
+        u = v / B0 if n == 1 else ca.mtimes(ca.inv(B0), v)
         applied = B0 * sig.actuator(u) if n == 1 else ca.mtimes(B0, sig.actuator(u))
         dzhat = []
         for j in range(n):

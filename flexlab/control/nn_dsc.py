@@ -89,7 +89,7 @@ class NNDSC(Controller):
         """The four steps per joint over the states [z2, z3, z4, Ŵ, ε̂2, θ̂, ε̂4] (joint after joint)."""
         plant = sig.plant
         n, N = plant.joints, rbf.size(c.rbf)
-        form = plant.canonical_form()
+        form = sig.form
         coord = [plant.coordinate(sig.xhat, k) for k in range(4)]  # x̂1 .. x̂4, one entry per joint
         e1 = sig.e1
         J = elements(plant.motor_inertia(sig.nominal)) if n > 1 else [plant.motor_inertia(sig.nominal)]

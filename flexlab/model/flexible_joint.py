@@ -30,6 +30,21 @@ _STATE_KINDS = (("link angle", "q", "rad"), ("link velocity", "\\dot q", "rad/s"
                 ("motor angle", "\\theta", "rad"), ("motor velocity", "\\dot\\theta", "rad/s"))
 
 
+def solve(D, b):
+    """D⁻¹ b for a small symmetric positive definite D, as a short expression.
+
+    One or two joints: division and Cramer's rule (CasADi's symbolic ``solve`` builds a much
+    larger graph, which every derivative of it then carries); more joints: ``casadi.solve``.
+    """
+    n = b.numel()
+    if n == 1:
+        return b / D
+    if n == 2:
+        det = D[0, 0] * D[1, 1] - D[0, 1] * D[1, 0]
+        return ca.vertcat(D[1, 1] * b[0] - D[0, 1] * b[1], D[0, 0] * b[1] - D[1, 0] * b[0]) / det
+    return ca.solve(D, b)
+
+
 class FlexibleJointArm(PlantModel):
     """Spong's reduced model with ``joints`` joints; subclasses define D, C, g, K, J."""
 
@@ -93,9 +108,22 @@ class FlexibleJointArm(PlantModel):
         k, J = self.stiffness(p), self.motor_inertia(p)
         spring = k * (th - q)
         link = spring - ca.mtimes(self.coriolis(q, dq, p), dq) - self.gravity(q, p) + d.get("link", 0)
-        ddq = ca.solve(self.inertia(q, p), link) if self.joints > 1 else link / self.inertia(q, p)
+        ddq = solve(self.inertia(q, p), link)
         ddth = (-spring + u + d.get("motor", 0)) / J
         return ddq, ddth
+
+    def _decentralised_accelerations(self, x, p):
+        """Each joint's (q'', θ'') from its own states alone (the others at rest at 0), u = 0."""
+        n = self.joints
+        q, th = self.coordinate(x, 0), self.coordinate(x, 2)
+        D0 = self.inertia(ca.DM.zeros(n), p)
+        k, J = self.stiffness(p), self.motor_inertia(p)
+        ddq, ddth = [], []
+        for i in range(n):
+            alone = ca.vertcat(*(q[i] if j == i else 0 for j in range(n)))
+            ddq.append((k[i] * (th[i] - q[i]) - self.gravity(alone, p)[i]) / D0[i, i])
+            ddth.append(k[i] * (q[i] - th[i]) / J[i])
+        return ca.vertcat(*ddq), ca.vertcat(*ddth)
 
     def rhs(self, x, u, p, disturbance=None):
         ddq, ddth = self.accelerations(x, u, p, disturbance)
@@ -104,19 +132,25 @@ class FlexibleJointArm(PlantModel):
     def output(self, x):
         return self.coordinate(x, 0)
 
-    def canonical_form(self) -> CanonicalForm:
-        """The paper's canonical form per joint (docs/model.md §2), F from the whole nominal model.
+    def canonical_form(self, coupling: str = "full") -> CanonicalForm:
+        """The paper's canonical form per joint (docs/model.md §2).
 
-        A0 has the shift (ones above the diagonal) in every joint's block; F holds the
-        rest: f2 = q'' − θ (the −θ cancels the shift above it), f4 = θ''; B = [0 0 0 1/J] per joint.
+        A0 has the shift (ones above the diagonal) in every joint's block; F holds the rest:
+        f2 = q'' − θ (the −θ cancels the shift above it), f4 = θ''; B = [0 0 0 1/J] per joint.
+        **[choice]** ``coupling``: ``full`` takes q'' from the whole nominal model (D(q), C, g);
+        ``decentralised`` gives each joint only its own states: q''_i = (k_i (θ_i − q_i) − g_i)/D_ii(0)
+        with g_i at the other joints' q = 0, no Coriolis terms.  (One joint: the two are the same.)
         """
         n = self.joints
         A0 = np.kron(np.eye(n), np.diag(np.ones(BLOCK - 1), k=1))
         C = np.kron(np.eye(n), np.eye(1, BLOCK))
 
         def F(X, p):
-            ddq, ddth = self.accelerations(X, ca.DM.zeros(n), p)
             zero = ca.DM.zeros(n)
+            if coupling == "decentralised" and n > 1:
+                ddq, ddth = self._decentralised_accelerations(X, p)
+            else:
+                ddq, ddth = self.accelerations(X, zero, p)
             return self.stack(zero, ddq - self.coordinate(X, 2), zero, ddth)
 
         def B(p):
@@ -163,9 +197,9 @@ class SingleLink(FlexibleJointArm):
         return ca.vertcat(x[1], (-p.MgL * ca.sin(x[0]) - spring + d.get("link", 0)) / p.I,
                           x[3], (spring + u + d.get("motor", 0)) / p.J)
 
-    def canonical_form(self) -> CanonicalForm:
+    def canonical_form(self, coupling: str = "full") -> CanonicalForm:
         """The paper's eq. (2): F = [0, f2, 0, f4], f2 = −(MgL/I) sin x1 − (K/I)(x1 − x3 + (I/K) x3), B = [0 0 0 1/J]."""
-        generic = super().canonical_form()
+        generic = super().canonical_form(coupling)
 
         def F(X, p):
             f2 = -(p.MgL / p.I) * ca.sin(X[0]) - (p.K / p.I) * (X[0] - X[2] + (p.I / p.K) * X[2])

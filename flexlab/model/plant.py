@@ -130,8 +130,9 @@ class PlantModel:
         """The configured start state."""
         return np.asarray(self.cfg.x0, float)
 
-    def canonical_form(self) -> CanonicalForm | None:
-        """The observer's canonical form, or None: this plant has none (no Luenberger observer for it)."""
+    def canonical_form(self, coupling: str = "full") -> CanonicalForm | None:
+        """The observer's canonical form (``coupling``: how much of the model F holds, for several joints),
+        or None: this plant has none (no Luenberger observer for it)."""
         return None
 
     def state_signal(self, name: str) -> Signal:

@@ -93,7 +93,7 @@ def starts(cfg: FlexlabConfig) -> tuple[np.ndarray, np.ndarray]:
     system = resolve(cfg)
     if system.estimator != "luenberger":
         return system.plant.x0(), np.zeros(0)
-    form = system.plant.canonical_form()
+    form = system.plant.canonical_form(cfg.observer.coupling)
     return system.plant.x0(), per_block(cfg.observer.xhat0, form.blocks, form.block_size, "observer.xhat0").ravel()
 
 

@@ -31,7 +31,11 @@ def _complex(pair) -> str:
 
 
 def _vector(values) -> str:
-    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
+    """[a, b, ...], nested lists (one block per joint) as lists of lists."""
+    return "[" + ", ".join(_vector(v) if isinstance(v, (list, tuple)) else f"{v:.4g}" for v in values) + "]"
+
+
+SHOWN_VERTICES = 16  # rows of the vertex table in a report
 
 
 def _matrix(rows) -> str:
@@ -41,9 +45,13 @@ def _matrix(rows) -> str:
 def observer_summary(claims: dict[str, Claim]) -> str:
     """One plain sentence on A versus the error dynamics A + ∂F/∂X, from P1 and P2b."""
     p1, p2b = claims["P1"], claims["P2b"]
-    vertex_real = p2b.evidence["vertex_max_real"]
     a_text = ("A is Hurwitz" if p1.verdict is Verdict.HOLDS
               else f"A is **not** Hurwitz (an eigenvalue at {p1.value:+.4g})")
+    L = p1.evidence["L_configured_convention"]
+    if "vertex_max_real" not in p2b.evidence:
+        return (f"With L = {_vector(L)}, {a_text}; the Jacobian hull has {p2b.evidence['vertex_count']} vertices, "
+                "too many for the polytopic LMI (P2b inconclusive).")
+    vertex_real = p2b.evidence["vertex_max_real"]
     stable_vertices = sum(r < 0 for r in vertex_real)
     every = ("both vertices of the Jacobian segment" if len(vertex_real) == 2
              else f"all {len(vertex_real)} vertices of the Jacobian hull")
@@ -51,7 +59,6 @@ def observer_summary(claims: dict[str, Claim]) -> str:
               else f"A + ∂F/∂X is unstable at {len(vertex_real) - stable_vertices} of {len(vertex_real)} vertices")
     lmi = (f"the polytopic LMI certifies a decay rate α = {p2b.value:.4g}/s" if p2b.verdict is Verdict.HOLDS
            else f"the polytopic LMI gives no certificate ({p2b.evidence['status']})")
-    L = p1.evidence["L_configured_convention"]
     joint = "and" if (p1.verdict is Verdict.HOLDS) == (stable_vertices == len(vertex_real)) else "while"
     return f"With L = {_vector(L)}, {a_text}, {joint} {d_text}; {lmi}."
 
@@ -59,9 +66,8 @@ def observer_summary(claims: dict[str, Claim]) -> str:
 def observer_section(claims: Iterable[Claim]) -> str:
     """The numbers behind P1 and P2a/b: gain, A's spectrum, the Jacobian hull, P, α."""
     by_id = {c.id: c for c in claims}
-    if not {"P1", "P2a", "P2b"} <= set(by_id) or any(
-            by_id[k].verdict is Verdict.NOT_APPLICABLE or "vertex_max_real" not in by_id["P2b"].evidence
-            for k in ("P1", "P2a", "P2b")):
+    if not {"P1", "P2a", "P2b"} <= set(by_id) or any(by_id[k].verdict is Verdict.NOT_APPLICABLE
+                                                     for k in ("P1", "P2a", "P2b")):
         return ""
     p1, p2a, p2b = by_id["P1"], by_id["P2a"], by_id["P2b"]
     e1, ea, eb = p1.evidence, p2a.evidence, p2b.evidence
@@ -80,18 +86,25 @@ def observer_section(claims: Iterable[Claim]) -> str:
               table(["entry", "depends on", "min", "max"],
                     [(f"({v['entry'][0]},{v['entry'][1]})", ", ".join(v["depends_on"]), v["min"], v["max"])
                      for v in ea["varying_entries"]]), "",
-              f"{len(eb['vertices'])} vertices; of {ea['hull_samples']} Jacobians sampled at random in the box, the "
+              f"{ea['vertex_count']} vertices; of {ea['hull_samples']} Jacobians sampled at random in the box, the "
               f"largest excursion outside the vertices' hull is {ea['hull_violation']:.3g}.", ""]
     lines += ["### Norm-bound test (P2a)", "",
-              table(["quantity", "value"], [("γ = max ‖D_i‖₂ over the vertices", ea["gamma"]),
+              table(["quantity", "value"], [("γ (max ‖D_i‖₂ over the vertices, or ‖entrywise bound‖₂)", ea["gamma"]),
                                             ("largest ‖∂F/∂X‖₂ sampled", ea["gamma_sampled"]),
                                             ("λmin(Q), Q = I", ea["lambda_min_Q"]), ("‖P‖₂", ea["P_norm"]),
                                             ("margin λmin(Q) − 2γ‖P‖", ea["margin"])]), ""]
+    if "vertex_max_real" not in eb:
+        lines += ["### Polytopic LMI (P2b)", "", p2b.detail + "."]
+        return "\n".join(lines) + "\n"
+    rows = list(enumerate(zip(eb["vertex_eigenvalues"], eb["vertex_max_real"])))
     lines += ["### Polytopic LMI (P2b)", "",
               table(["vertex", "eigenvalues of A + D_i", "max Re"],
-                    [(k + 1, ", ".join(_complex(z) for z in ev), mr)
-                     for k, (ev, mr) in enumerate(zip(eb["vertex_eigenvalues"], eb["vertex_max_real"]))]), "",
-              f"Status `{eb['status']}`; α by bisection ({eb['solver']}, {eb['solves']} solves): "
+                    [(k + 1, ", ".join(_complex(z) for z in ev), mr) for k, (ev, mr) in rows[:SHOWN_VERTICES]]), ""]
+    if len(rows) > SHOWN_VERTICES:
+        worst = max(rows, key=lambda r: r[1][1])
+        lines += [f"(the first {SHOWN_VERTICES} of {len(rows)} vertices; the largest max Re is {worst[1][1]:.4g}, "
+                  f"at vertex {worst[0] + 1}; all are in claims.json)", ""]
+    lines += [f"Status `{eb['status']}`; α by bisection ({eb['solver']}, {eb['solves']} solves): "
               f"{fmt(eb['alpha_solver'])}; α re-checked by generalised eigenvalues of P: {fmt(eb['alpha'])}; "
               f"upper bound min_i(−max Re λ(A + D_i)) = {fmt(eb['alpha_upper'])}."]
     if eb["P"] is not None:

@@ -58,11 +58,6 @@ class LoopLayout:
     def estimation_errors(self) -> tuple[str, ...]:
         return tuple(pair.error for pair in self.estimates)
 
-    @property
-    def metric_signals(self) -> list[str]:
-        """The logged signals :func:`flexlab.metrics.compute_metrics` reads."""
-        return [*self.outputs, *self.references, *self.inputs, *self.estimation_errors]
-
 
 @dataclass
 class ClosedLoop:
@@ -90,10 +85,6 @@ class ClosedLoop:
     @property
     def ode(self) -> ca.Function:
         return ca.Function("closed_loop", [self.t, self.X, self.p], [self.rhs], ["t", "X", "p"], ["Xdot"])
-
-    @property
-    def metric_signals(self) -> list[str]:
-        return self.layout.metric_signals
 
     def start_state(self, x_start, xhat_start=None, p: np.ndarray | None = None) -> np.ndarray:
         """The whole closed-loop start from the plant's (and the observer's) start, controller states
@@ -162,16 +153,17 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
 
     estimator = controller.estimator()
     xhat = ca.SX.sym("xhat", 0)
-    L = None
+    L = form = None
     observer_states: list[Signal] = []
     if estimator == LUENBERGER:
-        form = plant.canonical_form()
+        form = plant.canonical_form(cfg.observer.coupling)
         xhat = ca.SX.sym("xhat", len(form.names))
         L = P.vector("observer.L_used", observer_gain(cfg.observer, form, plant.params(None, nominal=True)).ravel())
         observer_states = [Signal(s.name.replace("x", "xhat", 1), s.unit, f"estimate of {s.label}", "estimates")
                            for s in plant.states]
     sig = LoopSignals(t=t, y=y_meas, x=x, xhat=xhat if estimator == LUENBERGER else None,
-                      yr=yr, plant=plant, nominal=nominal, L=L, actuator=actuator)
+                      yr=yr, plant=plant, nominal=nominal, form=form if estimator == LUENBERGER else None,
+                      L=L, actuator=actuator)
     law = controller.build(P.view(cfg.controller, f"controller"), sig)
     u = actuator(law.u)
     forces = {}
