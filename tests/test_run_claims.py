@@ -73,6 +73,9 @@ def test_diverged_run_fails_P3_with_the_time():
     assert claims["P3"].verdict is Verdict.FAILS
     assert f"t = {out.result.t_stop:.4g} s" in claims["P3"].detail
     assert claims["P4"].verdict is Verdict.FAILS and claims["P5"].verdict is Verdict.FAILS
+    # E leaves the box after 0.13 s, while its fit already grows: too little data for a decay rate
+    assert claims["P2c"].verdict is Verdict.INCONCLUSIVE and "too little data" in claims["P2c"].detail
+    assert claims["P2c"].evidence["fitted_rate"] < 0
 
 
 def test_tracking_verdict_follows_the_tolerance(paper):

@@ -284,6 +284,13 @@ def judge_decay(cfg: FlexlabConfig, a: ObserverAnalysis, result: SimResult, layo
     evidence.update(observed_rate=observed, t_slowest=float(t[1:][worst]))
     comparison = (f"slowest average decay of ‖E‖_P {observed:.4g}/s (at t = {t[1:][worst]:.4g} s) vs certified "
                   f"α = {alpha:.4g}/s; least-squares fit of ln‖E‖: {fit:.4g}/s")
+    needed = cfg.claims.decay_min_time_constants / alpha
+    if t[-1] - t[0] < needed:
+        comparison += (f"; E is usable over {t[-1] - t[0]:.3g} s only, less than claims.decay_min_time_constants = "
+                       f"{cfg.claims.decay_min_time_constants:g} certified time constants ({needed:.3g} s): too little "
+                       "data to judge a decay rate")
+        return Claim("P2c", P2C_STATEMENT, P2C_CHECK, Verdict.INCONCLUSIVE, observed, alpha,
+                     "; ".join([comparison, *notes]), evidence)
     if mismatch or forcing:
         verdict = Verdict.INCONCLUSIVE
         if mismatch:

@@ -359,6 +359,8 @@ class ClaimsConfig:
     # P2c: log||E(t)|| is compared with the certificate only where ||E|| is above this.
     decay_noise_floor: float = 1e-7
     decay_rtol: float = 1e-3  # a simulated rate below alpha (1 - decay_rtol) refutes it
+    # P2c needs E over at least this many certified time constants (1/alpha); less is inconclusive.
+    decay_min_time_constants: float = 3.0
 
 
 @dataclass
