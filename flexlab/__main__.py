@@ -99,7 +99,8 @@ def job_kind(typed: FlexlabConfig, sweeping: bool = False):
     return functools.partial(run_simulation, fork_figures=not sweeping)
 
 
-@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+# An absolute folder: conf/ of the source tree, or flexlab.conf of an installed wheel (flexlab.config.location).
+@hydra.main(config_path=str(flexlab_config.CONF_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     hydra_cfg = HydraConfig.get()
     folder = Path(hydra_cfg.runtime.output_dir)

@@ -11,10 +11,11 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from flexlab.config.schema import FlexlabConfig
+from flexlab.config.location import conf_dir
 from flexlab.config.store import register
 from flexlab.config.validate import ConfigError, validate
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+CONF_DIR: Path = conf_dir()  # conf/ of the source tree, or the installed package flexlab.conf
 
 register()
 
@@ -59,7 +60,7 @@ def _refuse_unknown_keys(node: DictConfig, typed, prefix: str) -> None:
 
 
 def compose(overrides: Sequence[str] = ()) -> DictConfig:
-    """Compose ``conf/config.yaml`` with overrides, as ``python -m flexlab`` would."""
+    """Compose flexlab's ``config.yaml`` (in :data:`CONF_DIR`) with overrides, as ``python -m flexlab`` would."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 

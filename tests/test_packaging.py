@@ -1,0 +1,131 @@
+"""flexlab installs like any package: the wheel carries the code, the C sources and every config.
+
+The wheel is built from a clean clone of this checkout (``pip wheel --no-deps``, no build isolation so
+no network is needed) and installed into a fresh venv whose only other packages are this venv's
+dependencies (a view of its site-packages without the editable flexlab), then run from an empty
+folder: the same numbers as the editable install's run, and a user's config folder works on top.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import sysconfig
+import tomllib
+import zipfile
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from clone import snapshot_clone
+from flexlab import provenance, runfiles
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1"]
+DATA_SUFFIXES = {".yaml", ".c", ".h"}
+
+
+def folders(root: Path) -> list[Path]:
+    return sorted(p for p in root.rglob("*") if p.is_dir() and p.name != "__pycache__")
+
+
+def expected_packages() -> set[str]:
+    """Every folder under flexlab/ and conf/, as the package name it has in an installed flexlab."""
+    names = {"flexlab", "flexlab.conf"}
+    names |= {".".join(("flexlab", *p.relative_to(ROOT / "flexlab").parts)) for p in folders(ROOT / "flexlab")}
+    names |= {".".join(("flexlab.conf", *p.relative_to(ROOT / "conf").parts)) for p in folders(ROOT / "conf")}
+    return names
+
+
+def test_pyproject_lists_every_package_and_maps_conf():
+    tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(tool["packages"])
+    expected = expected_packages()
+    assert not expected - listed, f"add to [tool.setuptools] packages in pyproject.toml: {sorted(expected - listed)}"
+    assert not listed - expected, f"no such folder for these packages: {sorted(listed - expected)}"
+    assert tool["package-dir"] == {"flexlab.conf": "conf"}
+    assert not any("py.typed" in v for values in tool["package-data"].values() for v in values)
+
+
+def shipped(root: Path) -> set[str]:
+    """The files a wheel must hold, as paths inside it: every module, C source and config."""
+    files = {f"flexlab/{p.relative_to(root / 'flexlab').as_posix()}" for p in (root / "flexlab").rglob("*")
+             if p.is_file() and (p.suffix == ".py" or p.suffix in DATA_SUFFIXES) and "__pycache__" not in p.parts}
+    files |= {f"flexlab/conf/{p.relative_to(root / 'conf').as_posix()}" for p in (root / "conf").rglob("*")
+              if p.suffix in {".py", ".yaml"} and "__pycache__" not in p.parts}
+    return files
+
+
+def deps_view(folder: Path) -> Path:
+    """This venv's site-packages without flexlab (the editable install): the dependencies alone."""
+    site = Path(sysconfig.get_paths()["purelib"])
+    folder.mkdir()
+    for entry in site.iterdir():
+        if not entry.name.startswith(("flexlab", "__editable__")):
+            (folder / entry.name).symlink_to(entry)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    """(python of a fresh venv with the wheel installed, the wheel, the clone it was built from)."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    clone = snapshot_clone(tmp / "src")
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+                    "-w", str(tmp / "dist"), str(clone)], check=True, capture_output=True, text=True)
+    wheel = next((tmp / "dist").glob("flexlab-*.whl"))
+    venv = tmp / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    python = venv / "bin" / "python"
+    site = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                               check=True, capture_output=True, text=True).stdout.strip())
+    (site / "_flexlab_test_deps.pth").write_text(f"{deps_view(tmp / 'deps')}\n")
+    # --target: install into the venv without pip looking at (or touching) this venv's editable flexlab.
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-index", "--target", str(site),
+                    str(wheel)], check=True, capture_output=True, text=True)
+    return python, wheel, clone
+
+
+def run_in(python: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    cwd.mkdir(parents=True, exist_ok=True)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "FLEXLAB_PLUGINS")}
+    out = subprocess.run([str(python), *args], cwd=cwd, capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 0, f"{args}:\n{out.stdout[-2000:]}\n{out.stderr[-3000:]}"
+    return out
+
+
+def only_run(folder: Path) -> Path:
+    runs = list((folder / "experiments" / "runs").iterdir())
+    assert len(runs) == 1, runs
+    return runs[0]
+
+
+def test_the_wheel_holds_code_c_sources_and_every_config(installed):
+    _, wheel, clone = installed
+    names = set(zipfile.ZipFile(wheel).namelist())
+    missing = shipped(clone) - names
+    assert not missing, f"not in the wheel: {sorted(missing)}"
+    assert "flexlab/conf/experiment/paper.yaml" in names and "flexlab/sim/c/rk4.c" in names
+    assert not any(n.endswith("py.typed") for n in names)
+
+
+def test_the_installed_wheel_runs_from_any_folder_with_the_editable_numbers(installed, tmp_path):
+    python, _, _ = installed
+    where = run_in(python, tmp_path / "probe", "-c", "import flexlab, flexlab.config as c; "
+                   "print(flexlab.__file__); print(c.CONF_DIR)").stdout.split()
+    site = python.parents[1]
+    assert all(Path(p).is_relative_to(site) for p in where), where  # nothing from the source tree
+    assert Path(where[1]).name == "conf" and Path(where[1]).parent.name == "flexlab"
+
+    run_in(python, tmp_path / "wheel_run", "-m", "flexlab", *SHORT)
+    run_in(Path(sys.executable), tmp_path / "editable_run", "-m", "flexlab", *SHORT)
+    wheel, editable = only_run(tmp_path / "wheel_run"), only_run(tmp_path / "editable_run")
+    assert provenance.comparable(runfiles.read_json(wheel / runfiles.METRICS)) == \
+        provenance.comparable(runfiles.read_json(editable / runfiles.METRICS))
+    assert runfiles.read_json(wheel / runfiles.CLAIMS) == runfiles.read_json(editable / runfiles.CLAIMS)
+    pd.testing.assert_frame_equal(pd.read_parquet(wheel / runfiles.TIMESERIES),
+                                  pd.read_parquet(editable / runfiles.TIMESERIES))
+    assert runfiles.read_json(wheel / runfiles.PROVENANCE)["config_hash"] == \
+        runfiles.read_json(editable / runfiles.PROVENANCE)["config_hash"]
