@@ -27,7 +27,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from flexlab import compare, pipeline, publish, runguard
+from flexlab import compare, pipeline, publish, runguard, usage
 from flexlab import config as flexlab_config
 from flexlab.config.errors import one_line
 from flexlab.config.schema import FlexlabConfig
@@ -158,6 +158,15 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
             sys.exit(2)
 
 
+def entry() -> None:
+    """``--help`` / ``-h``: flexlab's own page (every option, described; :mod:`flexlab.usage`); else Hydra's entry."""
+    args = sys.argv[1:]
+    if "--help" in args or "-h" in args:
+        print(usage.text(args), end="")
+        return
+    main()
+
+
 def cli() -> None:
     """``python -m flexlab``: Hydra's entry, with every configuration error as one line and exit status 2.
 
@@ -166,11 +175,11 @@ def cli() -> None:
     is allowed.  A user who sets HYDRA_FULL_ERROR gets Hydra's full trace instead.
     """
     if "HYDRA_FULL_ERROR" in os.environ:
-        main()
+        entry()
         return
     os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
-        main()
+        entry()
     except Exception as err:  # noqa: BLE001 - configuration errors become one line, the rest propagate
         line = one_line(err)
         if line is None:

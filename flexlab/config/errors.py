@@ -5,19 +5,40 @@ HYDRA_FULL_ERROR); a user who typed ``plant=foo`` or
 ``controller=eso controller.c1=3`` needs one line that names the key and
 the choices.  :func:`one_line` turns every configuration error into that
 line, or returns None for an exception that is not about the configuration.
+A launcher whose optional plugin is missing (``hydra/launcher=slurm`` without
+hydra-submitit-launcher) names the extra that installs it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
 
 from flexlab.config.validate import ConfigError
 
 SCHEMA_SUFFIX = "_schema"  # ConfigStore entries that back the options, not options themselves
+LAUNCHER_GROUP = "hydra/launcher"
+# Launcher configs that come with an optional Hydra plugin -> (flexlab's extra, the plugin's distribution).
+# flexlab's own launcher options (conf/hydra/launcher/) build on them: slurm on submitit_slurm, ray_* on ray.
+LAUNCHER_EXTRAS = {"submitit_slurm": ("slurm", "hydra-submitit-launcher"),
+                   "submitit_local": ("slurm", "hydra-submitit-launcher"),
+                   "ray": ("ray", "hydra-ray-launcher"), "ray_aws": ("ray", "hydra-ray-launcher")}
+
+
+def _missing_launcher(err, name: str) -> str:
+    """A launcher whose Hydra plugin is not installed: which extra brings it."""
+    extra, plugin = LAUNCHER_EXTRAS[name]
+    chosen = re.search(rf"In '{LAUNCHER_GROUP}/([^']+)'", str(err))
+    via = f" (it builds on {name})" if chosen and chosen.group(1) != name else ""
+    option = chosen.group(1) if chosen else name
+    return (f"{LAUNCHER_GROUP}={option}{via} needs the launcher plugin {plugin}, which is not installed: "
+            f"pip install 'flexlab[{extra}]'")
 
 
 def _missing_option(err) -> str:
     group, _, name = str(err.missing_cfg_file).rpartition("/")
+    if group == LAUNCHER_GROUP and name in LAUNCHER_EXTRAS:
+        return _missing_launcher(err, name)
     options = [o for o in (err.options or []) if not o.endswith(SCHEMA_SUFFIX)]
     if not group:
         return f"no config named {name!r}"
