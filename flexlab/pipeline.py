@@ -1,9 +1,13 @@
 """One run, end to end, with plain values: config -> loop -> result -> metrics -> claims -> files.
 
 Nothing here knows about Hydra; ``__main__`` composes the config and hands
-it over, tests call :func:`execute` and :func:`write` directly.  A config
-with ``run.mode: certify`` goes through :func:`certify` and
-:func:`write_certificate` instead: the observer claims alone, no simulation.
+it over, tests call :func:`execute` and :func:`write` directly, and
+:mod:`flexlab.api` (``flexlab.run``, ``flexlab.load``) hands a
+:class:`RunOutcome` to notebooks and scripts.  :func:`render` draws the
+figures and the report from an outcome alone, so a run read back from its
+folder is re-rendered by the same code.  A config with ``run.mode: certify``
+goes through :func:`certify` and :func:`write_certificate` instead: the
+observer claims alone, no simulation.
 """
 
 from __future__ import annotations
@@ -13,7 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-from flexlab import runfiles
+import pandas as pd
+
+from flexlab import runfiles, runlock
 from flexlab.claims import Claim, judge_design, judge_run
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
@@ -26,12 +32,24 @@ from flexlab.sim.integrate import Simulator
 
 @dataclass
 class RunOutcome:
+    """One simulated run: config, loop, result, metrics and judged claims (``flexlab.run`` / ``flexlab.load``)."""
+
     cfg: FlexlabConfig
     loop: ClosedLoop
     result: SimResult
     metrics: dict
     timings: dict[str, float] = field(default_factory=dict)
     claims: list[Claim] = field(default_factory=list)
+    overrides: list[str] = field(default_factory=list)  # what the config was composed with (for the report)
+
+    @property
+    def frame(self) -> pd.DataFrame:
+        """The time series: ``t`` and every logged signal, as ``timeseries.parquet`` holds it."""
+        return self.result.frame()
+
+    def write(self, folder: Path) -> runfiles.RunFolder:
+        """Write a complete run folder, as ``python -m flexlab`` leaves it (see :func:`write_complete`)."""
+        return write_complete(self, Path(folder))
 
 
 @dataclass
@@ -76,21 +94,52 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
     ``fork_figures``: draw half the figures in a forked process (see :func:`flexlab.report.figures.write_figures`).
     """
     run = runfiles.RunFolder(Path(folder))
-    cfg, result = outcome.cfg, outcome.result
-    runfiles.write_parquet(run.timeseries, result.frame())
+    runfiles.write_parquet(run.timeseries, outcome.result.frame())
     runfiles.write_json(run.metrics, outcome.metrics)
     runfiles.write_json(run.claims, _claims_json(outcome.claims))
-    runfiles.write_text(run.config, config_yaml(cfg))
+    runfiles.write_text(run.config, config_yaml(outcome.cfg))
+    render(outcome, run.root, overrides, fork_figures=fork_figures, figures=outcome.cfg.run.figures)
+    return run
+
+
+def render(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (), fork_figures: bool = False,
+           figures: bool = True, note: str = "") -> list[str]:
+    """Draw the figures (with ``figures``) and write ``report.md`` into ``folder``; the figures' names.
+
+    ``note``: a line under the report's opening (e.g. that it was re-rendered from the folder's files).
+    """
+    run = runfiles.RunFolder(Path(folder))
+    cfg = outcome.cfg
     names: list[str] = []
-    if cfg.run.figures:
+    if figures:
         start = time.perf_counter()
-        names = figs.write_figures(figs.run_figures(result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T),
-                                   run.figures, fork=fork_figures)
+        names = figs.write_figures(figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s,
+                                                    cfg.sim.T), run.figures, fork=fork_figures)
         outcome.timings["figures"] = time.perf_counter() - start
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
-    runfiles.write_text(run.report, run_report(cfg, outcome.metrics, names, outcome.timings, overrides,
-                                               verdicts=verdicts, sections=observer_section(outcome.claims),
-                                               system=outcome.loop.system))
+    report = run_report(cfg, outcome.metrics, names, outcome.timings, overrides, verdicts=verdicts,
+                        sections=observer_section(outcome.claims), system=outcome.loop.system)
+    if note:
+        title, _, rest = report.partition("\n")
+        report = f"{title}\n\n> {note}\n{rest}"
+    runfiles.write_text(run.report, report)
+    return names
+
+
+def write_complete(outcome: RunOutcome, folder: Path) -> runfiles.RunFolder:
+    """:func:`write`, then ``provenance.json`` (written last: the folder is complete), holding the folder's lock.
+
+    Raises :class:`flexlab.runlock.FolderBusy` if another process is writing the folder.
+    """
+    from flexlab.sweep import job
+
+    folder = Path(folder)
+    with runlock.FolderLock(folder):
+        runfiles.remove_stale_tmp(folder)
+        job.begin(folder)
+        run = write(outcome, folder, overrides=outcome.overrides)
+        job.record_provenance(folder, outcome.cfg, complete=True, status=outcome.metrics["status"],
+                              wall_time_s=sum(outcome.timings.values()), overrides=outcome.overrides)
     return run
 
 

@@ -25,6 +25,7 @@ import pandas as pd
 from flexlab import runlock, testhook
 
 TIMESERIES = "timeseries.parquet"
+TIMESERIES_CSV = "timeseries.csv"  # the same table as CSV, on request (python -m flexlab.report RUN_DIR --csv)
 METRICS = "metrics.json"
 REPORT = "report.md"
 CONFIG = "config.yaml"
@@ -50,6 +51,10 @@ class RunFolder:
     @property
     def timeseries(self) -> Path:
         return self.root / TIMESERIES
+
+    @property
+    def timeseries_csv(self) -> Path:
+        return self.root / TIMESERIES_CSV
 
     @property
     def metrics(self) -> Path:
@@ -154,6 +159,29 @@ class ComparisonFolder:
 
     def variant(self, label: str) -> RunFolder:
         return RunFolder(self.root / VARIANTS / label)
+
+
+RUN, SWEEP, COMPARISON_JOB, MONTECARLO_JOB, CERTIFICATE = "run", "sweep", "comparison", "montecarlo", "certificate"
+
+
+def folder_kind(folder: Path) -> str | None:
+    """What a result folder holds, told by its files: one of the kinds above, or None (none of them)."""
+    root = Path(folder)
+    if not root.is_dir():
+        return None
+    sweep = SweepFolder(root)
+    if sweep.multirun.exists() or sweep.jobs():
+        return SWEEP
+    if ComparisonFolder(root).summary.exists():
+        return COMPARISON_JOB
+    run = RunFolder(root)
+    if run.samples.exists():
+        return MONTECARLO_JOB
+    if run.config.exists() and run.timeseries.exists():
+        return RUN
+    if run.config.exists() and run.claims.exists() and not run.metrics.exists():
+        return CERTIFICATE
+    return None
 
 
 TMP_SUFFIX = ".tmp"

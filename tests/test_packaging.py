@@ -129,3 +129,16 @@ def test_the_installed_wheel_runs_from_any_folder_with_the_editable_numbers(inst
                                   pd.read_parquet(editable / runfiles.TIMESERIES))
     assert runfiles.read_json(wheel / runfiles.PROVENANCE)["config_hash"] == \
         runfiles.read_json(editable / runfiles.PROVENANCE)["config_hash"]
+
+
+def test_the_installed_wheel_lists_and_runs_a_users_config_folder(installed, tmp_path):
+    python, _, clone = installed
+    mine = f"hydra.searchpath=[file://{clone / 'docs' / 'examples' / 'my_conf'}]"
+    page = run_in(python, tmp_path / "help", "-m", "flexlab", mine, "--help").stdout
+    assert "  paper " in page and "  my_eso_study " in page and "  eso_fast " in page
+    code = ("import flexlab\n"
+            f"o = flexlab.run([{mine!r}, '+experiment=my_eso_study', 'sim.T=2', 'metrics.final_window_s=1'])\n"
+            "o.write('out')\n"
+            "back = flexlab.load('out')\n"
+            "print(back.cfg.controller.name, back.cfg.controller.omega0, back.metrics['status'])\n")
+    assert run_in(python, tmp_path / "api", "-c", code).stdout.split() == ["eso", "80.0", "ok"]

@@ -135,7 +135,7 @@ def test_planned_jobs_follow_hydras_order(sweep):
 
 def test_report_of_a_folder_that_is_no_sweep(tmp_path, capsys):
     assert report_main([str(tmp_path / "nothing")]) == 2
-    assert "no sweep folder at" in capsys.readouterr().err
+    assert f"no such folder: {tmp_path / 'nothing'}" in capsys.readouterr().err
 
 
 def test_an_invalid_value_anywhere_stops_the_sweep_before_any_job(tmp_path):

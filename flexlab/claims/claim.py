@@ -38,6 +38,13 @@ class Claim:
         d["verdict"] = self.verdict.value
         return d
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "Claim":
+        """The claim :meth:`to_dict` wrote (as read back from ``claims.json``)."""
+        return cls(id=d["id"], statement=d["statement"], check=d["check"], verdict=Verdict(d["verdict"]),
+                   value=d.get("value"), threshold=d.get("threshold"), detail=d.get("detail", ""),
+                   evidence=d.get("evidence") or {})
+
 
 def not_applicable(claim_id: str, statement: str, check: str, reason: str) -> Claim:
     """A claim that does not apply to the system in the loop, and why."""

@@ -1,4 +1,13 @@
-"""``python -m flexlab.report <sweep_dir>``: (re)write a sweep's comparison report from its folder."""
+"""``python -m flexlab.report DIR``: (re)write the report of a run or a sweep from its folder's files.
+
+A run folder (``config.yaml``, ``timeseries.parquet``, ...): its figures and
+``report.md`` are drawn again from the files (read back and checked by
+``flexlab.load``), figures included even if the run was made with
+``run.figures=false``; ``--csv`` also writes ``timeseries.csv``.  A sweep
+folder (``multirun.yaml``, ``0/``, ``1/``, ...): its comparison report, table and
+figures, jobs ranked by ``--primary``.  Anything else, or a metric no job
+reports, is one line on stderr and exit status 2.
+"""
 
 from __future__ import annotations
 
@@ -6,27 +15,91 @@ import argparse
 import sys
 from pathlib import Path
 
-from flexlab import publish
-from flexlab.sweep.report import PRIMARY_METRIC, write_sweep_report
+import pandas as pd
+
+from flexlab import publish, runfiles, runlock
+
+RERENDERED = ("Re-rendered from this folder's files by `python -m flexlab.report`; the timing table holds what "
+              "the files record (the simulation's and the whole job's wall time).")
+
+
+class Refused(Exception):
+    """Bad input: the message is the one line printed."""
+
+
+def rerender_run(folder: Path, csv: bool) -> list[Path]:
+    """Draw a run's figures and report again from its files; the files written."""
+    from flexlab import api, pipeline
+
+    try:
+        outcome = api.load(folder)
+    except api.LoadError as err:
+        raise Refused(str(err)) from None
+    try:
+        with runlock.FolderLock(folder):
+            runfiles.remove_stale_tmp(folder)
+            names = pipeline.render(outcome, folder, outcome.overrides, figures=True, note=RERENDERED)
+            written = [runfiles.RunFolder(folder).report, *(runfiles.RunFolder(folder).figures / n for n in names)]
+            if csv:
+                written.append(api.write_csv(outcome, folder))
+    except runlock.FolderBusy as busy:
+        raise Refused(f"{busy}; try again when it is done") from None
+    return written
+
+
+def check_primary(sweep_dir: Path, primary: str) -> None:
+    """Refuse a ranking metric that no job of the sweep reports as a number."""
+    from flexlab.sweep.aggregate import sweep_table
+
+    table = sweep_table(sweep_dir)
+    numeric = [m for m in table.metrics if pd.to_numeric(table.frame[m], errors="coerce").notna().any()]
+    if primary not in numeric:
+        raise Refused(f"--primary {primary}: no job of {sweep_dir} reports this metric; "
+                      f"the metrics are: {', '.join(numeric) or '(none: no job finished)'}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m flexlab.report", description=__doc__)
-    parser.add_argument("sweep_dir", type=Path, help="a multirun folder (holding multirun.yaml and 0/, 1/, ...)")
-    parser.add_argument("--primary", default=PRIMARY_METRIC, help="metric to rank jobs by (smaller is better)")
-    parser.add_argument("--maximize", action="store_true", help="larger primary metric is better")
+    from flexlab.sweep.report import PRIMARY_METRIC, write_sweep_report
+
+    parser = argparse.ArgumentParser(prog="python -m flexlab.report", description=__doc__.split("\n\n")[0])
+    parser.add_argument("folder", type=Path, help="a run folder, or a multirun folder (multirun.yaml, 0/, 1/, ...)")
+    parser.add_argument("--primary", default=None,
+                        help=f"sweeps: the metric to rank jobs by, smaller is better (default {PRIMARY_METRIC})")
+    parser.add_argument("--maximize", action="store_true", help="sweeps: larger primary metric is better")
+    parser.add_argument("--csv", action="store_true", help=f"runs: also write {runfiles.TIMESERIES_CSV}")
     parser.add_argument("--publish", type=Path, default=None,
-                        help="then publish the report to this folder (as python -m flexlab.publish SWEEP_DIR --to DIR)")
+                        help="then publish the report to this folder (as python -m flexlab.publish DIR --to TARGET)")
     args = parser.parse_args(argv)
+    folder = args.folder
+    kind = runfiles.folder_kind(folder)
     try:
-        folder = write_sweep_report(args.sweep_dir, args.primary, maximize=args.maximize)
-    except FileNotFoundError as err:
+        if kind == runfiles.RUN:
+            if args.primary is not None or args.maximize:
+                raise Refused(f"{folder} is a run folder: --primary and --maximize rank the jobs of a sweep")
+            for path in rerender_run(folder, args.csv):
+                print(f"flexlab.report: {path}")
+        elif kind == runfiles.SWEEP:
+            if args.csv:
+                raise Refused(f"{folder} is a sweep folder: --csv writes a run's time series "
+                              f"(the sweep's table is {runfiles.SUMMARY_CSV}; give a job folder, e.g. {folder / '0'})")
+            if args.primary is not None:
+                check_primary(folder, args.primary)
+            written = write_sweep_report(folder, args.primary or PRIMARY_METRIC, maximize=args.maximize)
+            print(f"flexlab.report: {written.report}")
+        else:
+            from flexlab.api import KIND_WORDS
+
+            if not folder.is_dir():
+                raise Refused(f"no such folder: {folder}")
+            what = KIND_WORDS.get(kind) or ("neither a run folder (config.yaml, timeseries.parquet) nor a sweep "
+                                            "folder (multirun.yaml, 0/, 1/, ...)")
+            raise Refused(f"{folder} is {what}; python -m flexlab.report re-renders runs and sweeps")
+    except (Refused, FileNotFoundError) as err:
         print(f"flexlab.report: {err}", file=sys.stderr)
         return 2
-    print(f"flexlab.report: {folder.report}")
     if args.publish is not None:
         try:
-            print(f"flexlab.report: published -> {publish.publish(folder.root, args.publish)}")
+            print(f"flexlab.report: published -> {publish.publish(folder, args.publish)}")
         except publish.PublishError as err:
             print(f"flexlab.report: not published: {err}", file=sys.stderr)
             return 2
