@@ -56,6 +56,21 @@ def sups_over_bounds(result: SimResult, layout, bounds: dict[str, float]):
     return groups, sups, ratios
 
 
+def worst_signal(result: SimResult, layout, bounds: dict[str, float]) -> dict[str, object]:
+    """The state or input with the largest sup |.| / its group's bound: group, name, sup, bound.
+
+    Beyond its bound (sup > bound) it is what makes a run unbounded; within, how close the run came.
+    Empty strings and NaN when no signal has a finite sup and a bound.
+    """
+    groups, sups, ratios = sups_over_bounds(result, layout, bounds)
+    finite = [n for n, r in ratios.items() if not math.isnan(r)]
+    if not finite:
+        return {"worst_group": "", "worst_signal": "", "worst_sup": math.nan, "worst_bound": math.nan}
+    name = max(finite, key=lambda n: ratios[n])
+    group = next(g for g, names in groups.items() if name in names)
+    return {"worst_group": group, "worst_signal": name, "worst_sup": sups[name], "worst_bound": float(bounds[group])}
+
+
 def within_bounds(result: SimResult, layout, bounds: dict[str, float]) -> bool:
     """Did every state and input stay within its group's bound over the run?"""
     _, _, ratios = sups_over_bounds(result, layout, bounds)

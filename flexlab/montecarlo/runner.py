@@ -20,7 +20,7 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from flexlab import lifeline, runfiles
-from flexlab.claims.run_claims import within_bounds
+from flexlab.claims.run_claims import within_bounds, worst_signal
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.model.observer import per_block
@@ -61,6 +61,7 @@ def simulate_sample(simulator: Simulator, cfg: FlexlabConfig, sample: Sample) ->
            "sup_state": _sup(result.states),
            "sup_u": _sup(np.column_stack([result.signals[name] for name in layout.inputs]))}
     row["bounded"] = result.status is Status.OK and within_bounds(result, layout, cfg.claims.signal_bounds)
+    row.update(worst_signal(result, layout, cfg.claims.signal_bounds))  # which bound an unbounded run left
     row.update({k: np.nan if metrics[k] is None else float(metrics[k]) for k in ROW_METRICS})
     row["message"] = result.message
     return row

@@ -31,6 +31,30 @@ def bounded_means(cfg: FlexlabConfig) -> str:
             "the same check as a single run's P3)")
 
 
+# Row columns measured per group when the table has no per-signal columns (worst_*): group -> column.
+GROUP_SUPS = {"states": "sup_x", "estimates": "sup_xhat", "input": "sup_u"}
+
+
+def exceeded(row: pd.Series, bounds: dict[str, float]) -> str:
+    """Which bound an unbounded run left: 'group: sup|signal| = value > bound', from the row alone.
+
+    Rows record the signal furthest beyond its bound (``worst_*``, :func:`flexlab.claims.run_claims.worst_signal`);
+    a table without those columns gives the group from its sup-norm columns.  A run that stopped
+    (diverged, failed) with every signal within its bound says so.
+    """
+    if isinstance(row.get("worst_signal"), str) and row["worst_signal"]:
+        sup, bound = float(row["worst_sup"]), float(row["worst_bound"])
+        text = f"{row['worst_group']}: sup|{row['worst_signal']}| = {sup:.4g}"
+        return f"{text} > {bound:g}" if sup > bound else f"none before the stop (closest: {text} of {bound:g})"
+    ratios = {g: float(row[c]) / bounds[g] for g, c in GROUP_SUPS.items()
+              if g in bounds and c in row and np.isfinite(row[c])}
+    beyond = {g: r for g, r in ratios.items() if r > 1}
+    if beyond:
+        group = max(beyond, key=beyond.get)
+        return f"{group}: sup = {float(row[GROUP_SUPS[group]]):.4g} > {bounds[group]:g}"
+    return f"none of {', '.join(ratios) or 'the recorded groups'} (a controller state's group, or the stop)"
+
+
 def per_radius(samples: pd.DataFrame) -> pd.DataFrame:
     """radius, runs, bounded, fraction, its 95% Wilson interval, status counts, worst sup-norms."""
     rows = []
@@ -121,6 +145,10 @@ def report(cfg, samples, table, claims, metrics, figures, elapsed_s, overrides) 
     unbounded = samples[~samples["bounded"]].sort_values("sample").head(10)
     if len(unbounded):
         show = ["sample", "radius", *sorted(mc.params), "status", "t_stop"]
-        lines += ["", "## First unbounded runs", "", md_table(show, unbounded[show].itertuples(index=False))]
+        rows = [(*row[show], exceeded(row, cfg.claims.signal_bounds)) for _, row in unbounded.iterrows()]
+        lines += ["", "## First unbounded runs", "",
+                  "`bound exceeded`: the signal furthest beyond its group's bound (`claims.signal_bounds`), "
+                  "its sup-norm over the run and the bound.", "",
+                  md_table([*show, "bound exceeded"], rows)]
     lines += ["", configuration_section(cfg, overrides)]
     return "\n".join(lines)

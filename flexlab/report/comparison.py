@@ -19,12 +19,12 @@ from flexlab.report.run_report import configuration_section, fmt, table  # noqa:
 
 _METRIC_COLUMNS = [
     ("status", "status"),
-    ("max_abs_s1_final", "final max \\|s1\\| [rad]"),
+    ("max_abs_s1_final", "final max |s1| [rad]"),
     ("rms_s1_final", "final RMS s1 [rad]"),
-    ("max_abs_u", "max \\|u\\| [N m]"),
+    ("max_abs_u", "max |u| [N m]"),
     ("control_energy", "∫u² dt [N² m² s]"),
-    ("est_e1_final", "final max \\|position error\\| of its estimator"),
-    ("est_e2_final", "final max \\|velocity error\\| of its estimator"),
+    ("est_e1_final", "final max |position error| of its estimator"),
+    ("est_e2_final", "final max |velocity error| of its estimator"),
 ]
 
 

@@ -47,10 +47,16 @@ def fmt(value: Any) -> str:
     return str(value)
 
 
+def cell(value: Any) -> str:
+    """A value as one markdown table cell: formatted, its ``|`` escaped (once: give plain text)."""
+    return fmt(value).replace("|", "\\|")
+
+
 def table(header: Iterable[str], rows: Iterable[Iterable[Any]]) -> str:
+    """A markdown table; header and cells are plain text (every ``|`` is escaped here)."""
     header = list(header)
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(fmt(v).replace("|", "\\|") for v in row) + " |" for row in rows]
+    lines = ["| " + " | ".join(cell(h) for h in header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in rows]
     return "\n".join(lines)
 
 

@@ -94,6 +94,16 @@ def read_claims(path: Path) -> dict[str, str]:
     return {str(c["id"]): str(c.get("verdict")) for c in data if isinstance(c, dict) and "id" in c}
 
 
+def claim_detail(path: Path, claim_id: str) -> str | None:
+    """The ``detail`` line of one claim in ``claims.json`` (None: no such file or claim)."""
+    if not Path(path).exists():
+        return None
+    data = runfiles.read_json(path)
+    if isinstance(data, dict):
+        data = data.get("claims", [{"id": k, **v} for k, v in data.items() if isinstance(v, dict)])
+    return next((str(c.get("detail", "")) for c in data if isinstance(c, dict) and c.get("id") == claim_id), None)
+
+
 UNCHECKED = object()  # no expected config hash: the sweep's jobs are not known
 
 

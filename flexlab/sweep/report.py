@@ -17,11 +17,14 @@ import pandas as pd
 from flexlab import runfiles, runlock
 from flexlab.report.run_report import fmt, table as md_table
 from flexlab.sweep import figures as sweep_figs
+from flexlab.sweep import labels
 from flexlab.sweep import plan
-from flexlab.sweep.aggregate import CLAIM_PREFIX, SweepTable, numeric_metrics, sweep_table
+from flexlab.sweep.aggregate import CLAIM_PREFIX, SweepTable, claim_detail, numeric_metrics, sweep_table
 
 PRIMARY_METRIC = "max_abs_s1_final"
 RANKED = 3  # best and worst configurations shown
+BOUNDED_CLAIM = "P3"  # all closed-loop signals bounded: a complete run that fails it is not a bounded run
+DETAIL_CHARS = 240  # of a claim's detail shown in a table cell (the whole line is in the job's claims.json)
 
 
 def write_sweep_report(sweep_dir: Path, primary: str = PRIMARY_METRIC, title: str | None = None,
@@ -48,12 +51,35 @@ def _write_report(folder: runfiles.SweepFolder, primary: str, title: str | None,
     table = sweep_table(folder.root, expected)
     _write_table(table.frame, folder)
     metrics = numeric_metrics(table)
-    figures = sweep_figs.sweep_figures(table, metrics, primary)
+    jobs = folder.jobs()
+    finished = [jobs[n].root for n, status in zip(table.frame["job"], table.frame["status"]) if status == "ok" and n in jobs]
+    figures = sweep_figs.sweep_figures(table, metrics, primary, labels.loop_units(finished))
     for name, fig in figures.items():
         runfiles.write_figure(folder.figures / name, fig)
     sweep_figs.close(figures)
     runfiles.write_text(folder.report, sweep_report(table, primary, list(figures), title or _title(folder),
-                                                           maximize))
+                                                    maximize, unbounded=unbounded_jobs(folder, table)))
+
+
+def unbounded_jobs(folder: runfiles.SweepFolder, table: SweepTable) -> dict[int, str]:
+    """Job -> why, for the complete (``ok``) jobs whose P3 fails: the claim's detail from their claims.json."""
+    column = f"{CLAIM_PREFIX}{BOUNDED_CLAIM}"
+    if column not in table.frame.columns:
+        return {}
+    jobs = folder.jobs()
+    failing = table.frame[(table.frame["status"] == "ok") & (table.frame[column] == "fails")]
+    out = {}
+    for num in failing["job"]:
+        detail = claim_detail(jobs[num].claims, BOUNDED_CLAIM) if num in jobs else None
+        out[int(num)] = _short(detail or "", f"{num}/{runfiles.CLAIMS}")
+    return out
+
+
+def _short(detail: str, where: str) -> str:
+    """A claim's detail cut at a comma near ``DETAIL_CHARS``, saying where the rest is."""
+    if len(detail) <= DETAIL_CHARS:
+        return detail
+    return detail[:DETAIL_CHARS].rsplit(", ", 1)[0] + f", … (all in {where})"
 
 
 def _title(folder: runfiles.SweepFolder) -> str:
@@ -100,8 +126,11 @@ def verdict_counts(table: SweepTable) -> list[tuple]:
     return out
 
 
-def sweep_report(table: SweepTable, primary: str, figures: list[str], title: str, maximize: bool = False) -> str:
-    """The markdown text of the comparison report."""
+def sweep_report(table: SweepTable, primary: str, figures: list[str], title: str, maximize: bool = False,
+                 unbounded: dict[int, str] | None = None) -> str:
+    """The markdown text of the comparison report; ``unbounded``: job -> P3's detail, for the complete
+    jobs whose P3 fails (:func:`unbounded_jobs`)."""
+    unbounded = unbounded or {}
     frame = table.frame
     statuses = Counter(frame["status"].astype(str))
     lines = [f"# flexlab sweep: {title}", ""]
@@ -127,11 +156,15 @@ def sweep_report(table: SweepTable, primary: str, figures: list[str], title: str
                   md_table(key_cols, order.head(RANKED)[key_cols].itertuples(index=False)),
                   "", f"Worst {RANKED} completed jobs by `{primary}`:", "",
                   md_table(key_cols, order.tail(RANKED).iloc[::-1][key_cols].itertuples(index=False))]
-    bad = frame[frame["status"].astype(str) != "ok"]
+    cols = ["job", *table.swept, "status", "message"]
+    bad = frame[(frame["status"].astype(str) != "ok") | frame["job"].isin(list(unbounded))].reindex(columns=cols)
     if len(bad):
+        rows = [(*row[:-2], f"ok, {BOUNDED_CLAIM} fails", f"{BOUNDED_CLAIM} fails: {unbounded[row[0]]}")
+                if row[0] in unbounded else tuple(row) for row in bad.itertuples(index=False)]
         lines += ["", "## Jobs without a complete, bounded run", "",
-                  md_table(["job", *table.swept, "status", "message"],
-                           bad.reindex(columns=["job", *table.swept, "status", "message"]).itertuples(index=False))]
+                  f"Jobs that did not complete (status other than `ok`), and complete jobs whose {BOUNDED_CLAIM} "
+                  "(all closed-loop signals bounded) fails: a signal left its bound (`claims.signal_bounds`).", "",
+                  md_table(["job", *table.swept, "status", "why"], rows)]
     if table.claims:
         lines += ["", "## Claim verdicts", "",
                   md_table(["claim", *VERDICTS, "no verdict"], verdict_counts(table))]
