@@ -32,3 +32,6 @@ hydra:
     # Every run and sweep: a writable folder held by one process, checked before anything is written.
     run_guard:
       _target_: flexlab.runguard.RunGuard
+    # Every sweep job, when it ends: "flexlab: sweep progress: k/N done (...)", with the time left.
+    sweep_progress:
+      _target_: flexlab.sweep.progress.SweepProgress

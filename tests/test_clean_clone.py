@@ -74,6 +74,7 @@ def test_readme_commands_leave_the_clone_clean(clone):
         assert porcelain(clone) == "", f"{command} changed the clone:\n{porcelain(clone)}"
         if args[1] == "flexlab.bench":
             assert "quick (smoke) run" in out.stdout and "quick (smoke) run" in out.stderr
+            assert "flexlab.bench: [1/9] build done in" in out.stderr and "[9/9] cli done in" in out.stderr
             assert "published" not in out.stderr
         ran += 1
     assert ran >= 16

@@ -149,3 +149,11 @@ def test_an_invalid_value_anywhere_stops_the_sweep_before_any_job(tmp_path):
     assert "invalid configuration in 2 job(s) of the sweep; no job was started" in out.stderr
     assert "job 0 (" in out.stderr and "controller.tau3 = -1 is invalid: must be a number > 0" in out.stderr
     assert not sweep.exists()
+
+
+def test_every_job_prints_the_sweeps_progress(sweep):
+    _, out = sweep
+    lines = [line for line in out.stdout.splitlines() if line.startswith("flexlab: sweep progress: ")]
+    done = [int(line.split(": ")[2].split("/")[0]) for line in lines]
+    assert len(lines) == 6 and all(line.split("/")[1].startswith("6 done (") for line in lines)
+    assert max(done) == 6 and min(done) >= 1  # the last job to end sees every job folder finished

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from flexlab import provenance, publish, runfiles
 from flexlab.bench.report import markdown
-from flexlab.bench.run import benchmark
+from flexlab.bench.run import SECTIONS, benchmark
 
 PUBLISHED = Path("reports/bench")
 FILES = ("benchmark.json", "benchmark.md")
@@ -24,6 +24,31 @@ FILES = ("benchmark.json", "benchmark.md")
 
 def default_out() -> Path:
     return Path("experiments/bench") / f"{dt.datetime.now():%Y-%m-%d_%H-%M-%S}_{os.getpid()}"
+
+
+def section_summary(entry: dict) -> str:
+    """The headline number of one section's results, for its progress line."""
+    def seconds(v: float) -> str:
+        return f"{v:.3g} s" if v >= 1 else f"{v * 1e3:.3g} ms"
+
+    for key, text in (("median_s", lambda v: f"median {seconds(v)}"), ("sims_per_s", lambda v: f"{v:.4g} sims/s"),
+                      ("peak_tree_rss_mib", lambda v: f"peak RSS {v:.0f} MiB"),
+                      ("peak_rss_mib", lambda v: f"peak RSS {v:.0f} MiB"),
+                      ("symbolic_build_s", lambda v: f"symbolic build {seconds(v)}")):
+        if isinstance(entry.get(key), (int, float)):
+            return f": {text(entry[key])}"
+    nested = {k: v for k, v in entry.items() if isinstance(v, dict)}
+    if not nested:
+        return ""
+    name, first = next(iter(nested.items()))
+    return f": {len(nested)} routes; {name}{section_summary(first)}"
+
+
+def announce(section: str, entry: dict, seconds: float) -> None:
+    """One stderr line as each section completes (the full benchmark takes minutes)."""
+    k = SECTIONS.index(section) + 1
+    print(f"flexlab.bench: [{k}/{len(SECTIONS)}] {section} done in {seconds:.1f} s{section_summary(entry)}",
+          file=sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,7 +79,9 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--mc-runs = {args.mc_runs} is invalid: must be >= 1")
         sizes["mc_n"] = sizes["mc_job_n"] = args.mc_runs
     out = args.out or default_out()
-    result = benchmark(workers=args.workers, **sizes)
+    print(f"flexlab.bench: {len(SECTIONS)} sections ({', '.join(SECTIONS)}); each is reported as it completes",
+          file=sys.stderr, flush=True)
+    result = benchmark(workers=args.workers, progress=announce, **sizes)
     result["mode"] = "quick (smoke) run" if args.quick else "full"
     result["git"] = provenance.git_state()
     text = markdown(result)

@@ -304,19 +304,28 @@ def cli_wall(repeat: int) -> dict:
     return {"runs": repeat, "wall_s": times, "median_s": statistics.median(times)}
 
 
+SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "batch", "monte_carlo", "monte_carlo_cvodes",
+            "monte_carlo_job", "cli")  # measured in this order
+
+
 def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: int = 10_000,
-              mc_cvodes_n: int = 2_000, workers: int = 2, cli_repeat: int = 2, mc_job_n: int = 10_000) -> dict:
+              mc_cvodes_n: int = 2_000, workers: int = 2, cli_repeat: int = 2, mc_job_n: int = 10_000,
+              progress: Callable[[str, dict, float], None] | None = None) -> dict:
+    """Every measurement; ``progress(section, its numbers, seconds)`` is called as each section of
+    :data:`SECTIONS` completes (the whole run takes minutes)."""
     cfg = paper_config()
     result = {"machine": machine(), "command": "python -m flexlab.bench"}
-    result["build"] = build_times(cfg)
-    result["flexlab"] = flexlab_runs(cfg, repeat)
-    result["scipy_lsoda"] = scipy_run(cfg, alt_repeat)
-    result["python_control"] = control_run(cfg, alt_repeat)
-    result["batch"] = batch_runs(cfg, batch_n, workers)
-    result["monte_carlo"] = monte_carlo_in_fresh_process(mc_n, workers)
-    result["monte_carlo_cvodes"] = monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes")
-    result["monte_carlo_job"] = monte_carlo_job(mc_job_n)
-    result["cli"] = cli_wall(cli_repeat)
+    measures = {"build": lambda: build_times(cfg), "flexlab": lambda: flexlab_runs(cfg, repeat),
+                "scipy_lsoda": lambda: scipy_run(cfg, alt_repeat), "python_control": lambda: control_run(cfg, alt_repeat),
+                "batch": lambda: batch_runs(cfg, batch_n, workers),
+                "monte_carlo": lambda: monte_carlo_in_fresh_process(mc_n, workers),
+                "monte_carlo_cvodes": lambda: monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes"),
+                "monte_carlo_job": lambda: monte_carlo_job(mc_job_n), "cli": lambda: cli_wall(cli_repeat)}
+    for name in SECTIONS:
+        start = time.perf_counter()
+        result[name] = measures[name]()
+        if progress is not None:
+            progress(name, result[name], time.perf_counter() - start)
     result["machine"]["load_average_at_end"] = os.getloadavg()[0]
     ref = result["flexlab"]["paper"]["max_abs_s1_final"]
     result["agreement"] = {name: abs(value / ref - 1) for name, value in {
