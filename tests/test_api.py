@@ -91,7 +91,8 @@ def test_load_refuses_metrics_that_the_time_series_does_not_give(written, tmp_pa
 
 def test_load_refuses_a_time_series_without_the_loops_signals(written, tmp_path):
     folder = copy_of(written[1], tmp_path)
-    runfiles.write_parquet(folder / runfiles.TIMESERIES, pd.read_parquet(folder / runfiles.TIMESERIES).drop(columns="xhat2"))
+    frame = pd.read_parquet(folder / runfiles.TIMESERIES)
+    runfiles.write_parquet(folder / runfiles.TIMESERIES, frame.drop(columns="xhat2"))
     with pytest.raises(api.LoadError, match=r"timeseries.parquet lacks \['xhat2'\]"):
         flexlab.load(folder)
 

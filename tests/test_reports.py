@@ -36,7 +36,8 @@ def sweep(tmp_path_factory):
 def test_a_complete_job_whose_P3_fails_is_listed_with_why(sweep):
     claims = {c["id"]: c for c in runfiles.read_json(sweep / "1" / runfiles.CLAIMS)}
     assert runfiles.read_json(sweep / "1" / runfiles.METRICS)["status"] == "ok" and claims["P3"]["verdict"] == "fails"
-    section = (sweep / runfiles.REPORT).read_text().split("## Jobs without a complete, bounded run")[1].split("\n## ")[0]
+    text = (sweep / runfiles.REPORT).read_text()
+    section = text.split("## Jobs without a complete, bounded run")[1].split("\n## ")[0]
     rows = {line.split("|")[1].strip(): line for line in section.splitlines() if line.startswith("| ")
             and not line.startswith("| job")}
     assert set(rows) == {"1", "2"}  # job 0 is complete and bounded

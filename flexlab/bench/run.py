@@ -316,7 +316,8 @@ def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: i
     cfg = paper_config()
     result = {"machine": machine(), "command": "python -m flexlab.bench"}
     measures = {"build": lambda: build_times(cfg), "flexlab": lambda: flexlab_runs(cfg, repeat),
-                "scipy_lsoda": lambda: scipy_run(cfg, alt_repeat), "python_control": lambda: control_run(cfg, alt_repeat),
+                "scipy_lsoda": lambda: scipy_run(cfg, alt_repeat),
+                "python_control": lambda: control_run(cfg, alt_repeat),
                 "batch": lambda: batch_runs(cfg, batch_n, workers),
                 "monte_carlo": lambda: monte_carlo_in_fresh_process(mc_n, workers),
                 "monte_carlo_cvodes": lambda: monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes"),

@@ -33,8 +33,8 @@ def conf_dir() -> Path:
     found = source_conf()
     if found is not None:
         return found
-    spec = importlib.util.find_spec(PACKAGE)
-    if spec is None or not spec.submodule_search_locations:
+    package = importlib.util.find_spec(PACKAGE)
+    if package is None or not package.submodule_search_locations:
         raise RuntimeError(f"flexlab's configs are missing: no conf/ beside {Path(__file__).parents[1]} and no "
                            f"package {PACKAGE} (reinstall flexlab)")
-    return Path(next(iter(spec.submodule_search_locations)))
+    return Path(next(iter(package.submodule_search_locations)))

@@ -232,7 +232,8 @@ def sweep_figures(table: SweepTable, metrics: list[str], primary: str,
                   units: dict[str, str] | None = None) -> dict[str, "plt.Figure"]:
     """Every figure of the sweep report, by file name; ``units``: signal name -> unit
     (:func:`flexlab.sweep.labels.loop_units`)."""
-    figs = {f"metrics_vs_{_slug(p)}.png": metric_figure(table, p, metrics, units) for p in table.swept} if metrics else {}
+    figs = {f"metrics_vs_{_slug(p)}.png": metric_figure(table, p, metrics, units)
+            for p in table.swept} if metrics else {}
     if len(table.swept) == 2 and primary in table.frame.columns:
         figs[f"heatmap_{primary}.png"] = heatmap_figure(table, primary, units)
     return figs

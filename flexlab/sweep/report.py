@@ -52,7 +52,8 @@ def _write_report(folder: runfiles.SweepFolder, primary: str, title: str | None,
     _write_table(table.frame, folder)
     metrics = numeric_metrics(table)
     jobs = folder.jobs()
-    finished = [jobs[n].root for n, status in zip(table.frame["job"], table.frame["status"]) if status == "ok" and n in jobs]
+    finished = [jobs[n].root for n, status in zip(table.frame["job"], table.frame["status"])
+                if status == "ok" and n in jobs]  # their loop gives the figures' units
     figures = sweep_figs.sweep_figures(table, metrics, primary, labels.loop_units(finished))
     for name, fig in figures.items():
         runfiles.write_figure(folder.figures / name, fig)
