@@ -135,7 +135,7 @@ def test_planned_jobs_follow_hydras_order(sweep):
 
 def test_report_of_a_folder_that_is_no_sweep(tmp_path, capsys):
     assert report_main([str(tmp_path / "nothing")]) == 2
-    assert "no sweep folder at" in capsys.readouterr().err
+    assert f"no such folder: {tmp_path / 'nothing'}" in capsys.readouterr().err
 
 
 def test_an_invalid_value_anywhere_stops_the_sweep_before_any_job(tmp_path):
@@ -149,3 +149,11 @@ def test_an_invalid_value_anywhere_stops_the_sweep_before_any_job(tmp_path):
     assert "invalid configuration in 2 job(s) of the sweep; no job was started" in out.stderr
     assert "job 0 (" in out.stderr and "controller.tau3 = -1 is invalid: must be a number > 0" in out.stderr
     assert not sweep.exists()
+
+
+def test_every_job_prints_the_sweeps_progress(sweep):
+    _, out = sweep
+    lines = [line for line in out.stdout.splitlines() if line.startswith("flexlab: sweep progress: ")]
+    done = [int(line.split(": ")[2].split("/")[0]) for line in lines]
+    assert len(lines) == 6 and all(line.split("/")[1].startswith("6 done (") for line in lines)
+    assert max(done) == 6 and min(done) >= 1  # the last job to end sees every job folder finished
