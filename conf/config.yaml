@@ -1,8 +1,9 @@
-# flexlab: one run = plant + observer + controller + reference + simulation.
+# flexlab: one run = plant + scenario + observer + controller + reference + simulation.
 # Compose and inspect with:  python -m flexlab --cfg job
 defaults:
   - flexlab_schema
   - plant: paper
+  - scenario: nominal       # what a real rig adds: noise, disturbance, saturation, mismatch, sampled (conf/scenario/)
   - observer: luenberger
   - controller: nn_dsc
   - reference: sine

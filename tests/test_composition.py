@@ -25,7 +25,7 @@ from flexlab.system import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
-GROUPS = ("plant", "observer", "controller", "reference")
+GROUPS = ("plant", "scenario", "observer", "controller", "reference")
 EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
 OPTIONS = {g: sorted(p.stem for p in (CONF / g).glob("*.yaml")) for g in GROUPS}
 
@@ -77,8 +77,9 @@ def test_every_group_has_options_and_every_experiment_composes_alone():
 
 def all_deltas(experiment: str) -> set[str]:
     """Every dotted key the experiment file (or one it builds on) sets, in any section."""
-    return {k for section in ("plant", "observer", "controller", "reference", "sim", "claims", "comparison",
-                              "montecarlo", "metrics") for k in documented_deltas(experiment, section)}
+    return {k for section in ("plant", "scenario", "observer", "controller", "reference", "sim", "claims",
+                              "comparison", "montecarlo", "metrics", "tune", "fair")
+            for k in documented_deltas(experiment, section)}
 
 
 @pytest.mark.parametrize("experiment", EXPERIMENTS)

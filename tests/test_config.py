@@ -112,7 +112,7 @@ def test_finite_check_covers_reference_numbers_too():
 
 @pytest.mark.parametrize("overrides, key", [
     (["sim.T=1e9"], "sim.dt"), (["sim.dt=1e-7"], "sim.dt"),
-    (["plant.noise.std=0.1", "plant.noise.sample_s=1e-9"], "plant.noise.sample_s"),
+    (["scenario=noise", "scenario.noise.std=0.1", "scenario.noise.sample_s=1e-9"], "scenario.noise.sample_s"),
 ])
 def test_runs_beyond_the_memory_budget_are_refused_with_the_estimate(overrides, key):
     from flexlab.sim import build_closed_loop

@@ -130,7 +130,7 @@ CONFIGS = {  # every kind of run the reports make: divergence, NN targets, basel
     "backstepping_observer": ["+experiment=baselines", "controller=backstepping", "controller.feedback=observer"],
     "eso": ["+experiment=baselines", "controller=eso"],
     "quanser_nn_dsc": ["+experiment=baselines_quanser", "controller=nn_dsc_quanser"],
-    "measurement_noise": ["+experiment=paper", "plant.noise.std=0.001"],
+    "measurement_noise": ["+experiment=paper", "scenario=noise", "scenario.noise.std=0.001"],
 }
 
 

@@ -1,4 +1,4 @@
-"""Disturbance torque, seeded measurement noise, actuator limit, and the Quanser preset."""
+"""Disturbance torque, seeded measurement noise, actuator limit (the scenarios that add them), and the Quanser preset."""
 
 import casadi as ca
 import numpy as np
@@ -17,9 +17,9 @@ def typed(*overrides):
 @pytest.mark.parametrize("channel, row, scale", [("motor", 3, "J"), ("link", 1, "I")])
 def test_disturbance_enters_the_configured_equation(channel, row, scale):
     base = build_closed_loop(typed("controller=eso", "plant.I=2.0", "plant.J=0.5"))
-    loop = build_closed_loop(typed("controller=eso", "plant.I=2.0", "plant.J=0.5",
-                                   "plant.disturbance.constant=0.3", "plant.disturbance.amplitude=0.2",
-                                   "plant.disturbance.omega=2.0", f"plant.disturbance.channel={channel}"))
+    loop = build_closed_loop(typed("controller=eso", "plant.I=2.0", "plant.J=0.5", "scenario=disturbance",
+                                   "scenario.disturbance.constant=0.3", "scenario.disturbance.amplitude=0.2",
+                                   "scenario.disturbance.omega=2.0", f"scenario.disturbance.channel={channel}"))
     f0, f1 = (ca.Function("f", [l.t, l.X, l.p], [l.rhs]) for l in (base, loop))
     X = np.random.default_rng(1).normal(size=loop.X.numel())
     tv = 0.7
@@ -31,14 +31,14 @@ def test_disturbance_enters_the_configured_equation(channel, row, scale):
 
 
 def test_noise_is_seeded_and_feeds_only_the_measurement():
-    runs = [pipeline.execute(typed("controller=eso", "plant.noise.std=1e-3", f"plant.noise.seed={s}",
+    runs = [pipeline.execute(typed("controller=eso", "scenario=noise", "scenario.noise.std=1e-3", f"scenario.noise.seed={s}",
                                    "sim.T=5", "metrics.final_window_s=2")) for s in (7, 7, 8)]
     a, b, c = (r.result.signals for r in runs)
     np.testing.assert_array_equal(a["y_meas"], b["y_meas"])
     assert np.max(np.abs(a["y_meas"] - c["y_meas"])) > 1e-4
     n = a["y_meas"] - a["x1"]
     # the 0.01-s output grid hits the noise samples: the logged noise is the drawn sequence
-    grid, samples = noise_samples(runs[0].cfg.plant.noise, 5.0)
+    grid, samples = noise_samples(runs[0].cfg.scenario.noise, 5.0)
     np.testing.assert_allclose(n, samples[: len(n)], atol=1e-12)
     np.testing.assert_array_equal(a["y"], a["x1"])  # metrics track the true output
     m, t = runs[0].metrics, runs[0].result.t
@@ -50,7 +50,8 @@ def test_noise_is_seeded_and_feeds_only_the_measurement():
 
 @pytest.mark.parametrize("kind", ["hard", "smooth"])
 def test_actuator_limit(kind):
-    r = pipeline.execute(typed("controller=backstepping", "plant.actuator.limit=50", f"plant.actuator.kind={kind}"))
+    r = pipeline.execute(typed("controller=backstepping", "scenario=saturation", "scenario.actuator.limit=50",
+                               f"scenario.actuator.kind={kind}"))
     s = r.result.signals
     assert np.max(np.abs(s["u"])) <= 50 + 1e-9
     assert np.max(np.abs(s["u_cmd"])) > 50
@@ -59,10 +60,10 @@ def test_actuator_limit(kind):
 
 
 @pytest.mark.parametrize("overrides, key", [
-    (["plant.disturbance.channel=base"], "plant.disturbance.channel"),
-    (["plant.noise.std=-1"], "plant.noise.std"),
-    (["plant.actuator.limit=0"], "plant.actuator.limit"),
-    (["plant.actuator.kind=soft"], "plant.actuator.kind"),
+    (["scenario=disturbance", "scenario.disturbance.channel=base"], "scenario.disturbance.channel"),
+    (["scenario=noise", "scenario.noise.std=-1"], "scenario.noise.std"),
+    (["scenario=saturation", "scenario.actuator.limit=0"], "scenario.actuator.limit"),
+    (["scenario=saturation", "scenario.actuator.kind=soft"], "scenario.actuator.kind"),
 ])
 def test_invalid_realism_names_the_key(overrides, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):

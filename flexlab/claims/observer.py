@@ -227,9 +227,10 @@ def _mismatch(nominal: PlantParams, true: dict[str, float]) -> list[str]:
 
 
 def _forcing(cfg: FlexlabConfig) -> list[str]:
-    """What besides model mismatch drives E' = (A + D) E: sensor noise (- L n(t)), an unmodelled disturbance."""
+    """What besides model mismatch drives E' = (A + D) E: sensor noise (- L n(t)), an unmodelled disturbance,
+    a digital implementation (the observer stepped by forward Euler on held, quantised samples)."""
     from flexlab.model.disturbance import active
-    from flexlab.sim.closed_loop import realism
+    from flexlab.sim.closed_loop import realism, sampling
 
     noise, _, disturbance = realism(cfg)
     out = []
@@ -237,6 +238,10 @@ def _forcing(cfg: FlexlabConfig) -> list[str]:
         out.append(f"sensor noise (std {noise.std:g}) through -L n(t)")
     if active(disturbance):
         out.append(f"the {disturbance.channel} disturbance d(t)")
+    digital = sampling(cfg)
+    if digital is not None:
+        out.append(f"the sampled-data observer ({digital.rate_hz:g} Hz, forward Euler, zero-order hold"
+                   + (f", {digital.counts_per_rev}-count encoder" if digital.counts_per_rev else "") + ")")
     return out
 
 

@@ -74,6 +74,75 @@ class ActuatorConfig:
     kind: str = "hard"  # hard | smooth
 
 
+# -- scenarios: what a real rig adds to the designed loop (conf/scenario/, docs/model.md §9) ------------------
+# One option of the ``scenario`` group per run; each has its own schema, so a key of another scenario
+# (``scenario=noise scenario.rate_hz=1000``) fails at composition, naming the key.
+
+
+@dataclass
+class NominalScenario:
+    """The loop as designed: exact measurement, no disturbance, no torque limit, continuous time."""
+
+    name: str = "nominal"
+
+
+@dataclass
+class NoiseScenario:
+    """Seeded measurement noise on every output (``noise``: see MeasurementNoiseConfig)."""
+
+    name: str = "noise"
+    noise: MeasurementNoiseConfig = field(default_factory=MeasurementNoiseConfig)
+
+
+@dataclass
+class DisturbanceScenario:
+    """A bounded torque d(t) on the true plant, unknown to every controller."""
+
+    name: str = "disturbance"
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+
+
+@dataclass
+class SaturationScenario:
+    """A torque limit between the controller and the plant."""
+
+    name: str = "saturation"
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+
+
+@dataclass
+class MismatchScenario:
+    """True plant ≠ design model: true parameter = the plant option's value × ``scale[name]``.
+
+    The observer and the controllers keep the option's values (unless ``plant.nominal`` says otherwise);
+    names are the plant's parameter names (single link: I, J, K, MgL; arm: m, l, lc, I, J, k, g0).
+    """
+
+    name: str = "mismatch"
+    scale: Dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class SampledScenario:
+    """A digital implementation: observer and controller run at ``rate_hz`` on the sampled, quantised
+    output, u is held between samples (zero-order hold); the plant stays continuous.
+
+    The estimator and controller states advance by forward Euler at the sample rate (docs/model.md §9).
+    ``counts_per_rev``: encoder counts per revolution (the output is rounded to 2π/counts; null: exact);
+    ``delay``: u computed from sample k is applied from sample k+1 on (one-sample computation delay).
+    Structure, not runtime parameters: they decide the simulation's grid and its rounding.
+    """
+
+    name: str = "sampled"
+    rate_hz: float = 1000.0
+    counts_per_rev: Optional[int] = 4096
+    delay: bool = False
+
+
+SCENARIOS = (NominalScenario, NoiseScenario, DisturbanceScenario, SaturationScenario, MismatchScenario,
+             SampledScenario)
+
+
 @dataclass
 class SingleLinkConfig:
     """Single-link flexible joint (Spong model), true parameters (docs/model.md §1).
@@ -90,9 +159,6 @@ class SingleLinkConfig:
     x0: List[float] = _list(0.0, 0.0, 0.0, 0.0)  # [q1, q1', q2, q2']
     nominal: NominalParams = field(default_factory=NominalParams)
     source: str = ""  # where the numbers come from
-    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
-    noise: MeasurementNoiseConfig = field(default_factory=MeasurementNoiseConfig)
-    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
 
 
 @dataclass
@@ -127,9 +193,6 @@ class PlanarArmConfig:
     x0: List[float] = MISSING  # per joint (q, q', θ, θ'), joint after joint
     nominal: PlanarArmNominal = field(default_factory=PlanarArmNominal)
     source: str = ""
-    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
-    noise: MeasurementNoiseConfig = field(default_factory=MeasurementNoiseConfig)
-    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
 
 
 @dataclass
@@ -427,6 +490,7 @@ class FlexlabConfig:
     """The whole composed configuration of one run."""
 
     plant: Any = MISSING
+    scenario: Any = MISSING  # what a real rig adds: nominal | noise | disturbance | saturation | mismatch | sampled
     observer: ObserverConfig = MISSING
     controller: Any = MISSING
     reference: Any = MISSING

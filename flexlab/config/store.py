@@ -22,6 +22,12 @@ GROUP_SCHEMAS = {
     ("reference", "multisine_schema"): schema.MultisineReferenceConfig,
     ("reference", "smooth_step_schema"): schema.SmoothStepReferenceConfig,
     ("sim", "sim_schema"): schema.SimConfig,
+    ("scenario", "nominal_schema"): schema.NominalScenario,
+    ("scenario", "noise_schema"): schema.NoiseScenario,
+    ("scenario", "disturbance_schema"): schema.DisturbanceScenario,
+    ("scenario", "saturation_schema"): schema.SaturationScenario,
+    ("scenario", "mismatch_schema"): schema.MismatchScenario,
+    ("scenario", "sampled_schema"): schema.SampledScenario,
 }
 
 

@@ -160,6 +160,9 @@ RULES: dict[type, list[Rule]] = {
     S.MeasurementNoiseConfig: [nonnegative("std"), positive("sample_s"),
                                Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
     S.ActuatorConfig: [positive_or_null("limit"), one_of("kind", ["hard", "smooth"])],
+    S.SampledScenario: [positive("rate_hz"),
+                        Rule("counts_per_rev", lambda v, _: v is None or v >= 2,
+                             "must be an integer >= 2 (encoder counts per revolution), or null (no quantisation)")],
     S.BacksteppingConfig: [*(positive_per_joint(k) for k in ("k1", "k2", "k3", "k4")),
                            one_of("feedback", ["state", "observer"])],
     S.ESOConfig: [
@@ -246,6 +249,9 @@ def _walk_numbers(value: Any, key: str):
     elif isinstance(value, (list, tuple)):
         for i, item in enumerate(value):
             yield from _walk_numbers(item, f"{key}[{i}]")
+    elif isinstance(value, dict):
+        for name, item in value.items():
+            yield from _walk_numbers(item, f"{key}.{name}")
     elif isinstance(value, (int, float)) and not isinstance(value, bool):
         yield key, value
 
@@ -260,6 +266,9 @@ def _walk_nodes(value: Any, key: str):
     elif isinstance(value, (list, tuple)):
         for i, item in enumerate(value):
             yield from _walk_nodes(item, f"{key}[{i}]")
+    elif isinstance(value, dict):
+        for name, item in value.items():
+            yield from _walk_nodes(item, f"{key}.{name}")
 
 
 def apply_rules(node: Any, prefix: str, fields: Sequence[str] | None = None) -> None:

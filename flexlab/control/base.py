@@ -36,7 +36,10 @@ class LoopSignals:
     the canonical form it is built on and ``L`` its gain per block (block after
     block, minus_L_in_A convention);
     ``actuator`` maps a commanded torque to the applied one (the configured
-    saturation), for laws whose internal model uses the input (the ESO).
+    saturation); ``u_in`` is the applied input as the loop tells it to the
+    estimator (a symbol: the saturated command in continuous time, the held
+    sample in a digital implementation), for laws whose internal model uses the
+    input (the ESO): :meth:`applied` gives it.
     """
 
     t: ca.SX
@@ -49,6 +52,11 @@ class LoopSignals:
     form: CanonicalForm | None = None
     L: Any = None
     actuator: Callable[[ca.SX], ca.SX] = lambda u: u
+    u_in: ca.SX | None = None
+
+    def applied(self, u: ca.SX) -> ca.SX:
+        """The input the plant receives while the law commands ``u``: ``u_in`` when the loop provides it."""
+        return self.u_in if self.u_in is not None else self.actuator(u)
 
     @property
     def e1(self) -> ca.SX:

@@ -13,7 +13,8 @@ For the single link B0 = K/(I J).  On an arm **[choice]** ``b0``: ``matrix``
 B0 = D(0)⁻¹ K J⁻¹ (the input coupling at q = 0), or ``diagonal`` (each joint's
 K_i / (D_ii(0) J_i)).  The ESO states are the controller's states.  Gains:
 explicit ``beta``/``k``, or the bandwidth placement β from (s + ω0)^5 and k
-from (s + ωc)^4.  The ESO is fed the applied torque (after the actuator limit).
+from (s + ωc)^4.  The ESO is fed the applied torque (after the actuator limit; the held sample
+in a digital implementation).
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ class ESOControl(Controller):
         v = ca.vertcat(*(sig.yr[4][j] - sum(k[i] * (z[j][i] - sig.yr[i][j]) for i in range(4)) - z[j][4]
                          for j in range(n)))
         u = v / B0 if n == 1 else ca.mtimes(ca.inv(B0), v)
-        applied = B0 * sig.actuator(u) if n == 1 else ca.mtimes(B0, sig.actuator(u))
+        applied = B0 * sig.applied(u) if n == 1 else ca.mtimes(B0, sig.applied(u))
         dzhat = []
         for j in range(n):
             innovation = sig.y[j] - z[j][0]

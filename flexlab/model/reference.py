@@ -68,6 +68,21 @@ def _smooth_step(cfg, outputs: int) -> Callable[[ca.SX], ca.SX]:
     return lambda t: ca.vertcat(*(one(t, j) for j in range(outputs)))
 
 
+def highest_frequency(cfg) -> tuple[float, str]:
+    """The reference's highest angular frequency [rad/s] and where it comes from (for messages).
+
+    Sines: their largest ``omega``; the smooth step: one cycle per transition, 2π / ``duration``
+    (its spectrum has no hard edge; that is its time scale).
+    """
+    if cfg.kind == "sine":
+        return max(elements(cfg.omega)), f"reference.omega = {cfg.omega}"
+    if cfg.kind == "multisine":
+        return max(elements(cfg.omegas)), f"the largest of reference.omegas = {list(cfg.omegas)}"
+    if cfg.kind == "smooth_step":
+        return 2 * math.pi / cfg.duration, f"2π / reference.duration = 2π / {cfg.duration:g} s"
+    raise TypeError(f"unknown reference kind {cfg.kind!r}")
+
+
 def make_reference(cfg, outputs: int = 1) -> Reference:
     """Reference from its config, or from a :class:`~flexlab.model.parameters.ParamView` of it
     (then its numbers are runtime parameters); one component per output.  A scalar setting

@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import (
-    ActuatorConfig, ClaimsConfig, DisturbanceConfig, FlexlabConfig, MeasurementNoiseConfig)
+    ActuatorConfig, ClaimsConfig, DisturbanceConfig, FlexlabConfig, MeasurementNoiseConfig, SampledScenario)
 from flexlab.config.validate import ConfigError
 from flexlab.control.base import ESO, LUENBERGER, EstimatePair, LoopSignals
 from flexlab.model import disturbance, sensor
@@ -59,6 +59,29 @@ class LoopLayout:
         return tuple(pair.error for pair in self.estimates)
 
 
+@dataclass(frozen=True)
+class LoopParts:
+    """The loop cut where a digital implementation cuts it: the continuous plant, told the applied input
+    ``u_in``, and the estimator + controller (state ``xi``), fed the measured output ``y_meas``.
+
+    Every expression is the one the continuous loop is closed from (it substitutes y_meas = y + n(t),
+    u_in = sat(u_cmd)); ``x`` enters the controller's expressions only for a state-feedback law.
+    """
+
+    t: ca.SX
+    x: ca.SX  # plant state
+    xi: ca.SX  # estimator and controller states (x̂, then the law's)
+    y_meas: ca.SX  # symbol: what the estimator and controller see
+    u_in: ca.SX  # symbol: the applied input (the plant's, and what the estimator is told)
+    p: ca.SX
+    plant_rhs: ca.SX  # x'(t, x, u_in, p), disturbance included
+    output: ca.SX  # y = h(x), the true output
+    controller_rhs: ca.SX  # xi'(t, x, xi, y_meas, u_in, p)
+    u_cmd: ca.SX  # the law's command (t, x, xi, y_meas, p)
+    u_applied: ca.SX  # sat(u_cmd)
+    logged: dict[str, ca.SX]  # every logged signal as an expression of (t, x, xi, y_meas, u_in, p)
+
+
 @dataclass
 class ClosedLoop:
     """The assembled loop: symbols, the ODE, the logged signals, the start point, its layout."""
@@ -81,6 +104,10 @@ class ClosedLoop:
     system: System
     steps: dict[str, ca.SX] = field(default_factory=dict)  # the controller's design steps (P6)
     error_matrix: ca.SX | None = None  # the ESO's error matrix, as an expression of p
+    parts: LoopParts | None = None  # plant and controller apart (a digital implementation samples them)
+    sampling: SampledScenario | None = None  # set: simulate the digital implementation, not the ODE
+    plant_x0: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the config's plant start
+    xhat0: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the config's observer start (if any)
 
     @property
     def ode(self) -> ca.Function:
@@ -92,6 +119,11 @@ class ClosedLoop:
         xhat_start = np.zeros(0) if xhat_start is None else xhat_start
         p = self.p0 if p is None else p
         return np.asarray(self.start(np.asarray(x_start, float), np.asarray(xhat_start, float), p)).ravel()
+
+    def start_for(self, p: np.ndarray) -> np.ndarray:
+        """The config's start (plant, observer) with the controller states started for the runtime
+        parameters ``p`` (a filter starts on its input, which depends on the gains)."""
+        return self.start_state(self.plant_x0, self.xhat0, p)
 
     def param(self, key: str) -> slice:
         """Where the runtime parameter ``key`` (e.g. ``plant.K``) sits in ``p``."""
@@ -113,11 +145,17 @@ class ClosedLoop:
 
 
 def realism(cfg: FlexlabConfig) -> tuple[MeasurementNoiseConfig, ActuatorConfig, DisturbanceConfig]:
-    """The plant's sensor noise, actuator limit and disturbance settings (all off for a plant without them)."""
-    plant = cfg.plant
-    return (getattr(plant, "noise", None) or MeasurementNoiseConfig(),
-            getattr(plant, "actuator", None) or ActuatorConfig(),
-            getattr(plant, "disturbance", None) or DisturbanceConfig())
+    """The scenario's sensor noise, actuator limit and disturbance settings (off where it has none)."""
+    scenario = getattr(cfg, "scenario", None)
+    return (getattr(scenario, "noise", None) or MeasurementNoiseConfig(),
+            getattr(scenario, "actuator", None) or ActuatorConfig(),
+            getattr(scenario, "disturbance", None) or DisturbanceConfig())
+
+
+def sampling(cfg: FlexlabConfig) -> SampledScenario | None:
+    """The digital implementation the scenario asks for, or None (continuous time)."""
+    scenario = getattr(cfg, "scenario", None)
+    return scenario if isinstance(scenario, SampledScenario) else None
 
 
 def _derived(outputs, prefix: str) -> tuple[str, ...]:
@@ -128,12 +166,14 @@ def _derived(outputs, prefix: str) -> tuple[str, ...]:
 def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> ClosedLoop:
     """Build the symbolic closed loop of a validated config.
 
-    The controller and the observer see the measured output y_meas = y + n(t)
-    and command u_cmd; the plant receives the applied torque sat(u_cmd) plus the
-    disturbance.  The logged ``y`` is the true output (tracking metrics use it),
-    ``u`` the applied torque.  ``runtime_params=False`` folds every number into
-    the expressions instead (the same loop, for measuring law sizes and for
-    cross-checks); ``p`` is then empty.
+    The controller and the observer see the measured output y_meas and are told
+    the applied input u_in; the plant receives u_in plus the disturbance.  Both
+    are symbols first (the loop's :class:`LoopParts`, which a digital
+    implementation samples and holds); the continuous loop then closes them:
+    y_meas = y + n(t), u_in = sat(u_cmd).  The logged ``y`` is the true output
+    (tracking metrics use it), ``u`` the applied torque.  ``runtime_params=False``
+    folds every number into the expressions instead (the same loop, for
+    measuring law sizes and for cross-checks); ``p`` is then empty.
     """
     system = resolve(cfg)
     plant, controller = system.plant, system.controller
@@ -144,12 +184,13 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     y_true = plant.output(x)
     noise, actuation, disturbed = realism(cfg)
     if noise.std != 0:
-        _check_memory(cfg, "plant.noise.sample_s", noise.sample_s,
+        _check_memory(cfg, "scenario.noise.sample_s", noise.sample_s,
                       (cfg.sim.T / noise.sample_s + 2) * plant.n_outputs * 3, "sensor-noise samples")
-    y_meas = y_true + sensor.noise(t, noise, cfg.sim.T, plant.n_outputs)
+    y_meas = ca.SX.sym("y_meas", plant.n_outputs)
+    u_in = ca.SX.sym("u_in", plant.n_inputs)
     reference = make_reference(P.view(cfg.reference, "reference"), plant.n_outputs)
     yr = reference.derivatives(t, controller.reference_order)
-    actuator = saturation(P.view(actuation, "plant.actuator"))
+    actuator = saturation(P.view(actuation, "scenario.actuator"))
 
     estimator = controller.estimator()
     xhat = ca.SX.sym("xhat", 0)
@@ -163,22 +204,25 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
                            for s in plant.states]
     sig = LoopSignals(t=t, y=y_meas, x=x, xhat=xhat if estimator == LUENBERGER else None,
                       yr=yr, plant=plant, nominal=nominal, form=form if estimator == LUENBERGER else None,
-                      L=L, actuator=actuator)
+                      L=L, actuator=actuator, u_in=u_in)
     law = controller.build(P.view(cfg.controller, f"controller"), sig)
-    u = actuator(law.u)
+    if ca.depends_on(law.u, u_in):
+        raise ValueError(f"controller '{controller.name}': its command u depends on the applied input u_in "
+                         "(an algebraic loop); only its states' derivatives may use it")
+    u_applied = actuator(law.u)
     forces = {}
     if disturbance.active(disturbed):
-        d = disturbance.torque(t, P.view(disturbed, "plant.disturbance"))
+        d = disturbance.torque(t, P.view(disturbed, "scenario.disturbance"))
         forces[disturbed.channel] = d
     else:
         d = ca.SX(0)
 
-    X = ca.vertcat(x, xhat, law.state)
-    parts = [plant.rhs(x, u, true, forces)]
-    if estimator == LUENBERGER:
-        parts.append(observer_rhs(form, xhat, y_meas, u, gain_matrix(L, form), nominal))
-    parts.append(law.rhs)
-    rhs = ca.vertcat(*parts)
+    xi = ca.vertcat(xhat, law.state)
+    X = ca.vertcat(x, xi)
+    plant_rhs = plant.rhs(x, u_in, true, forces)
+    parts_rhs = [observer_rhs(form, xhat, y_meas, u_in, gain_matrix(L, form), nominal)] \
+        if estimator == LUENBERGER else []
+    controller_rhs = ca.vertcat(*parts_rhs, law.rhs)
 
     outputs = tuple(o.name for o in plant.outputs)
     inputs = tuple(i.name for i in plant.inputs)
@@ -192,22 +236,31 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
             estimates.append(EstimatePair(h.name, s.name, error, s.unit, s.label))
     elif estimator == ESO:
         estimates = list(law.estimates)
-        for pair in estimates:
-            logged[pair.true] = _output_derivative(y_true[pair.output], pair.derivative, X, rhs, t)
+        for pair in estimates:  # along the plant: y depends on x alone, and x' is the plant's
+            logged[pair.true] = _output_derivative(y_true[pair.output], pair.derivative, x, plant_rhs, t)
         for pair in estimates:
             logged[pair.error] = logged[pair.true] - law.internals[pair.estimate]
     logged.update({o: y_true[j] for j, o in enumerate(outputs)})
     logged.update({m: y_meas[j] for j, m in enumerate(_derived(outputs, "y_meas"))})
     logged.update({r: yr[0][j] for j, r in enumerate(_derived(outputs, "yr"))})
-    logged.update({name: u[j] for j, name in enumerate(inputs)})
+    logged.update({name: u_in[j] for j, name in enumerate(inputs)})
     logged.update({f"{name}_cmd": law.u[j] for j, name in enumerate(inputs)})
     logged["d"] = d
     logged.update(law.internals)
     p = P.symbols
+    parts = LoopParts(t=t, x=x, xi=xi, y_meas=y_meas, u_in=u_in, p=p, plant_rhs=plant_rhs, output=y_true,
+                      controller_rhs=controller_rhs, u_cmd=law.u, u_applied=u_applied, logged=dict(logged))
+
+    # The continuous loop: the controller sees y + n(t) and the plant (and the estimator) get sat(u_cmd).
+    y_cont = y_true + sensor.noise(t, noise, cfg.sim.T, plant.n_outputs)
+    u_cont = ca.substitute(u_applied, y_meas, y_cont)
+    ctrl_start = law.initial_state if law.initial_state is not None else ca.SX.zeros(law.state.numel())
+    closed = ca.substitute([ca.vertcat(plant_rhs, controller_rhs), ca.SX(ctrl_start), *logged.values()],
+                           [ca.vertcat(y_meas, u_in)], [ca.vertcat(y_cont, u_cont)])
+    rhs, ctrl_start, logged = closed[0], closed[1], dict(zip(logged, closed[2:]))
     signals_fn = ca.Function("signals", [t, X, p], [ca.vertcat(*logged.values())])
 
     x_start, xhat_start = ca.SX.sym("x_start", x.numel()), ca.SX.sym("xhat_start", xhat.numel())
-    ctrl_start = law.initial_state if law.initial_state is not None else ca.SX.zeros(law.state.numel())
     ctrl_start = ca.substitute(ca.substitute(ctrl_start, ca.vertcat(x, xhat), ca.vertcat(x_start, xhat_start)), t, 0)
     start = ca.Function("start", [x_start, xhat_start, p], [ca.vertcat(x_start, xhat_start, ctrl_start)])
 
@@ -221,14 +274,15 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     check_signal_bounds(cfg, layout)
     _check_memory(cfg, "sim.dt", cfg.sim.dt, (cfg.sim.T / cfg.sim.dt + 1) * (X.numel() + len(logged)) * 2,
                   f"numbers on the output grid ({X.numel()} states and {len(logged)} logged signals per sample)")
+    xhat0 = per_block(cfg.observer.xhat0, form.blocks, form.block_size, "observer.xhat0").ravel() \
+        if estimator == LUENBERGER else np.zeros(0)
     loop = ClosedLoop(
         t=t, X=X, p=p, rhs=rhs, state_names=[s.name for s in layout.states], signal_names=list(logged),
         signals=signals_fn, x0=np.zeros(X.numel()), p0=P.values, param_names=P.names, param_slices=P.slices(),
-        u=u, logged=logged, start=start, layout=layout, system=system, steps=law.steps,
-        error_matrix=law.error_matrix)
-    xhat0 = per_block(cfg.observer.xhat0, form.blocks, form.block_size, "observer.xhat0").ravel() \
-        if estimator == LUENBERGER else None
-    loop.x0 = loop.start_state(plant.x0(), xhat0)
+        u=u_cont, logged=logged, start=start, layout=layout, system=system, steps=law.steps,
+        error_matrix=law.error_matrix, parts=parts, sampling=sampling(cfg),
+        plant_x0=plant.x0(), xhat0=xhat0)
+    loop.x0 = loop.start_for(loop.p0)
     return loop
 
 
