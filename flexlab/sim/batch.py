@@ -25,7 +25,7 @@ from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.sim.closed_loop import ClosedLoop
 from flexlab.sim.compile import Compiled
-from flexlab.sim.integrate import INTEGRATORS, output_grid
+from flexlab.sim.integrate import INTEGRATORS, method, output_grid
 from flexlab.sim.integrator import Integrator, LoopSolver, sim_result
 from flexlab.sim.result import SimResult
 
@@ -47,7 +47,7 @@ class Batch:
         if workers < 1 or block < 1:
             raise ValueError(f"workers and block must be >= 1 (got {workers}, {block})")
         start = time.perf_counter()
-        integrator = INTEGRATORS[engine]() if isinstance(engine, str) else engine
+        integrator = method(loop, INTEGRATORS[engine]() if isinstance(engine, str) else engine)
         self.loop, self.cfg, self.engine = loop, cfg, integrator.NAME
         self.workers, self.block = workers, block
         self.measure = measure or (lambda result: compute_metrics(result, cfg, loop.layout))

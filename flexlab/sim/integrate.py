@@ -9,6 +9,10 @@ Every integrator implements :mod:`flexlab.sim.integrator`'s interface, and
   :mod:`flexlab.sim.multistep`) and ``rk4`` (fixed step, :mod:`flexlab.sim.rk4`): flexlab's own C
   drivers (:mod:`flexlab.sim.native`), one C call per run that also writes every logged signal;
   they need a C compiler.
+
+A loop that is a digital implementation (``scenario=sampled``) is simulated by
+:class:`flexlab.sim.sampled.Sampled` around the chosen method, which then integrates the plant between
+samples: :func:`method` decides that from the loop, so Simulator and Batch never look at names.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from flexlab.sim.integrator import Integrator, LoopSolver, sim_result
 from flexlab.sim.multistep import BDF, Adams
 from flexlab.sim.result import SimResult
 from flexlab.sim.rk4 import RK4
+from flexlab.sim.sampled import Sampled
 from flexlab.sim.sundials import CVODES, IDAS
 
 INTEGRATORS: dict[str, type[Integrator]] = {cls.NAME: cls for cls in (CVODES, IDAS, Dopri5, Adams, BDF, RK4)}
@@ -36,6 +41,13 @@ def integrator(name: str) -> Integrator:
     if name not in INTEGRATORS:
         raise ConfigError("sim.integrator", name, f"must be one of {list(INTEGRATORS)}")
     return INTEGRATORS[name]()
+
+
+def method(loop: ClosedLoop, engine: str | Integrator) -> Integrator:
+    """The method that simulates ``loop``: ``engine`` itself, or the sampled-data driver around it when the
+    loop is a digital implementation (``engine`` then integrates the plant between samples)."""
+    inner = integrator(engine) if isinstance(engine, str) else engine
+    return inner if loop.sampling is None else Sampled(inner, loop.sampling)
 
 
 def output_grid(cfg: SimConfig) -> np.ndarray:
@@ -51,7 +63,7 @@ class Simulator:
         start = time.perf_counter()
         self.loop, self.cfg = loop, cfg
         self.grid = output_grid(cfg)
-        self.solver: LoopSolver = integrator(cfg.integrator).build(loop, cfg, self.grid)
+        self.solver: LoopSolver = method(loop, cfg.integrator).build(loop, cfg, self.grid)
         self.build_time_s = time.perf_counter() - start
 
     @property
