@@ -1,9 +1,9 @@
 """``python -m flexlab``: compose the config with Hydra, run, write the run folder.
 
-A job is one of four kinds, decided by the config: a comparison of controller
-variants (``comparison`` set), an observer certificate without simulation
-(``run.mode: certify``), a Monte Carlo study (``montecarlo`` set) or one
-simulation.  In a multirun (``-m``) every job is guarded: a job whose folder
+A job is one of five kinds, decided by the config: a comparison of controller
+variants (``comparison`` set), a tuning search of a controller's gains (``tune``
+set), an observer certificate without simulation (``run.mode: certify``), a
+Monte Carlo study (``montecarlo`` set) or one simulation.  In a multirun (``-m``) every job is guarded: a job whose folder
 already holds a complete result for the same config hash is skipped (resume),
 and a job that is invalid or raises writes its status and message instead of
 stopping the sweep.  A job writes only into its own folder, which it holds
@@ -59,6 +59,15 @@ def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> 
     return "ok"
 
 
+def run_tune(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
+    from flexlab import tune
+
+    tuning = tune.run(typed, folder)
+    tune.write(tuning, folder, overrides=overrides)
+    print(f"flexlab: {typed.run.name}: {tune.summary_line(tuning)}")
+    return "ok" if tuning.best is not None else "no feasible trial"
+
+
 def run_certificate(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
     certified = pipeline.certify(typed)
     pipeline.write_certificate(certified, folder, overrides=overrides)
@@ -92,6 +101,8 @@ def job_kind(typed: FlexlabConfig, sweeping: bool = False):
     """
     if typed.comparison is not None:
         return run_comparison
+    if typed.tune is not None:
+        return run_tune
     if typed.run.mode == "certify":
         return run_certificate
     if typed.montecarlo is not None:

@@ -8,3 +8,9 @@ k2: 4.0
 k3: 4.0
 k4: 4.0
 feedback: state   # state: the true x; observer: the Luenberger estimate
+# The gains +experiment=tune searches (log scale).
+search:
+  k1: {low: 0.2, high: 20.0, log: true}
+  k2: {low: 0.2, high: 20.0, log: true}
+  k3: {low: 0.2, high: 20.0, log: true}
+  k4: {low: 0.2, high: 20.0, log: true}

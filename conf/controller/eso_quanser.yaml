@@ -6,3 +6,6 @@ defaults:
 tuned_for: quanser_rotflex
 omega0: 400.0
 omegac: 10.0
+search:  # this plant's joint is ~5x faster (K/I = 352): the ranges scale with it
+  omega0: {low: 50.0, high: 2000.0, log: true}
+  omegac: {low: 1.0, high: 100.0, log: true}

@@ -27,3 +27,13 @@ theta0: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
 eps2_0: 0.01
 eps4_0: 0.01
 nn_target: full      # [choice] full: the networks stand in for f2, f4; residual: they learn the mismatch
+# The gains +experiment=tune searches (log scale): the four surface gains and the two slow DSC filters.
+# Around the printed values: with the full-target networks most of a wider box (c up to 50, tau3, tau4
+# down to 0.005) diverges within a second (21 of 30 trials of a first search did).
+search:
+  c1: {low: 1.0, high: 20.0, log: true}
+  c2: {low: 1.0, high: 20.0, log: true}
+  c3: {low: 1.0, high: 20.0, log: true}
+  c4: {low: 1.0, high: 20.0, log: true}
+  tau3: {low: 0.3, high: 5.0, log: true}
+  tau4: {low: 0.3, high: 5.0, log: true}

@@ -13,3 +13,10 @@ c4: 10.0
 tau2: 0.01
 tau3: 0.01
 tau4: 0.01
+search:  # around these fast gains and filters (the paper option's box is for its slow tau3 = 3, tau4 = 2)
+  c1: {low: 1.0, high: 50.0, log: true}
+  c2: {low: 1.0, high: 50.0, log: true}
+  c3: {low: 1.0, high: 50.0, log: true}
+  c4: {low: 1.0, high: 50.0, log: true}
+  tau3: {low: 0.002, high: 0.1, log: true}
+  tau4: {low: 0.002, high: 0.1, log: true}

@@ -220,6 +220,19 @@ class ObserverConfig:
 
 
 @dataclass
+class SearchRange:
+    """One gain's range in a tuning search (``+experiment=tune``): [low, high], sampled on a log scale or not."""
+
+    low: float = MISSING
+    high: float = MISSING
+    log: bool = False
+
+
+def _search():
+    return field(default_factory=dict)
+
+
+@dataclass
 class RBFConfig:
     """Gaussian RBF network phi_j(Z) = exp(-||Z - c_j||^2 / den), Z = [xhat1, xhat3]."""
 
@@ -271,6 +284,8 @@ class NNDSCConfig:
     # [choice] RBF inputs on an arm: "own" (x̂1, x̂3 of the joint, as in the paper) | "all" (every joint's).
     rbf_inputs: str = "own"
     tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
+    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
+    search: Dict[str, SearchRange] = _search()
 
 
 @dataclass
@@ -285,6 +300,8 @@ class BacksteppingConfig:
     # "state": the true x (all four states measured); "observer": the Luenberger x̂.
     feedback: str = "state"
     tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
+    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
+    search: Dict[str, SearchRange] = _search()
 
 
 @dataclass
@@ -301,6 +318,8 @@ class ESOConfig:
     # [choice] on an arm: "matrix" B0 = D(0)^-1 K J^-1 | "diagonal" K_i / (D_ii(0) J_i) per joint.
     b0: str = "matrix"
     tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
+    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
+    search: Dict[str, SearchRange] = _search()
 
 
 @dataclass
@@ -462,6 +481,23 @@ class MonteCarloConfig:
 
 
 @dataclass
+class TuneConfig:
+    """A tuning job (``+experiment=tune``): Optuna's TPE over the controller's ``search`` space.
+
+    Minimise the final-window max |s1| subject to max |u| <= ``budget``; a run that does not finish, or
+    exceeds the budget, is recorded and never chosen.
+    """
+
+    budget: float = MISSING  # [N m] on max |u| over the whole run (the largest input entry on an arm)
+    trials: int = 30
+    seed: int = 0
+    startup_trials: int = 10  # random trials before TPE models the results
+    # Trial 0 runs the option's own gains (when they lie in the search space): the search can only improve on them.
+    start_from_option: bool = True
+    publish_dir: Optional[str] = None
+
+
+@dataclass
 class ComparisonVariant:
     """One controller in a comparison: a label and the config overrides that select it."""
 
@@ -500,3 +536,4 @@ class FlexlabConfig:
     run: RunConfig = field(default_factory=RunConfig)
     comparison: Optional[ComparisonConfig] = None  # set: the job is a comparison of variants
     montecarlo: Optional[MonteCarloConfig] = None  # set by +experiment=montecarlo*
+    tune: Optional[TuneConfig] = None  # set by +experiment=tune

@@ -211,6 +211,11 @@ RULES: dict[type, list[Rule]] = {
         one_of("compile", ["auto", "never"]), one_of("linear_solver", ["lapacklu", "csparse", "qr"]),
     ],
     S.MetricsConfig: [positive("final_window_s")],
+    S.SearchRange: [Rule("high", lambda v, n: v > n.low, "must be > its low (a range [low, high] with low < high)"),
+                    Rule("low", lambda v, n: not n.log or v > 0, "must be > 0 for a log-scale range (log: true)")],
+    S.TuneConfig: [positive("budget"), Rule("trials", lambda v, _: v >= 1, "must be >= 1"),
+                   Rule("startup_trials", lambda v, _: v >= 1, "must be >= 1"),
+                   Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
     S.ClaimsConfig: [
         *(positive(k) for k in ("tracking_tol", "estimation_tol", "growth_window_s", "growth_floor",
                                 "lmi_alpha_tol", "decay_noise_floor")),
@@ -281,6 +286,22 @@ def apply_rules(node: Any, prefix: str, fields: Sequence[str] | None = None) -> 
             raise ConfigError(f"{prefix}.{rule.field}" if prefix else rule.field, value, rule.allowed)
 
 
+def check_search(node: Any, prefix: str) -> None:
+    """Every name in a controller's ``search`` is one of its keys holding a number (a gain it reads)."""
+    for name in getattr(node, "search", None) or {}:
+        parent, _, leaf = name.rpartition(".")
+        owner = node
+        for part in parent.split(".") if parent else []:
+            owner = getattr(owner, part, None)
+        value = getattr(owner, leaf, None) if owner is not None and dataclasses.is_dataclass(owner) else None
+        if owner is None or not dataclasses.is_dataclass(owner) or leaf not in {f.name for f in dataclasses.fields(owner)}:
+            keys = sorted(f.name for f in dataclasses.fields(node) if f.name != "search")
+            raise ConfigError(f"{prefix}.search.{name}", name, f"must be a key of the controller; its keys are {keys}")
+        if numbers(value) is None:
+            raise ConfigError(f"{prefix}.search.{name}", name, f"must name a key holding a number (a gain); "
+                              f"{prefix}.{name} = {value!r}")
+
+
 def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     """Raise :class:`ConfigError` on the first invalid value; return ``cfg``."""
     for key, number in _walk_numbers(cfg, ""):
@@ -288,6 +309,7 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
             raise ConfigError(key, number, "must be a finite number")
     for prefix, node in _walk_nodes(cfg, ""):
         apply_rules(node, prefix)
+    check_search(cfg.controller, "controller")
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
     return cfg

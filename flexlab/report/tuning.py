@@ -1,0 +1,108 @@
+"""Figure and markdown of a tuning job (``flexlab.tune``): the tracking-vs-effort trade-off and the trials."""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from flexlab.report.run_report import configuration_section, fmt, table  # noqa: E402
+
+OBJECTIVE, EFFORT = "max_abs_s1_final", "max_abs_u"
+
+
+def tradeoff_figure(tuning, ax=None, label: str | None = None):
+    """Every finished trial at (max |u|, final-window max |s1|), the budget, the Pareto front and the choice."""
+    from flexlab.tune import pareto_front
+
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(8.6, 4.6))
+    else:
+        fig = ax.figure
+    rows = tuning.rows
+    done = [r for r in rows if r["status"] == "ok" and math.isfinite(r["objective"])]
+    for subset, style, name in (([r for r in done if r["feasible"]], dict(marker="o", color="tab:blue"), "within budget"),
+                                ([r for r in done if not r["feasible"]], dict(marker="o", color="tab:orange"),
+                                 "over budget")):
+        if subset:
+            ax.scatter([r[EFFORT] for r in subset], [r[OBJECTIVE] for r in subset], s=18, alpha=0.8,
+                       label=f"{label + ': ' if label else ''}{name} ({len(subset)})", **style)
+    front = pareto_front(rows)
+    if front:
+        ax.step([r[EFFORT] for r in front], [r[OBJECTIVE] for r in front], where="post", color="k", lw=1.2,
+                label="Pareto front (finished trials)")
+    lost = [r for r in rows if not (r["status"] == "ok" and math.isfinite(r["objective"]))]
+    if lost:
+        ax.text(0.01, 0.98, f"{len(lost)} trial(s) did not finish (diverged/failed): not plotted",
+                transform=ax.transAxes, va="top", fontsize=8, color="tab:red")
+    ax.axvline(tuning.settings.budget, color="tab:red", ls="--", lw=1, label=f"budget {tuning.settings.budget:g}")
+    if tuning.best is not None:
+        ax.plot(tuning.best[EFFORT], tuning.best[OBJECTIVE], "*", ms=14, color="gold", mec="k", label="chosen")
+    ax.set(xscale="log", yscale="log", xlabel="max |u| over the run [N m]",
+           ylabel="final-window max |s1| [rad]", title=f"Tracking vs effort: {tuning.cfg.controller.name} on "
+           f"{tuning.cfg.plant.name}")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    if own:
+        fig.tight_layout()
+    return fig
+
+
+def close(fig) -> None:
+    plt.close(fig)
+
+
+def search_table(search) -> str:
+    return table(["gain", "low", "high", "scale"],
+                 [(f"`controller.{k}`", fmt(r.low), fmt(r.high), "log" if r.log else "linear")
+                  for k, r in search.items()])
+
+
+def trials_table(tuning, limit: int = 10) -> str:
+    """The best ``limit`` trials by objective (finished ones first), with gains, status and effort."""
+    names = list(tuning.search)
+    ordered = sorted(tuning.rows, key=lambda r: (not r["feasible"], np.nan_to_num(r["objective"], nan=np.inf),
+                                                 r["trial"]))[:limit]
+    return table(["trial", *names, "status", "within budget", "final max \\|s1\\| [rad]", "max \\|u\\|"],
+                 [(r["trial"], *(fmt(r[f"controller.{n}"]) for n in names), r["status"], "yes" if r["feasible"] else "no",
+                   fmt(r["objective"]), fmt(r.get(EFFORT))) for r in ordered])
+
+
+def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/tradeoff.png") -> str:
+    from flexlab.tune import option_name, summary_line
+
+    cfg, s = tuning.cfg, tuning.settings
+    statuses = {}
+    for r in tuning.rows:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    lines = [f"# flexlab tuning: {cfg.controller.name} on {cfg.plant.name}", "",
+             f"Minimise the final-window max |s1| (window {cfg.metrics.final_window_s:g} s of T = {cfg.sim.T:g} s) "
+             f"subject to max |u| ≤ **{s.budget:g}** over the whole run, with Optuna's TPE sampler "
+             f"(seed {s.seed}, {s.startup_trials} random start-up trials, then the model; trials over the budget are "
+             f"infeasible and ranked behind every feasible one; a run that did not finish is a result, infeasible, "
+             f"never chosen). Reference `{cfg.reference.kind}`, scenario `{cfg.scenario.name}`, "
+             f"sim.integrator {cfg.sim.integrator} rtol {cfg.sim.rtol:g}.", "",
+             f"**Outcome:** {summary_line(tuning)}.", "", "## Search space", "", search_table(tuning.search), ""]
+    if tuning.best is not None:
+        lines += ["## Chosen gains", "", table(["gain", "value"], [(f"`controller.{k}`", f"{v:.6g}")
+                                                              for k, v in tuning.best_gains().items()]), "",
+                  f"As a controller option: `conf/controller/{option_name(cfg)}.yaml` in this folder; run it with "
+                  f"`hydra.searchpath=[file://<this folder>/conf] controller={option_name(cfg)}` and the same plant, "
+                  "reference, scenario and sim settings to get these numbers again.", ""]
+    else:
+        lines += ["## Chosen gains", "", f"None: no trial finished within max |u| ≤ {s.budget:g}.", ""]
+    lines += ["## Trials", "", f"{len(tuning.rows)} trials: " + ", ".join(f"{n} {k}" for k, n in statuses.items())
+              + f"; {sum(r['feasible'] for r in tuning.rows)} within budget. The best ten (all in `trials.csv`):", "",
+              trials_table(tuning), "", "## Tracking vs effort", "", f"![trade-off]({figure})", "",
+              "## Timing", "", table(["stage", "seconds"], tuning.timings.items()), "",
+              configuration_section(cfg, overrides)]
+    return "\n".join(lines)
+
+
+__all__ = ["close", "markdown", "tradeoff_figure"]
