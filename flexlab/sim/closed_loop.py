@@ -255,9 +255,12 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     y_cont = y_true + sensor.noise(t, noise, cfg.sim.T, plant.n_outputs)
     u_cont = ca.substitute(u_applied, y_meas, y_cont)
     ctrl_start = law.initial_state if law.initial_state is not None else ca.SX.zeros(law.state.numel())
-    closed = ca.substitute([ca.vertcat(plant_rhs, controller_rhs), ca.SX(ctrl_start), *logged.values()],
+    closed = ca.substitute([ca.vertcat(plant_rhs, controller_rhs), ca.SX(ctrl_start), *logged.values(),
+                            *law.steps.values()],
                            [ca.vertcat(y_meas, u_in)], [ca.vertcat(y_cont, u_cont)])
-    rhs, ctrl_start, logged = closed[0], closed[1], dict(zip(logged, closed[2:]))
+    rhs, ctrl_start = closed[0], closed[1]
+    logged = dict(zip(logged, closed[2:2 + len(logged)]))
+    steps = dict(zip(law.steps, closed[2 + len(logged):]))
     signals_fn = ca.Function("signals", [t, X, p], [ca.vertcat(*logged.values())])
 
     x_start, xhat_start = ca.SX.sym("x_start", x.numel()), ca.SX.sym("xhat_start", xhat.numel())
@@ -279,7 +282,7 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     loop = ClosedLoop(
         t=t, X=X, p=p, rhs=rhs, state_names=[s.name for s in layout.states], signal_names=list(logged),
         signals=signals_fn, x0=np.zeros(X.numel()), p0=P.values, param_names=P.names, param_slices=P.slices(),
-        u=u_cont, logged=logged, start=start, layout=layout, system=system, steps=law.steps,
+        u=u_cont, logged=logged, start=start, layout=layout, system=system, steps=steps,
         error_matrix=law.error_matrix, parts=parts, sampling=sampling(cfg),
         plant_x0=plant.x0(), xhat0=xhat0)
     loop.x0 = loop.start_for(loop.p0)
