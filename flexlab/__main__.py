@@ -1,8 +1,9 @@
 """``python -m flexlab``: compose the config with Hydra, run, write the run folder.
 
-A job is one of five kinds, decided by the config: a comparison of controller
-variants (``comparison`` set), a tuning search of a controller's gains (``tune``
-set), an observer certificate without simulation (``run.mode: certify``), a
+A job is one of six kinds, decided by the config: a comparison of controller
+variants (``comparison`` set), a fair comparison (``fair`` set: every variant
+tuned under one budget, then compared), a tuning search of a controller's gains
+(``tune`` set), an observer certificate without simulation (``run.mode: certify``), a
 Monte Carlo study (``montecarlo`` set) or one simulation.  In a multirun (``-m``) every job is guarded: a job whose folder
 already holds a complete result for the same config hash is skipped (resume),
 and a job that is invalid or raises writes its status and message instead of
@@ -59,6 +60,23 @@ def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> 
     return "ok"
 
 
+def compose_typed(overrides) -> FlexlabConfig:
+    """A validated config composed with ``overrides`` inside the running Hydra app (jobs that compose others)."""
+    return flexlab_config.to_typed(hydra.compose("config", overrides=list(overrides)))
+
+
+def run_fair(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
+    from flexlab import fair
+
+    result = fair.run(typed.fair, compose_typed, folder, overrides, log=lambda line: print(f"flexlab: {line}"))
+    fair.write(result, folder, overrides)
+    for case in result.cases:
+        for outcome in case.budgets:
+            for claim in outcome.equal_effort:
+                print(f"flexlab: {case.case.spec.label} {claim.id} {claim.verdict.value}")
+    return "ok"
+
+
 def run_tune(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
     from flexlab import tune
 
@@ -101,6 +119,8 @@ def job_kind(typed: FlexlabConfig, sweeping: bool = False):
     """
     if typed.comparison is not None:
         return run_comparison
+    if typed.fair is not None:
+        return run_fair
     if typed.tune is not None:
         return run_tune
     if typed.run.mode == "certify":

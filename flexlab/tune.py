@@ -190,7 +190,7 @@ def run(cfg: FlexlabConfig, folder: Path, evaluator: Evaluator | None = None) ->
 
 def study_name(cfg: FlexlabConfig) -> str:
     """The study a config continues: its hash with ``tune.trials`` left out (asking for more trials goes on)."""
-    same = dataclasses.replace(cfg, tune=dataclasses.replace(cfg.tune, trials=0, publish_dir=None))
+    same = dataclasses.replace(cfg, tune=dataclasses.replace(cfg.tune, trials=0))
     return f"tune-{config_hash(same)}"
 
 
@@ -229,6 +229,26 @@ def tuned_option(tuning: Tuning) -> dict:
         node[leaf] = float(value)
     tree["tuned_for"] = cfg.plant.name
     return {"defaults": [f"{cfg.controller.name}_schema", "_self_"], **tree}
+
+
+def with_gains(cfg: FlexlabConfig, gains: dict[str, float]) -> FlexlabConfig:
+    """``cfg`` with the controller's gains set (one number serves every joint), validated again."""
+    from flexlab.config.validate import validate
+
+    def put(node, dotted: str, value: float):
+        head, _, rest = dotted.partition(".")
+        inner = float(value) if not rest else put(getattr(node, head), rest, value)
+        return dataclasses.replace(node, **{head: inner})
+
+    controller = cfg.controller
+    for name, value in gains.items():
+        controller = put(controller, name, value)
+    return validate(dataclasses.replace(cfg, controller=controller))
+
+
+def gain_overrides(gains: dict[str, float]) -> list[str]:
+    """The gains as command-line overrides (``controller.c1=12.477...``, every digit kept)."""
+    return [f"{gain_column(k)}={float(v)!r}" for k, v in gains.items()]
 
 
 def option_name(cfg: FlexlabConfig) -> str:

@@ -494,7 +494,28 @@ class TuneConfig:
     startup_trials: int = 10  # random trials before TPE models the results
     # Trial 0 runs the option's own gains (when they lie in the search space): the search can only improve on them.
     start_from_option: bool = True
-    publish_dir: Optional[str] = None
+
+
+@dataclass
+class FairCase:
+    """One plant of a fair comparison: the comparison experiment whose variants are tuned, and its budgets."""
+
+    label: str = MISSING  # names the case's folder
+    experiment: str = MISSING  # a comparison experiment (conf/experiment/<name>.yaml), e.g. baselines
+    budgets: List[float] = MISSING  # [N m] max |u|: each variant is tuned once per budget
+    overrides: List[str] = field(default_factory=list)  # more overrides for this case's configs
+
+
+@dataclass
+class FairConfig:
+    """``+experiment=fair_comparison``: every variant tuned under the same budget and trials, then compared."""
+
+    cases: List[FairCase] = field(default_factory=list)
+    trials: int = 30
+    seed: int = 0
+    startup_trials: int = 10
+    # Applied to every case's configs after its experiment (the fast tuning route, by default).
+    overrides: List[str] = field(default_factory=list)
 
 
 @dataclass
@@ -537,3 +558,4 @@ class FlexlabConfig:
     comparison: Optional[ComparisonConfig] = None  # set: the job is a comparison of variants
     montecarlo: Optional[MonteCarloConfig] = None  # set by +experiment=montecarlo*
     tune: Optional[TuneConfig] = None  # set by +experiment=tune
+    fair: Optional[FairConfig] = None  # set by +experiment=fair_comparison

@@ -1,0 +1,239 @@
+"""A fair comparison: every controller tuned under the same effort budget and trials, then compared.
+
+``+experiment=fair_comparison``.  For each case (a plant with its comparison experiment, e.g.
+``baselines`` and ``baselines_quanser``) and each of its budgets, every variant of that comparison is tuned
+by :mod:`flexlab.tune` with the same ``fair.trials`` and ``fair.seed`` (its own declared search space; one
+built loop per variant serves all its trials and budgets), and the variants are then compared at their
+tuned gains by :func:`flexlab.compare.run` — the same metrics, P6–P8 as ``+experiment=baselines``.  The
+comparison at the options' gains is run too, so the report judges **P7 at equal effort** beside the P7 of
+the options.  A variant with no trial within the budget has no tuned gains: it is left out of that budget's
+comparison, and P7 against it is ``inconclusive`` (no gains within the budget were found in the trials).
+
+Configs are composed by the caller (``compose(overrides) -> FlexlabConfig``; nothing here knows Hydra).
+Every config is composed and checked before the first trial.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+from flexlab import compare, runfiles, tune
+from flexlab.claims.claim import Claim, Verdict
+from flexlab.claims.comparison import p7_superiority
+from flexlab.config.schema import ComparisonVariant, FairCase, FairConfig, FlexlabConfig, TuneConfig
+from flexlab.config.validate import ConfigError
+
+Compose = Callable[[Sequence[str]], FlexlabConfig]
+DROPPED = ("+experiment=", "fair.")  # the fair job's own overrides: not passed to a case's configs
+
+
+@dataclass
+class Case:
+    """One case, composed: its comparison's settings and each variant's config (at the option's gains)."""
+
+    spec: FairCase
+    base: FlexlabConfig
+    variants: dict[str, FlexlabConfig]
+
+    @property
+    def claimed(self) -> str:
+        return next(iter(self.variants))
+
+
+@dataclass
+class BudgetOutcome:
+    """One case at one budget: each variant's search, the comparison at the tuned gains, P7 at equal effort."""
+
+    budget: float
+    tunings: dict[str, tune.Tuning]
+    comparison: compare.Comparison | None
+    equal_effort: list[Claim]
+
+    def gains(self) -> dict[str, dict[str, float]]:
+        return {label: t.best_gains() for label, t in self.tunings.items() if t.best is not None}
+
+
+@dataclass
+class CaseOutcome:
+    case: Case
+    options: compare.Comparison
+    budgets: list[BudgetOutcome]
+
+
+@dataclass
+class FairComparison:
+    settings: FairConfig
+    cases: list[CaseOutcome]
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def case_overrides(settings: FairConfig, spec: FairCase, overrides: Sequence[str]) -> list[str]:
+    """A case's configs: its experiment, the fair job's overrides, the case's own, then the user's."""
+    own = [o for o in overrides if not o.lstrip("+~").startswith(DROPPED[1]) and not o.startswith(DROPPED[0])]
+    return [f"+experiment={spec.experiment}", *settings.overrides, *spec.overrides, *own]
+
+
+def plan(settings: FairConfig, compose: Compose, overrides: Sequence[str] = ()) -> list[Case]:
+    """Every case and variant composed and checked (parts fit, a search space each) before any work."""
+    cases = []
+    for spec in settings.cases:
+        base_overrides = case_overrides(settings, spec, overrides)
+        try:
+            base = compose(base_overrides)
+        except ConfigError as err:
+            raise ConfigError(f"fair case '{spec.label}': {err.key}", err.value, err.allowed) from None
+        if base.comparison is None:
+            raise ConfigError("fair.cases.experiment", spec.experiment,
+                              f"case '{spec.label}': must be a comparison experiment (one with comparison.variants)")
+        variants = {}
+        for variant in base.comparison.variants:
+            where = f"fair case '{spec.label}', variant '{variant.label}'"
+            try:
+                cfg = compose([*base_overrides, *variant.overrides])
+                compare.check_variants({variant.label: cfg})
+                tune.search_space(cfg)
+                for budget in spec.budgets:
+                    tuning_config(cfg, settings, budget)
+            except ConfigError as err:
+                raise ConfigError(f"{where}: {err.key}", err.value, err.allowed) from None
+            variants[variant.label] = cfg
+        cases.append(Case(spec, base, variants))
+    return cases
+
+
+def tuning_config(cfg: FlexlabConfig, settings: FairConfig, budget: float) -> FlexlabConfig:
+    """A variant's config as a tuning job under ``budget``, with the fair job's trials and seed."""
+    from flexlab.config.validate import validate
+
+    return validate(dataclasses.replace(cfg, tune=TuneConfig(budget=float(budget), trials=settings.trials,
+                                                            seed=settings.seed,
+                                                            startup_trials=settings.startup_trials)))
+
+
+def budget_label(budget: float) -> str:
+    return f"budget_{budget:g}"
+
+
+def run(settings: FairConfig, compose: Compose, folder: Path, overrides: Sequence[str] = (),
+        log: Callable[[str], None] = lambda line: None) -> FairComparison:
+    """Tune every variant of every case at every budget, compare at the options' and the tuned gains."""
+    cases = plan(settings, compose, overrides)
+    timings: dict[str, float] = {}
+    outcomes = []
+    for case in cases:
+        start = time.perf_counter()
+        options = compare.run(case.base.comparison, case.variants)
+        timings[f"{case.spec.label}: comparison at the options' gains"] = time.perf_counter() - start
+        log(f"{case.spec.label}: options compared")
+        evaluators = {label: tune.Evaluator(cfg) for label, cfg in case.variants.items()}
+        budgets = []
+        for budget in case.spec.budgets:
+            start = time.perf_counter()
+            where = Path(folder) / case.spec.label / budget_label(budget)
+            tunings = {}
+            for label, cfg in case.variants.items():
+                tunings[label] = tune.run(tuning_config(cfg, settings, budget), where / "tuning" / label,
+                                          evaluators[label])
+                log(f"{case.spec.label} {budget_label(budget)} {label}: {tune.summary_line(tunings[label])}")
+            timings[f"{case.spec.label} {budget_label(budget)}: tuning"] = time.perf_counter() - start
+            start = time.perf_counter()
+            comparison = tuned_comparison(case, tunings)
+            timings[f"{case.spec.label} {budget_label(budget)}: comparison at the tuned gains"] = \
+                time.perf_counter() - start
+            budgets.append(BudgetOutcome(budget, tunings, comparison, equal_effort(case, budget, tunings, comparison)))
+        outcomes.append(CaseOutcome(case, options, budgets))
+    return FairComparison(settings, outcomes, timings)
+
+
+def tuned_comparison(case: Case, tunings: dict[str, tune.Tuning]) -> compare.Comparison | None:
+    """The comparison of the variants that found gains within the budget (None: fewer than two, or not the
+    claimed one)."""
+    found = {label: t for label, t in tunings.items() if t.best is not None}
+    if case.claimed not in found or len(found) < 2:
+        return None
+    configs = {label: tune.with_gains(case.variants[label], t.best_gains()) for label, t in found.items()}
+    variants = [ComparisonVariant(v.label, [*v.overrides, *tune.gain_overrides(found[v.label].best_gains())])
+                for v in case.base.comparison.variants if v.label in found]
+    return compare.run(dataclasses.replace(case.base.comparison, variants=variants), configs)
+
+
+EQUAL_EFFORT_STATEMENT = "the scheme is superior at equal effort (Sec. 5)"
+
+
+def equal_effort(case: Case, budget: float, tunings: dict[str, tune.Tuning],
+                 comparison: compare.Comparison | None) -> list[Claim]:
+    """P7 against each baseline with both tuned under max |u| <= budget: the same tracking test as P7, or
+    ``inconclusive`` when either side found no gains within the budget."""
+    claimed, out = case.claimed, []
+    trials = next(iter(tunings.values())).settings.trials
+    for k, label in enumerate(lbl for lbl in case.variants if lbl != claimed):
+        claim_id = f"P7{chr(ord('a') + k)}@{budget:g}"
+        statement = f"{EQUAL_EFFORT_STATEMENT}: {claimed} vs {label}, each tuned under max |u| ≤ {budget:g}"
+        missing = [who for who in (claimed, label) if tunings[who].best is None]
+        if missing or comparison is None:
+            out.append(Claim(claim_id, statement, "as P7, at the tuned gains", Verdict.INCONCLUSIVE, None,
+                             f"{claimed} lower on both final-window max |s1| and RMS s1",
+                             f"no gains within max |u| ≤ {budget:g} found for {' and '.join(missing)} in {trials} "
+                             "trials: no comparison at this effort"))
+            continue
+        metrics = {lbl: comparison.outcomes[lbl].metrics for lbl in (claimed, label)}
+        judged = p7_superiority(claimed, metrics)[0]
+        out.append(dataclasses.replace(judged, id=claim_id, statement=statement,
+                                       check=f"as P7; both tuned by TPE, {trials} trials, max |u| ≤ {budget:g}"))
+    return out
+
+
+def gains_file(case: CaseOutcome, outcome: BudgetOutcome) -> dict:
+    """The tuned gains of one case and budget, by variant label: what ``comparison.tuned_gains`` reads."""
+    return {label: {tune.gain_column(k): float(v) for k, v in gains.items()}
+            for label, gains in outcome.gains().items()}
+
+
+def write(fair: FairComparison, folder: Path, overrides: Sequence[str] = ()) -> Path:
+    """Each comparison folder, each search's folder, the gains files, the figures and report.md."""
+    import yaml
+
+    from flexlab.report import fair as report
+
+    folder = Path(folder)
+    for case in fair.cases:
+        compare.write(case.options, folder / case.case.spec.label / "options")
+        for outcome in case.budgets:
+            where = folder / case.case.spec.label / budget_label(outcome.budget)
+            for label, tuning in outcome.tunings.items():
+                tune.write(tuning, where / "tuning" / label)
+            if outcome.comparison is not None:
+                compare.write(outcome.comparison, where / "comparison")
+            runfiles.write_text(folder / "gains" / f"{case.case.spec.label}_{budget_label(outcome.budget)}.yaml",
+                                f"# Tuned gains by variant label ({case.case.spec.experiment}, max |u| <= "
+                                f"{outcome.budget:g}); use with comparison.tuned_gains=<this file>\n"
+                                + yaml.safe_dump(gains_file(case, outcome), sort_keys=False))
+    figures = report.figures(fair)
+    for name, fig in figures.items():
+        runfiles.write_figure(folder / "figures" / name, fig)
+    report.close(figures)
+    runfiles.write_json(folder / "fair.json", summary(fair))
+    return runfiles.write_text(folder / "report.md", report.markdown(fair, list(figures), overrides))
+
+
+def summary(fair: FairComparison) -> dict:
+    return {
+        "trials": fair.settings.trials, "seed": fair.settings.seed,
+        "cases": [{
+            "label": c.case.spec.label, "experiment": c.case.spec.experiment,
+            "options": {"metrics": c.options.variant_metrics(), "claims": [x.to_dict() for x in c.options.claims]},
+            "budgets": [{
+                "budget": b.budget,
+                "tuned": {label: {"gains": t.best_gains(), "best": t.best,
+                                  "feasible_trials": sum(r["feasible"] for r in t.rows)}
+                          for label, t in b.tunings.items()},
+                "claims": [x.to_dict() for x in (b.comparison.claims if b.comparison else [])],
+                "equal_effort": [x.to_dict() for x in b.equal_effort],
+            } for b in c.budgets],
+        } for c in fair.cases],
+        "timings_s": fair.timings,
+    }

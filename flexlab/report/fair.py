@@ -1,0 +1,174 @@
+"""Figures and markdown of a fair comparison (``flexlab.fair``): budgets, searches, tuned gains, P7 at equal effort."""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from flexlab.report.run_report import fmt, table  # noqa: E402
+
+OBJECTIVE, EFFORT = "max_abs_s1_final", "max_abs_u"
+
+
+def tradeoff(case) -> plt.Figure:
+    """One panel per budget: every controller's finished trials (filled: within budget), its choice (star)."""
+    fig, axes = plt.subplots(1, len(case.budgets), figsize=(6.2 * len(case.budgets), 4.4), squeeze=False,
+                             sharey=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, outcome in zip(axes[0], case.budgets):
+        for k, (label, tuning) in enumerate(outcome.tunings.items()):
+            colour = colours[k % len(colours)]
+            done = [r for r in tuning.rows if r["status"] == "ok" and math.isfinite(r["objective"])]
+            inside = [r for r in done if r["feasible"]]
+            over = [r for r in done if not r["feasible"]]
+            ax.scatter([r[EFFORT] for r in inside], [r[OBJECTIVE] for r in inside], s=16, color=colour,
+                       label=f"{label} ({len(inside)} within, {len(over)} over, "
+                             f"{len(tuning.rows) - len(done)} lost)")
+            ax.scatter([r[EFFORT] for r in over], [r[OBJECTIVE] for r in over], s=16, facecolors="none",
+                       edgecolors=colour)
+            if tuning.best is not None:
+                ax.plot(tuning.best[EFFORT], tuning.best[OBJECTIVE], "*", ms=15, color=colour, mec="k")
+        ax.axvline(outcome.budget, color="k", ls="--", lw=1)
+        ax.set(xscale="log", yscale="log", xlabel="max |u| over the run [N m]",
+               title=f"{case.case.spec.label}: budget max |u| ≤ {outcome.budget:g}")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="upper right")
+    axes[0][0].set_ylabel("final-window max |s1| [rad]\n(hollow: over budget; ★ chosen)")
+    fig.tight_layout()
+    return fig
+
+
+def figures(fair) -> dict:
+    return {f"tradeoff_{case.case.spec.label}.png": tradeoff(case) for case in fair.cases}
+
+
+def close(figs) -> None:
+    for fig in figs.values():
+        plt.close(fig)
+
+
+def _verdict(claim) -> str:
+    return f"**{claim.verdict.value}**"
+
+
+def _p7_rows(case) -> list[list[str]]:
+    """Per baseline: P7 at the options' gains, then at equal effort for each budget."""
+    options = {c.statement.rsplit(" vs ", 1)[-1]: c for c in case.options.claims if c.id.startswith("P7")}
+    rows = []
+    for label, claim in options.items():
+        row = [label, f"{_verdict(claim)}: {_tracking(claim)}"]
+        for outcome in case.budgets:
+            equal = next(c for c in outcome.equal_effort if c.statement.split(" vs ", 1)[1].startswith(label))
+            row.append(f"{_verdict(equal)}: {_tracking(equal)}")
+        rows.append(row)
+    return rows
+
+
+def _tracking(claim) -> str:
+    """'0.108 vs 9.2e-10' from a P7 claim's value (final-window max |s1|, ours vs theirs), or its detail."""
+    value = claim.value or {}
+    s1 = value.get(OBJECTIVE) if isinstance(value, dict) else None
+    if not s1:
+        return claim.detail
+    u = value.get(EFFORT, {})
+    return (f"max |s1| {fmt(s1['ours'])} vs {fmt(s1['baseline'])}; max |u| {fmt(u.get('ours'))} vs "
+            f"{fmt(u.get('baseline'))}")
+
+
+def _gains_rows(case) -> list[list[str]]:
+    rows = []
+    for outcome in case.budgets:
+        for label, tuning in outcome.tunings.items():
+            feasible = sum(r["feasible"] for r in tuning.rows)
+            lost = sum(r["status"] != "ok" for r in tuning.rows)
+            if tuning.best is None:
+                rows.append([fmt(outcome.budget), label, "— (none within budget)", "—", "—", f"{feasible}", f"{lost}"])
+                continue
+            gains = ", ".join(f"{k} = {v:.4g}" for k, v in tuning.best_gains().items())
+            rows.append([fmt(outcome.budget), label, gains, fmt(tuning.best[OBJECTIVE]), fmt(tuning.best[EFFORT]),
+                         f"{feasible}", f"{lost}"])
+    return rows
+
+
+def _options_rows(case) -> list[list[str]]:
+    return [[label, m["status"], fmt(m[OBJECTIVE]), fmt(m[EFFORT])] for label, m in case.options.variant_metrics().items()]
+
+
+def _search_rows(case) -> list[list[str]]:
+    from flexlab.tune import search_space
+
+    rows = []
+    for label, cfg in case.case.variants.items():
+        space = search_space(cfg)
+        rows.append([label, cfg.controller.name, "; ".join(
+            f"{k} ∈ [{fmt(r.low)}, {fmt(r.high)}]{' log' if r.log else ''}" for k, r in space.items())])
+    return rows
+
+
+def _claims_rows(case) -> list[list[str]]:
+    rows = [["options' gains", c.id, _verdict(c), c.detail] for c in case.options.claims if c.id in ("P6", "P8")]
+    for outcome in case.budgets:
+        if outcome.comparison is None:
+            rows.append([f"tuned, max |u| ≤ {fmt(outcome.budget)}", "P8", "**not applicable**",
+                         "no comparison at this budget (the claimed variant or all baselines found no gains within it)"])
+            continue
+        rows += [[f"tuned, max |u| ≤ {fmt(outcome.budget)}", c.id, _verdict(c), c.detail]
+                 for c in outcome.comparison.claims if c.id == "P8"]
+    return rows
+
+
+def markdown(fair, figure_names: Iterable[str], overrides: Iterable[str] = ()) -> str:
+    s = fair.settings
+    lines = ["# flexlab fair comparison", "",
+             "Every controller of each comparison is tuned for its own gains under the **same effort budget** "
+             f"(max |u| over the whole run) and the **same search effort** ({s.trials} trials of Optuna's TPE, "
+             f"seed {s.seed}, {s.startup_trials} random start-up trials, trial 0 at the option's own gains), on "
+             "the same plant, reference and horizon; then the tuned controllers are compared with the metrics, "
+             "P6–P8 of `+experiment=baselines`. **P7 at equal effort** is judged beside P7 at the options' gains. "
+             "The objective is the final-window max |s1|; a trial over the budget, or one that does not finish, "
+             "is never chosen.", "",
+             f"Overrides of every case: {' '.join(f'`{o}`' for o in s.overrides) or '—'}; of this job: "
+             f"{' '.join(f'`{o}`' for o in overrides) or '—'}.", ""]
+    for case in fair.cases:
+        spec, base = case.case.spec, case.case.base
+        lines += [f"## {spec.label}: plant `{base.plant.name}` (`+experiment={spec.experiment}`)", "",
+                  f"Budgets max |u| ≤ {', '.join(fmt(b) for b in spec.budgets)}; reference `{base.reference.kind}`, "
+                  f"scenario `{base.scenario.name}`, T = {base.sim.T:g} s, final window {base.metrics.final_window_s:g} s, "
+                  f"sim.integrator {base.sim.integrator} rtol {base.sim.rtol:g}.", "", "### Search spaces", "",
+                  table(["variant", "controller", "gains searched"], _search_rows(case)), "",
+                  "### At the options' gains", "",
+                  table(["variant", "status", "final max \\|s1\\| [rad]", "max \\|u\\|"], _options_rows(case)), "",
+                  "### Tuned gains", "",
+                  table(["budget", "variant", "tuned gains", "final max \\|s1\\| [rad]", "max \\|u\\|",
+                         "trials within budget", "trials lost"], _gains_rows(case)), "",
+                  "### P7: at the options' gains and at equal effort", "",
+                  table(["baseline", "P7, options' gains", *(f"P7 at equal effort, max \\|u\\| ≤ {fmt(b.budget)}"
+                                                               for b in case.budgets)], _p7_rows(case)), "",
+                  "### P6, P8", "", table(["gains", "claim", "verdict", "measured"], _claims_rows(case)), "",
+                  f"Comparison reports: `{spec.label}/options/report.md`, "
+                  + ", ".join(f"`{spec.label}/budget_{b.budget:g}/comparison/report.md`" for b in case.budgets
+                              if b.comparison is not None)
+                  + f"; each search: `{spec.label}/budget_<B>/tuning/<variant>/report.md`; the tuned gains: "
+                  f"`gains/{spec.label}_budget_<B>.yaml`.", ""]
+    lines += ["## Reading the numbers", "",
+              "- The budget bounds max |u| over the whole run, so the start-up transient counts: a controller "
+              "whose peak is its first sample is tuned against that peak.",
+              "- State-feedback backstepping measures the whole true state; every other variant sees only y.",
+              "- P7 judges tracking only; the effort of each tuned controller is listed, and is within the budget "
+              "by construction.",
+              "- A search is a finite sample: with more trials a controller may do better; the number of trials "
+              "within budget and lost (diverged/failed) says how hard its space was.",
+              f"- Final-window errors below 100 · rtol (here {100 * fair.cases[0].case.base.sim.rtol:.0e} rad) are of "
+              "the order of the integrator's own error: two such values are a tie, whatever their digits (the "
+              "search then chose among equals).", ""]
+    lines += ["## Figures", ""] + [f"![{n}](figures/{n})" for n in figure_names]
+    lines += ["", "## Timing", "", table(["stage", "seconds"], fair.timings.items())]
+    return "\n".join(lines)
+
+
+__all__ = ["close", "figures", "markdown"]

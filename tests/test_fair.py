@@ -1,0 +1,112 @@
+"""The fair comparison: the same budget and trials for every controller, tuned gains that reproduce, P7 at equal effort.
+
+One case (the paper plant), two budgets, 3 trials per search, 2-s runs, a two-point robustness grid.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import yaml
+
+from flexlab import config, fair, tune
+from flexlab.claims.claim import Verdict
+from flexlab.claims.comparison import p7_superiority
+from flexlab.config import ConfigError
+
+SMALL = ["fair.cases=[{label: paper, experiment: baselines, budgets: [15.5, 155.0], "
+         "overrides: ['comparison.mismatch=[0.2]']}]", "fair.trials=3", "fair.startup_trials=2", "sim.T=2",
+         "metrics.final_window_s=1"]
+
+
+def compose(overrides):
+    return config.to_typed(config.compose(list(overrides)))
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fair")
+    overrides = ["+experiment=fair_comparison", *SMALL]
+    typed = compose(overrides)
+    result = fair.run(typed.fair, compose, folder, overrides)
+    fair.write(result, folder, overrides)
+    return result, folder
+
+
+def test_every_variant_gets_the_same_budget_trials_and_seed(small):
+    result, _ = small
+    (case,) = result.cases
+    assert [b.budget for b in case.budgets] == [15.5, 155.0]
+    for outcome in case.budgets:
+        assert list(outcome.tunings) == ["nn_dsc", "backstepping_state", "eso", "backstepping_observer"]
+        for tuning in outcome.tunings.values():
+            assert (tuning.settings.budget, tuning.settings.trials, tuning.settings.seed) == (outcome.budget, 3, 0)
+            assert len(tuning.rows) == 3
+            assert tuning.cfg.sim.integrator == "bdf" and tuning.cfg.sim.rtol == 1e-7  # the fair job's overrides
+            if tuning.best is not None:
+                assert tuning.best["max_abs_u"] <= outcome.budget and tuning.best["status"] == "ok"
+
+
+def test_the_comparison_at_the_tuned_gains_reproduces_each_search_s_best_trial(small):
+    result, _ = small
+    for outcome in result.cases[0].budgets:
+        if outcome.comparison is None:
+            continue
+        for label, run in outcome.comparison.outcomes.items():
+            best = outcome.tunings[label].best
+            assert run.metrics["max_abs_s1_final"] == best["max_abs_s1_final"], label
+            assert run.metrics["max_abs_u"] == best["max_abs_u"], label
+        variants = {v.label: v.overrides for v in outcome.comparison.settings.variants}
+        gains = outcome.tunings["nn_dsc"].best_gains()
+        assert f"controller.c1={gains['c1']!r}" in variants["nn_dsc"]
+
+
+def test_p7_at_equal_effort_is_p7_on_the_tuned_runs_or_inconclusive_without_gains(small):
+    result, _ = small
+    case = result.cases[0]
+    for outcome in case.budgets:
+        assert [c.id for c in outcome.equal_effort] == [f"P7{x}@{outcome.budget:g}" for x in "abc"]
+        for claim, label in zip(outcome.equal_effort, ["backstepping_state", "eso", "backstepping_observer"]):
+            assert claim.statement.endswith(f"nn_dsc vs {label}, each tuned under max |u| ≤ {outcome.budget:g}")
+            sides = [outcome.tunings[x].best for x in ("nn_dsc", label)]
+            if any(s is None for s in sides):
+                assert claim.verdict is Verdict.INCONCLUSIVE and "no gains within" in claim.detail
+                continue
+            metrics = {x: outcome.comparison.outcomes[x].metrics for x in ("nn_dsc", label)}
+            assert claim.verdict is p7_superiority("nn_dsc", metrics)[0].verdict
+    # backstepping on the Luenberger estimate peaks at ~700 N m whatever its gains (the observer's start)
+    assert outcome.tunings["backstepping_observer"].best is None
+
+
+def test_the_report_and_the_gains_files(small):
+    result, folder = small
+    report = (folder / "report.md").read_text()
+    for text in ("same effort budget", "3 trials of Optuna's TPE", "### Search spaces", "c1 ∈ [1, 20] log",
+                 "### Tuned gains", "P7 at equal effort, max \\|u\\| ≤ 15.5", "P7, options' gains"):
+        assert text in report, text
+    assert (folder / "figures" / "tradeoff_paper.png").exists()
+    assert (folder / "paper" / "options" / "report.md").exists()
+    saved = yaml.safe_load((folder / "gains" / "paper_budget_155.yaml").read_text())
+    outcome = result.cases[0].budgets[1]
+    assert set(saved) == set(outcome.gains())
+    for label, gains in outcome.gains().items():
+        assert saved[label] == {f"controller.{k}": v for k, v in gains.items()}
+
+
+@pytest.mark.parametrize("override, key", [
+    ("fair.cases=[{label: paper, experiment: baselines, budgets: [0.0]}]", "fair.cases[0].budgets"),
+    ("fair.trials=0", "fair.trials"),
+])
+def test_bad_fair_settings_name_the_key(override, key):
+    with pytest.raises(ConfigError) as err:
+        compose(["+experiment=fair_comparison", override])
+    assert err.value.key == key
+
+
+def test_a_case_that_is_not_a_comparison_is_refused_before_any_trial(tmp_path):
+    overrides = ["+experiment=fair_comparison", "fair.cases=[{label: p, experiment: paper, budgets: [10.0]}]"]
+    with pytest.raises(ConfigError, match="must be a comparison experiment"):
+        fair.run(compose(overrides).fair, compose, tmp_path, overrides)
+    assert not any(tmp_path.iterdir())
+    assert math.isfinite(tune.UNFINISHED_OBJECTIVE)
