@@ -46,10 +46,34 @@ def verdicts(claims) -> str:
 
 
 def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
-    """Compose each variant (this run's overrides + its own), run them as one job."""
-    variants = {v.label: flexlab_config.to_typed(hydra.compose("config", overrides=[*overrides, *v.overrides]))
-                for v in typed.comparison.variants}
-    comparison = compare.run(typed.comparison, variants)
+    """Compose each variant (this run's overrides + its own + its tuned gains), run them as one job; with
+    ``comparison.scenarios``, once per scenario."""
+    settings = typed.comparison
+    gains = compare.read_tuned_gains(settings)
+
+    def variant_configs(extra: list[str]) -> dict[str, FlexlabConfig]:
+        return {v.label: compose_typed([*overrides, *extra, *v.overrides,
+                                        *compare.gain_overrides(gains.get(v.label, {}))])
+                for v in settings.variants}
+
+    if settings.scenarios:
+        configs = {}
+        for scenario in settings.scenarios:
+            try:
+                configs[scenario] = variant_configs([f"scenario={scenario}"])
+            except Exception as err:  # noqa: BLE001 - a composition error names the scenario and the key
+                line = one_line(err)
+                if line is None:
+                    raise
+                raise flexlab_config.ConfigError("comparison.scenarios", scenario, line) from None
+        result = compare.run_scenarios(settings, configs, gains)
+        compare.write_scenarios(result, folder, overrides=overrides)
+        for scenario, comparison in result.comparisons.items():
+            print(f"flexlab: {scenario}: " + " ".join(
+                f"{label}={o.metrics['max_abs_s1_final'] if o.metrics['status'] == 'ok' else o.metrics['status']}"
+                for label, o in comparison.outcomes.items()))
+        return "ok"
+    comparison = compare.run(settings, variant_configs([]))
     compare.write(comparison, folder, overrides=overrides)
     for label, o in comparison.outcomes.items():
         m = o.metrics

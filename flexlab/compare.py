@@ -140,6 +140,76 @@ def write(comparison: Comparison, folder: Path, overrides: Sequence[str] = ()) -
     return out
 
 
+@dataclass
+class ScenarioComparison:
+    """The same comparison in several scenarios: one :class:`Comparison` per scenario option."""
+
+    settings: ComparisonConfig
+    comparisons: dict[str, Comparison]
+    gains: dict[str, dict[str, float]]  # tuned gains each variant ran with (empty: its option's)
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def read_tuned_gains(settings: ComparisonConfig) -> dict[str, dict[str, float]]:
+    """``comparison.tuned_gains``: {variant label: {config key: value}}; every label must be a variant's."""
+    if settings.tuned_gains is None:
+        return {}
+    import yaml
+
+    path = Path(settings.tuned_gains)
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except OSError as err:
+        raise ConfigError("comparison.tuned_gains", settings.tuned_gains, f"cannot be read: {err.strerror}") from None
+    labels = [v.label for v in settings.variants]
+    if not isinstance(data, dict) or not all(isinstance(g, dict) for g in data.values()):
+        raise ConfigError("comparison.tuned_gains", settings.tuned_gains,
+                          "must map variant labels to {config key: number} (a fair comparison's gains/*.yaml)")
+    unknown = sorted(set(data) - set(labels))
+    if unknown:
+        raise ConfigError("comparison.tuned_gains", settings.tuned_gains,
+                          f"names {unknown}, which are not variants of this comparison ({labels})")
+    return {label: {str(k): float(v) for k, v in gains.items()} for label, gains in data.items()}
+
+
+def gain_overrides(gains: dict[str, float]) -> list[str]:
+    """Tuned gains as overrides, every digit kept (``controller.c1=12.477...``)."""
+    return [f"{key}={value!r}" for key, value in gains.items()]
+
+
+def run_scenarios(settings: ComparisonConfig, configs: dict[str, dict[str, FlexlabConfig]],
+                  gains: dict[str, dict[str, float]] | None = None) -> ScenarioComparison:
+    """The comparison once per scenario (``configs``: scenario -> variant label -> config); every config is
+    checked before the first simulation."""
+    for scenario, variants in configs.items():
+        try:
+            check_variants(variants)
+        except ConfigError as err:
+            raise ConfigError(f"scenario '{scenario}', {err.key}", err.value, err.allowed) from None
+    timings, comparisons = {}, {}
+    for scenario, variants in configs.items():
+        start = time.perf_counter()
+        comparisons[scenario] = run(settings, variants)
+        timings[f"scenario {scenario}"] = time.perf_counter() - start
+    return ScenarioComparison(settings, comparisons, dict(gains or {}), timings)
+
+
+def write_scenarios(sc: ScenarioComparison, folder: Path, overrides: Sequence[str] = ()) -> Path:
+    """One comparison folder per scenario (``scenarios/<name>/``), the summary JSON, the figure, report.md."""
+    from flexlab.report import scenarios as scenario_report
+
+    folder = Path(folder)
+    for scenario, comparison in sc.comparisons.items():
+        write(comparison, folder / "scenarios" / scenario, overrides)
+    runfiles.write_json(folder / runfiles.COMPARISON, {
+        "scenarios": {s: summary(c) for s, c in sc.comparisons.items()}, "tuned_gains": sc.gains,
+        "winners": scenario_report.winners(sc), "timings_s": sc.timings})
+    figure = scenario_report.figure(sc)
+    runfiles.write_figure(folder / "figures" / "scenarios.png", figure)
+    scenario_report.close(figure)
+    return runfiles.write_text(folder / runfiles.REPORT, scenario_report.markdown(sc, overrides))
+
+
 def summary(comparison: Comparison) -> dict:
     """The comparison's numbers as plain data (metrics, law sizes, robustness grid, claims)."""
     return {

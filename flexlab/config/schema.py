@@ -540,6 +540,11 @@ class ComparisonConfig:
     mismatch_params: List[str] = field(default_factory=lambda: ["K", "MgL"])
     tracking_tolerance: float = 0.05  # [rad] on the final-window max |s1|
     publish_dir: Optional[str] = None
+    # Scenario options (conf/scenario/) to run the whole comparison in, one after another; empty: the run's own.
+    scenarios: List[str] = field(default_factory=list)
+    # A YAML file of tuned gains by variant label ({label: {controller.c1: ..., ...}}), e.g. a fair comparison's
+    # gains/<case>_budget_<B>.yaml; null: every variant runs its option's gains.
+    tuned_gains: Optional[str] = None
 
 
 @dataclass

@@ -193,6 +193,8 @@ RULES: dict[type, list[Rule]] = {
              "must list at least two variants with distinct labels"),
         Rule("mismatch", lambda v, _: all(m > -1 for m in v), "every entry must be > -1 (true = nominal * (1 + m))"),
         positive("tracking_tolerance"),
+        Rule("scenarios", lambda v, _: len(set(v)) == len(v) and all(re.fullmatch(r"[A-Za-z0-9_.-]+", x) for x in v),
+             "must list distinct scenario options (names of conf/scenario/*.yaml)"),
     ],
     S.SimConfig: [
         positive("T"), positive("dt"), Rule("dt", lambda v, n: v <= n.T, "must be <= sim.T"),

@@ -1,0 +1,25 @@
+# @package _global_
+# The comparison of +experiment=baselines (NN-DSC, backstepping on the state and on the observer, the ESO)
+# in each scenario a real rig adds: measurement noise, a disturbance, a torque limit, model mismatch, and
+# the digital implementation at 1 kHz, 500 Hz and 200 Hz (4096-count encoder).  Gains: the options',
+# or tuned ones from a fair comparison:
+#   python -m flexlab +experiment=scenarios comparison.tuned_gains=<fair job>/gains/paper_budget_15.5.yaml
+# Report: who wins where (report.md); each scenario's full comparison in scenarios/<name>/.
+defaults:
+  - baselines
+  - _self_
+
+run:
+  name: scenarios
+
+sim:
+  integrator: bdf      # as the fair comparison tuned: the same numbers for the same gains
+  rtol: 1.0e-7
+  atol: 1.0e-9
+  max_num_steps: 200000   # the whole run (compiled BDF): noise kinks every 0.01 s need more than 20000
+
+comparison:
+  publish_dir: reports/scenarios
+  mismatch: [-0.2, 0.2]     # a smaller robustness grid per scenario (P8)
+  scenarios: [nominal, noise, disturbance, saturation, mismatch, sampled_1khz, sampled_500hz, sampled_200hz]
+  tuned_gains: null

@@ -1,0 +1,127 @@
+"""Figure and markdown of a comparison across scenarios (``comparison.scenarios``): who wins where."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Iterable
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from flexlab.report.run_report import configuration_section, fmt, table  # noqa: E402
+
+WINNER_METRICS = {"max_abs_s1_final": "final max |s1|", "rms_s1_final": "final RMS s1", "max_abs_u": "max |u|"}
+
+
+def _value(metrics: dict, key: str) -> float:
+    v = metrics.get(key)
+    return math.nan if v is None or metrics.get("status") != "ok" else float(v)
+
+
+def winners(sc) -> dict[str, dict[str, str | None]]:
+    """Per scenario and metric, the variant with the lowest value among finished runs (None: none finished)."""
+    out = {}
+    for scenario, comparison in sc.comparisons.items():
+        metrics = comparison.variant_metrics()
+        out[scenario] = {}
+        for key in WINNER_METRICS:
+            finite = {label: _value(m, key) for label, m in metrics.items() if math.isfinite(_value(m, key))}
+            out[scenario][key] = min(finite, key=finite.get) if finite else None
+    return out
+
+
+def describe(cfg) -> str:
+    """The scenario's own settings in one line (``rate_hz=200, counts_per_rev=4096, delay=False``)."""
+    tree = dataclasses.asdict(cfg.scenario)
+    tree.pop("name", None)
+
+    def flat(node, prefix=""):
+        for k, v in node.items():
+            if isinstance(v, dict):
+                yield from flat(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}={v}"
+
+    return ", ".join(flat(tree)) or "—"
+
+
+def figure(sc):
+    """Final-window max |s1| per scenario (groups) and variant (bars), log scale; × where a run did not finish."""
+    scenarios = list(sc.comparisons)
+    labels = list(next(iter(sc.comparisons.values())).outcomes)
+    fig, ax = plt.subplots(figsize=(max(7.0, 1.3 * len(scenarios) + 3), 4.4))
+    width = 0.8 / len(labels)
+    for k, label in enumerate(labels):
+        values = [_value(sc.comparisons[s].variant_metrics()[label], "max_abs_s1_final") for s in scenarios]
+        x = np.arange(len(scenarios)) + (k - (len(labels) - 1) / 2) * width
+        ax.bar(x, [v if math.isfinite(v) else np.nan for v in values], width, label=label)
+        lost = [i for i, v in enumerate(values) if not math.isfinite(v)]
+        if lost:
+            ax.plot(x[lost], np.ones(len(lost)), "x", color="k", ms=8)
+    ax.axhline(sc.settings.tracking_tolerance, color="k", ls="--", lw=1,
+               label=f"tolerance {sc.settings.tracking_tolerance:g} rad")
+    ax.set(yscale="log", ylabel="final-window max |s1| [rad]\n(× at 1: did not finish)",
+           xticks=np.arange(len(scenarios)), title="Tracking in each scenario")
+    ax.set_xticklabels(scenarios, rotation=20)
+    ax.grid(alpha=0.3, which="both", axis="y")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    fig.tight_layout()
+    return fig
+
+
+def close(fig) -> None:
+    plt.close(fig)
+
+
+def _cell(metrics: dict, key: str) -> str:
+    if metrics.get("status") != "ok":
+        return f"{metrics.get('status')} at {fmt(metrics.get('t_stop'))} s"
+    return fmt(metrics.get(key))
+
+
+def markdown(sc, overrides: Iterable[str] = ()) -> str:
+    first = next(iter(sc.comparisons.values()))
+    cfg = next(iter(first.outcomes.values())).cfg
+    labels = list(first.outcomes)
+    won = winners(sc)
+    gains = (f"tuned gains from `{sc.settings.tuned_gains}` for {', '.join(sc.gains) or 'no variant'}; the others at "
+             "their options' gains" if sc.settings.tuned_gains else "every variant at its option's gains")
+    lines = [f"# flexlab comparison across scenarios: {cfg.run.name}", "",
+             f"Plant `{cfg.plant.name}`, reference `{cfg.reference.kind}`, T = {cfg.sim.T:g} s, final window "
+             f"{cfg.metrics.final_window_s:g} s, sim.integrator {cfg.sim.integrator} rtol {cfg.sim.rtol:g}; {gains}. "
+             f"The claims speak about `{first.claimed}`. Each scenario is a complete comparison (metrics, P6–P8) in "
+             "`scenarios/<name>/report.md`.", "", "## Scenarios", "",
+             table(["scenario", "settings"], [(s, describe(next(iter(c.outcomes.values())).cfg))
+                                               for s, c in sc.comparisons.items()]), ""]
+    if sc.gains:
+        lines += ["## Tuned gains", "", table(["variant", "gains"], [(label, ", ".join(
+            f"`{k}` = {v:.6g}" for k, v in g.items())) for label, g in sc.gains.items()]), ""]
+    p7_ids = [c for c in first.claims if c.id.startswith("P7")]
+    lines += ["## Who wins where", "",
+              "Lowest value among the runs that finished, per scenario; P7 and P8 as in each scenario's comparison.", "",
+              table(["scenario", *(f"best {h}".replace("|", "\\|") for h in WINNER_METRICS.values()),
+                     *(f"{c.id} ({c.statement.rsplit(' vs ', 1)[-1]})" for c in p7_ids), "P8"],
+                    [(s, *(won[s][k] or "none finished" for k in WINNER_METRICS),
+                      *(f"**{c.verdict.value}**" for c in comp.claims if c.id.startswith("P7")),
+                      next(f"**{c.verdict.value}**" for c in comp.claims if c.id == "P8"))
+                     for s, comp in sc.comparisons.items()]), ""]
+    for key, title in (("max_abs_s1_final", "Final-window max |s1| [rad]"), ("rms_s1_final", "Final-window RMS s1 [rad]"),
+                       ("max_abs_u", "max |u| over the run [N m]")):
+        rows = []
+        for s, comp in sc.comparisons.items():
+            metrics = comp.variant_metrics()
+            rows.append([s, *(("**" + _cell(metrics[label], key) + "**") if won[s][key] == label
+                              else _cell(metrics[label], key) for label in labels)])
+        lines += [f"## {title}", "", "Bold: the best in that scenario.", "", table(["scenario", *labels], rows), ""]
+    lines += ["## Figure", "", "![scenarios](figures/scenarios.png)", "",
+              "## Timing", "", table(["stage", "seconds"], sc.timings.items()), "",
+              configuration_section(cfg, overrides, title=f"Configuration of variant `{first.claimed}` in scenario "
+                                                          f"`{next(iter(sc.comparisons))}`")]
+    return "\n".join(lines)
+
+
+__all__ = ["close", "describe", "figure", "markdown", "winners"]
