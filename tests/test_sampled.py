@@ -151,3 +151,18 @@ def test_a_batch_of_digital_loops_gives_what_one_run_gives(user_conf):
     single = Simulator(loop, cfg.sim).run(p[1], loop.start_for(p[1]))
     assert rows[0]["max_abs_u"] != rows[1]["max_abs_u"]
     assert rows[1]["max_abs_u"] == np.max(np.abs(single.signals["u"]))
+
+
+def test_the_plant_between_samples_is_integrated_by_the_segment_integrator(user_conf):
+    from flexlab.sim.dopri5 import Dopri5
+    from flexlab.sim.integrate import method
+    from flexlab.sim.multistep import BDF
+    from flexlab.sim.sampled import Sampled
+
+    loop = build_closed_loop(linear_config(user_conf, "scenario=sampled", "scenario.rate_hz=100"))
+    chosen = method(loop, "bdf")
+    assert isinstance(chosen, Sampled) and isinstance(chosen.inner, Dopri5)  # the one-step default
+    own = build_closed_loop(linear_config(user_conf, "scenario=sampled", "scenario.rate_hz=100",
+                                          "scenario.segment_integrator=null"))
+    assert isinstance(method(own, "bdf").inner, BDF)
+    assert isinstance(method(build_closed_loop(linear_config(user_conf)), "bdf"), BDF)  # continuous: itself

@@ -12,3 +12,7 @@ name: sampled
 rate_hz: 1000.0
 counts_per_rev: 4096
 delay: false
+# Between samples the plant is integrated by this one-step method (null: sim.integrator): a multistep
+# method (cvodes, bdf, adams) restarts at order 1 at every sample and its error piles up over
+# rate_hz * T restarts.
+segment_integrator: dopri5

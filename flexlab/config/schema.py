@@ -137,6 +137,10 @@ class SampledScenario:
     rate_hz: float = 1000.0
     counts_per_rev: Optional[int] = 4096
     delay: bool = False
+    # The method that integrates the plant between samples (null: sim.integrator).  A one-step method keeps
+    # its order from the first step; a multistep one (cvodes, bdf, adams) restarts at order 1 at every
+    # sample, and its error then accumulates over rate_hz * T restarts.
+    segment_integrator: Optional[str] = "dopri5"
 
 
 SCENARIOS = (NominalScenario, NoiseScenario, DisturbanceScenario, SaturationScenario, MismatchScenario,

@@ -161,6 +161,10 @@ RULES: dict[type, list[Rule]] = {
                                Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
     S.ActuatorConfig: [positive_or_null("limit"), one_of("kind", ["hard", "smooth"])],
     S.SampledScenario: [positive("rate_hz"),
+                        Rule("segment_integrator", lambda v, _: v is None or v in (*S.SUNDIALS_INTEGRATORS,
+                                                                                     *S.COMPILED_INTEGRATORS),
+                             f"must be one of {[*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS]} or null "
+                             "(sim.integrator)"),
                         Rule("counts_per_rev", lambda v, _: v is None or v >= 2,
                              "must be an integer >= 2 (encoder counts per revolution), or null (no quantisation)")],
     S.BacksteppingConfig: [*(positive_per_joint(k) for k in ("k1", "k2", "k3", "k4")),

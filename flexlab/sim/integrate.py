@@ -12,7 +12,8 @@ Every integrator implements :mod:`flexlab.sim.integrator`'s interface, and
 
 A loop that is a digital implementation (``scenario=sampled``) is simulated by
 :class:`flexlab.sim.sampled.Sampled` around the chosen method, which then integrates the plant between
-samples: :func:`method` decides that from the loop, so Simulator and Batch never look at names.
+samples (``scenario.segment_integrator``, dopri5 by default): :func:`method` decides that from the
+loop, so Simulator and Batch never look at names.
 """
 
 from __future__ import annotations
@@ -44,10 +45,14 @@ def integrator(name: str) -> Integrator:
 
 
 def method(loop: ClosedLoop, engine: str | Integrator) -> Integrator:
-    """The method that simulates ``loop``: ``engine`` itself, or the sampled-data driver around it when the
-    loop is a digital implementation (``engine`` then integrates the plant between samples)."""
+    """The method that simulates ``loop``: ``engine`` itself, or, when the loop is a digital implementation, the
+    sampled-data driver around the method that integrates its plant between samples
+    (``scenario.segment_integrator``, or ``engine`` when that is null)."""
     inner = integrator(engine) if isinstance(engine, str) else engine
-    return inner if loop.sampling is None else Sampled(inner, loop.sampling)
+    if loop.sampling is None:
+        return inner
+    segments = loop.sampling.segment_integrator
+    return Sampled(inner if segments is None else integrator(segments), loop.sampling)
 
 
 def output_grid(cfg: SimConfig) -> np.ndarray:

@@ -11,8 +11,13 @@ t_k = k h (h = 1/rate_hz):
    computation delay; 0 before the first sample has been computed);
 4. the estimator and controller states advance by one forward-Euler step of their continuous dynamics,
    ξ_(k+1) = ξ_k + h g(t_k, x_k, ξ_k, y_k, u_held), told the input that is actually applied;
-5. the plant x' = f(t, x, u_held) is integrated over [t_k, t_k+1] by ``sim.integrator``'s own
-   method (any registered :class:`~flexlab.sim.integrator.Integrator`), with its tolerances.
+5. the plant x' = f(t, x, u_held) is integrated over [t_k, t_k+1] by ``scenario.segment_integrator``
+   (any registered :class:`~flexlab.sim.integrator.Integrator`; null: ``sim.integrator``), with
+   ``sim.rtol`` / ``sim.atol``.  dopri5 by default: a one-step method has its full order from the first
+   step of every segment, while a multistep method restarts at order 1 at every sample and its error
+   accumulates over rate_hz · T restarts (state-feedback backstepping on the paper plant at 5 kHz:
+   final-window max |s1| 4.1e-5 rad with bdf at rtol 1e-7, 3.8e-7 with dopri5, the same with dopri5
+   at 1e-10).
 
 Why forward Euler: it is what a controller's firmware executes (one evaluation of the law per sample,
 explicit, causal: ξ_(k+1) uses nothing after t_k), its error is first order in h, so the digital loop
