@@ -10,7 +10,11 @@ every sampled plant and every swept gain of the same structure.
 Nothing here names a state by index: sizes, names, units and P3 groups come
 from the plant model and the controller's law, and the result's
 :class:`LoopLayout` tells every later layer (metrics, claims, figures,
-reports) what the loop holds.
+reports) what the loop holds.  The estimator and controller are built on
+symbols for the measured output and the applied input (:class:`LoopParts`);
+the continuous loop closes them, a digital implementation
+(:mod:`flexlab.sim.sampled`) samples and holds them.  What a real rig adds
+(noise, disturbance, torque limit, mismatch, sampling) is the ``scenario``.
 """
 
 from __future__ import annotations
