@@ -2,7 +2,7 @@
 # Regenerate every committed report under reports/ from the code as it is.
 # The only command that publishes: each run asks for it (run.publish=true), which
 # needs a clean commit (commit the code first; the reports then carry that commit).
-# About 6-8 minutes on 2 cores. Run from the repository root.
+# About 10-12 minutes on 2 cores. Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run() { echo "+ python -m flexlab $*"; python -m flexlab "$@" run.publish=true > /dev/null; }
@@ -17,6 +17,9 @@ for a in tau rbf nn gains adaptation observer controllers; do
   run -m +experiment=ablate_$a                                               # reports/ablations/<a>
 done
 run +experiment=montecarlo                                                   # reports/montecarlo
+fair=experiments/runs/fair_comparison_for_reports   # its gains file feeds the scenarios comparison
+run +experiment=fair_comparison hydra.run.dir=$fair                          # reports/fair_comparison
+run +experiment=scenarios comparison.tuned_gains=$fair/gains/paper_budget_15.5.yaml   # reports/scenarios
 if [ "${1:-}" != "--no-bench" ]; then
   echo "+ python -m flexlab.bench --publish"; python -m flexlab.bench --publish > /dev/null   # reports/bench
 fi

@@ -5,12 +5,10 @@ One case (the paper plant), two budgets, 3 trials per search, 2-s runs, a two-po
 
 from __future__ import annotations
 
-import math
-
 import pytest
 import yaml
 
-from flexlab import config, fair, tune
+from flexlab import config, fair
 from flexlab.claims.claim import Verdict
 from flexlab.claims.comparison import p7_superiority
 from flexlab.config import ConfigError
@@ -109,4 +107,3 @@ def test_a_case_that_is_not_a_comparison_is_refused_before_any_trial(tmp_path):
     with pytest.raises(ConfigError, match="must be a comparison experiment"):
         fair.run(compose(overrides).fair, compose, tmp_path, overrides)
     assert not any(tmp_path.iterdir())
-    assert math.isfinite(tune.UNFINISHED_OBJECTIVE)

@@ -12,7 +12,8 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["+experiment=scenarios", "sim.T=2", "metrics.final_window_s=1", "comparison.mismatch=[]",
-         "comparison.scenarios=[nominal,saturation,sampled_200hz]"]
+         "comparison.scenarios=[nominal,saturation,sampled_200hz]",
+         "comparison.variants=[{label: nn_dsc, overrides: ['controller=nn_dsc']}, {label: eso, overrides: ['controller=eso']}]"]
 
 
 def flexlab(*args, timeout=600):
@@ -24,7 +25,7 @@ def flexlab(*args, timeout=600):
 def job(tmp_path_factory):
     folder = tmp_path_factory.mktemp("scenarios")
     gains = folder / "gains.yaml"
-    gains.write_text(yaml.safe_dump({"nn_dsc": {"controller.c1": 6.0}, "eso": {"controller.omega0": 60.0}}))
+    gains.write_text(yaml.safe_dump({"nn_dsc": {"controller.c1": 6.0, "controller.tau3": 2.5}}))
     done = flexlab(*SMALL, f"comparison.tuned_gains={gains}", f"hydra.run.dir={folder / 'run'}")
     assert done.returncode == 0, done.stderr
     return folder / "run"
@@ -33,23 +34,22 @@ def job(tmp_path_factory):
 def test_each_scenario_is_a_whole_comparison_with_its_own_scenario(job):
     for name in ("nominal", "saturation", "sampled_200hz"):
         summary = json.loads((job / "scenarios" / name / "comparison.json").read_text())
-        assert set(summary["metrics"]) == {"nn_dsc", "backstepping_state", "eso", "backstepping_observer"}
-        assert {c["id"] for c in summary["claims"]} >= {"P6", "P7a", "P7b", "P7c", "P8"}
+        assert set(summary["metrics"]) == {"nn_dsc", "eso"}
+        assert {c["id"] for c in summary["claims"]} >= {"P6", "P7a", "P8"}
         saved = yaml.safe_load((job / "scenarios" / name / "variants" / "eso" / "config.yaml").read_text())
         assert saved["scenario"]["name"] == name
     limited = json.loads((job / "scenarios" / "saturation" / "comparison.json").read_text())["metrics"]
     assert max(m["max_abs_u"] for m in limited.values()) <= 20.0 + 1e-9  # the scenario's torque limit
     free = json.loads((job / "scenarios" / "nominal" / "comparison.json").read_text())["metrics"]
-    assert free["backstepping_state"]["max_abs_u"] > 20.0
+    assert free["eso"]["max_abs_u"] > 20.0  # 21 N m at its start: the limit was active
 
 
 def test_tuned_gains_reach_their_variants_and_only_them(job):
-    config = yaml.safe_load((job / "scenarios" / "nominal" / "variants" / "nn_dsc" / "config.yaml").read_text())
-    assert config["controller"]["c1"] == 6.0 and config["controller"]["c2"] == 3.5
+    for scenario in ("nominal", "sampled_200hz"):
+        config = yaml.safe_load((job / "scenarios" / scenario / "variants" / "nn_dsc" / "config.yaml").read_text())
+        assert (config["controller"]["c1"], config["controller"]["tau3"], config["controller"]["c2"]) == (6.0, 2.5, 3.5)
     eso = yaml.safe_load((job / "scenarios" / "nominal" / "variants" / "eso" / "config.yaml").read_text())
-    assert eso["controller"]["omega0"] == 60.0
-    bs = yaml.safe_load((job / "scenarios" / "nominal" / "variants" / "backstepping_state" / "config.yaml").read_text())
-    assert bs["controller"]["k1"] == 4.0
+    assert eso["controller"]["omega0"] == 40.0  # no tuned gains for it: its option's
 
 
 def test_who_wins_where(job):

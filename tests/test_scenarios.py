@@ -80,10 +80,14 @@ def test_the_reference_frequency_check_follows_the_reference():
         resolve(typed("reference=multisine", "scenario=sampled", "scenario.rate_hz=0.5", "sim.dt=2"))
 
 
-def test_cli_refuses_a_foreign_scenario_key_in_one_line_with_exit_2(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "flexlab", "scenario=noise", "scenario.rate_hz=1000",
-                           f"hydra.run.dir={tmp_path / 'run'}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+@pytest.mark.parametrize("overrides, text", [
+    (["scenario=noise", "scenario.rate_hz=1000"], "scenario.rate_hz is not a key of NoiseScenario"),
+    (["scenario=sampled", "scenario.rate_hz=0.2"], "the reference's highest frequency 0.1592 Hz"),
+])
+def test_cli_refuses_bad_scenario_input_in_one_line_with_exit_2(tmp_path, overrides, text):
+    done = subprocess.run([sys.executable, "-m", "flexlab", *overrides, f"hydra.run.dir={tmp_path / 'run'}"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and "scenario.rate_hz is not a key of NoiseScenario" in lines[0]
+    assert len(lines) == 1 and text in lines[0], done.stderr
     assert not (tmp_path / "run" / "metrics.json").exists()

@@ -166,7 +166,7 @@ def markdown(comparison, figure_names: Iterable[str], overrides: Iterable[str] =
     T, window = first.sim.T, first.metrics.final_window_s
     lines = [f"# flexlab comparison: {first.run.name}", "",
              f"Plant `{first.plant.name}` ({first.plant.source or 'no source given'}), reference "
-             f"`{first.reference.kind}`, T = {T:g} s, final window t ∈ [{T - window:g}, {T:g}] s on the "
+             f"`{first.reference.kind}`, scenario `{first.scenario.name}`, T = {T:g} s, final window t ∈ [{T - window:g}, {T:g}] s on the "
              f"{first.sim.dt:g}-s grid, integrator {first.sim.integrator} rtol {first.sim.rtol:g}. "
              f"The claims speak about `{comparison.claimed}`.", "", "## Variants", ""]
     lines += [table(["label", "controller", "overrides"],

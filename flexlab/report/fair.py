@@ -150,7 +150,7 @@ def markdown(fair, figure_names: Iterable[str], overrides: Iterable[str] = ()) -
                   table(["baseline", "P7, options' gains", *(f"P7 at equal effort, max \\|u\\| ≤ {fmt(b.budget)}"
                                                                for b in case.budgets)], _p7_rows(case)), "",
                   "### P6, P8", "", table(["gains", "claim", "verdict", "measured"], _claims_rows(case)), "",
-                  f"Comparison reports: `{spec.label}/options/report.md`, "
+                  f"In the job folder: the comparison reports `{spec.label}/options/report.md`, "
                   + ", ".join(f"`{spec.label}/budget_{b.budget:g}/comparison/report.md`" for b in case.budgets
                               if b.comparison is not None)
                   + f"; each search: `{spec.label}/budget_<B>/tuning/<variant>/report.md`; the tuned gains: "

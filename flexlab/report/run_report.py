@@ -93,7 +93,7 @@ def run_report(cfg: FlexlabConfig, metrics: dict, figures: Iterable[str], timing
     """
     lines = [f"# flexlab run: {cfg.run.name}", ""]
     lines += [f"Controller `{cfg.controller.name}` on plant `{cfg.plant.name}`, reference `{cfg.reference.kind}`, "
-              f"T = {cfg.sim.T:g} s: {run_outcome_line(metrics, cfg.sim.T)}."]
+              f"scenario `{cfg.scenario.name}`, T = {cfg.sim.T:g} s: {run_outcome_line(metrics, cfg.sim.T)}."]
     if metrics.get("message"):
         lines += ["", f"> {metrics['message']}"]
     if verdicts:

@@ -94,7 +94,7 @@ def markdown(sc, overrides: Iterable[str] = ()) -> str:
              f"Plant `{cfg.plant.name}`, reference `{cfg.reference.kind}`, T = {cfg.sim.T:g} s, final window "
              f"{cfg.metrics.final_window_s:g} s, sim.integrator {cfg.sim.integrator} rtol {cfg.sim.rtol:g}; {gains}. "
              f"The claims speak about `{first.claimed}`. Each scenario is a complete comparison (metrics, P6–P8) in "
-             "`scenarios/<name>/report.md`.", "", "## Scenarios", "",
+             "`scenarios/<name>/report.md` of the job folder.", "", "## Scenarios", "",
              table(["scenario", "settings"], [(s, describe(next(iter(c.outcomes.values())).cfg))
                                                for s, c in sc.comparisons.items()]), ""]
     if sc.gains:
