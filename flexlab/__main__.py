@@ -1,9 +1,10 @@
 """``python -m flexlab``: compose the config with Hydra, run, write the run folder.
 
-A job is one of four kinds, decided by the config: a comparison of controller
-variants (``comparison`` set), an observer certificate without simulation
-(``run.mode: certify``), a Monte Carlo study (``montecarlo`` set) or one
-simulation.  In a multirun (``-m``) every job is guarded: a job whose folder
+A job is one of six kinds, decided by the config: a comparison of controller
+variants (``comparison`` set), a fair comparison (``fair`` set: every variant
+tuned under one budget, then compared), a tuning search of a controller's gains
+(``tune`` set), an observer certificate without simulation (``run.mode: certify``), a
+Monte Carlo study (``montecarlo`` set) or one simulation.  In a multirun (``-m``) every job is guarded: a job whose folder
 already holds a complete result for the same config hash is skipped (resume),
 and a job that is invalid or raises writes its status and message instead of
 stopping the sweep.  A job writes only into its own folder, which it holds
@@ -45,10 +46,34 @@ def verdicts(claims) -> str:
 
 
 def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
-    """Compose each variant (this run's overrides + its own), run them as one job."""
-    variants = {v.label: flexlab_config.to_typed(hydra.compose("config", overrides=[*overrides, *v.overrides]))
-                for v in typed.comparison.variants}
-    comparison = compare.run(typed.comparison, variants)
+    """Compose each variant (this run's overrides + its own + its tuned gains), run them as one job; with
+    ``comparison.scenarios``, once per scenario."""
+    settings = typed.comparison
+    gains = compare.read_tuned_gains(settings)
+
+    def variant_configs(extra: list[str]) -> dict[str, FlexlabConfig]:
+        return {v.label: compose_typed([*overrides, *extra, *v.overrides,
+                                        *compare.gain_overrides(gains.get(v.label, {}))])
+                for v in settings.variants}
+
+    if settings.scenarios:
+        configs = {}
+        for scenario in settings.scenarios:
+            try:
+                configs[scenario] = variant_configs([f"scenario={scenario}"])
+            except Exception as err:  # noqa: BLE001 - a composition error names the scenario and the key
+                line = one_line(err)
+                if line is None:
+                    raise
+                raise flexlab_config.ConfigError("comparison.scenarios", scenario, line) from None
+        result = compare.run_scenarios(settings, configs, gains)
+        compare.write_scenarios(result, folder, overrides=overrides)
+        for scenario, comparison in result.comparisons.items():
+            print(f"flexlab: {scenario}: " + " ".join(
+                f"{label}={o.metrics['max_abs_s1_final'] if o.metrics['status'] == 'ok' else o.metrics['status']}"
+                for label, o in comparison.outcomes.items()))
+        return "ok"
+    comparison = compare.run(settings, variant_configs([]))
     compare.write(comparison, folder, overrides=overrides)
     for label, o in comparison.outcomes.items():
         m = o.metrics
@@ -57,6 +82,32 @@ def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> 
     for claim in comparison.claims:
         print(f"flexlab: {claim.id} {claim.verdict.value}: {claim.detail}")
     return "ok"
+
+
+def compose_typed(overrides) -> FlexlabConfig:
+    """A validated config composed with ``overrides`` inside the running Hydra app (jobs that compose others)."""
+    return flexlab_config.to_typed(hydra.compose("config", overrides=list(overrides)))
+
+
+def run_fair(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
+    from flexlab import fair
+
+    result = fair.run(typed.fair, compose_typed, folder, overrides, log=lambda line: print(f"flexlab: {line}"))
+    fair.write(result, folder, overrides)
+    for case in result.cases:
+        for outcome in case.budgets:
+            for claim in outcome.equal_effort:
+                print(f"flexlab: {case.case.spec.label} {claim.id} {claim.verdict.value}")
+    return "ok"
+
+
+def run_tune(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
+    from flexlab import tune
+
+    tuning = tune.run(typed, folder)
+    tune.write(tuning, folder, overrides=overrides)
+    print(f"flexlab: {typed.run.name}: {tune.summary_line(tuning)}")
+    return "ok" if tuning.best is not None else "no feasible trial"
 
 
 def run_certificate(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
@@ -92,6 +143,10 @@ def job_kind(typed: FlexlabConfig, sweeping: bool = False):
     """
     if typed.comparison is not None:
         return run_comparison
+    if typed.fair is not None:
+        return run_fair
+    if typed.tune is not None:
+        return run_tune
     if typed.run.mode == "certify":
         return run_certificate
     if typed.montecarlo is not None:

@@ -74,6 +74,79 @@ class ActuatorConfig:
     kind: str = "hard"  # hard | smooth
 
 
+# -- scenarios: what a real rig adds to the designed loop (conf/scenario/, docs/model.md §9) ------------------
+# One option of the ``scenario`` group per run; each has its own schema, so a key of another scenario
+# (``scenario=noise scenario.rate_hz=1000``) fails at composition, naming the key.
+
+
+@dataclass
+class NominalScenario:
+    """The loop as designed: exact measurement, no disturbance, no torque limit, continuous time."""
+
+    name: str = "nominal"
+
+
+@dataclass
+class NoiseScenario:
+    """Seeded measurement noise on every output (``noise``: see MeasurementNoiseConfig)."""
+
+    name: str = "noise"
+    noise: MeasurementNoiseConfig = field(default_factory=MeasurementNoiseConfig)
+
+
+@dataclass
+class DisturbanceScenario:
+    """A bounded torque d(t) on the true plant, unknown to every controller."""
+
+    name: str = "disturbance"
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+
+
+@dataclass
+class SaturationScenario:
+    """A torque limit between the controller and the plant."""
+
+    name: str = "saturation"
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+
+
+@dataclass
+class MismatchScenario:
+    """True plant ≠ design model: true parameter = the plant option's value × ``scale[name]``.
+
+    The observer and the controllers keep the option's values (unless ``plant.nominal`` says otherwise);
+    names are the plant's parameter names (single link: I, J, K, MgL; arm: m, l, lc, I, J, k, g0).
+    """
+
+    name: str = "mismatch"
+    scale: Dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class SampledScenario:
+    """A digital implementation: observer and controller run at ``rate_hz`` on the sampled, quantised
+    output, u is held between samples (zero-order hold); the plant stays continuous.
+
+    The estimator and controller states advance by forward Euler at the sample rate (docs/model.md §9).
+    ``counts_per_rev``: encoder counts per revolution (the output is rounded to 2π/counts; null: exact);
+    ``delay``: u computed from sample k is applied from sample k+1 on (one-sample computation delay).
+    Structure, not runtime parameters: they decide the simulation's grid and its rounding.
+    """
+
+    name: str = "sampled"
+    rate_hz: float = 1000.0
+    counts_per_rev: Optional[int] = 4096
+    delay: bool = False
+    # The method that integrates the plant between samples (null: sim.integrator).  A one-step method keeps
+    # its order from the first step; a multistep one (cvodes, bdf, adams) restarts at order 1 at every
+    # sample, and its error then accumulates over rate_hz * T restarts.
+    segment_integrator: Optional[str] = "dopri5"
+
+
+SCENARIOS = (NominalScenario, NoiseScenario, DisturbanceScenario, SaturationScenario, MismatchScenario,
+             SampledScenario)
+
+
 @dataclass
 class SingleLinkConfig:
     """Single-link flexible joint (Spong model), true parameters (docs/model.md §1).
@@ -90,9 +163,6 @@ class SingleLinkConfig:
     x0: List[float] = _list(0.0, 0.0, 0.0, 0.0)  # [q1, q1', q2, q2']
     nominal: NominalParams = field(default_factory=NominalParams)
     source: str = ""  # where the numbers come from
-    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
-    noise: MeasurementNoiseConfig = field(default_factory=MeasurementNoiseConfig)
-    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
 
 
 @dataclass
@@ -127,9 +197,6 @@ class PlanarArmConfig:
     x0: List[float] = MISSING  # per joint (q, q', θ, θ'), joint after joint
     nominal: PlanarArmNominal = field(default_factory=PlanarArmNominal)
     source: str = ""
-    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
-    noise: MeasurementNoiseConfig = field(default_factory=MeasurementNoiseConfig)
-    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
 
 
 @dataclass
@@ -154,6 +221,19 @@ class ObserverConfig:
     coupling: str = "full"
     # The plant option these values were designed for (null: any plant); another plant is refused.
     tuned_for: Optional[str] = None
+
+
+@dataclass
+class SearchRange:
+    """One gain's range in a tuning search (``+experiment=tune``): [low, high], sampled on a log scale or not."""
+
+    low: float = MISSING
+    high: float = MISSING
+    log: bool = False
+
+
+def _search():
+    return field(default_factory=dict)
 
 
 @dataclass
@@ -208,6 +288,8 @@ class NNDSCConfig:
     # [choice] RBF inputs on an arm: "own" (x̂1, x̂3 of the joint, as in the paper) | "all" (every joint's).
     rbf_inputs: str = "own"
     tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
+    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
+    search: Dict[str, SearchRange] = _search()
 
 
 @dataclass
@@ -222,6 +304,8 @@ class BacksteppingConfig:
     # "state": the true x (all four states measured); "observer": the Luenberger x̂.
     feedback: str = "state"
     tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
+    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
+    search: Dict[str, SearchRange] = _search()
 
 
 @dataclass
@@ -238,6 +322,8 @@ class ESOConfig:
     # [choice] on an arm: "matrix" B0 = D(0)^-1 K J^-1 | "diagonal" K_i / (D_ii(0) J_i) per joint.
     b0: str = "matrix"
     tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
+    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
+    search: Dict[str, SearchRange] = _search()
 
 
 @dataclass
@@ -401,6 +487,44 @@ class MonteCarloConfig:
 
 
 @dataclass
+class TuneConfig:
+    """A tuning job (``+experiment=tune``): Optuna's TPE over the controller's ``search`` space.
+
+    Minimise the final-window max |s1| subject to max |u| <= ``budget``; a run that does not finish, or
+    exceeds the budget, is recorded and never chosen.
+    """
+
+    budget: float = MISSING  # [N m] on max |u| over the whole run (the largest input entry on an arm)
+    trials: int = 30
+    seed: int = 0
+    startup_trials: int = 10  # random trials before TPE models the results
+    # Trial 0 runs the option's own gains (when they lie in the search space): the search can only improve on them.
+    start_from_option: bool = True
+
+
+@dataclass
+class FairCase:
+    """One plant of a fair comparison: the comparison experiment whose variants are tuned, and its budgets."""
+
+    label: str = MISSING  # names the case's folder
+    experiment: str = MISSING  # a comparison experiment (conf/experiment/<name>.yaml), e.g. baselines
+    budgets: List[float] = MISSING  # [N m] max |u|: each variant is tuned once per budget
+    overrides: List[str] = field(default_factory=list)  # more overrides for this case's configs
+
+
+@dataclass
+class FairConfig:
+    """``+experiment=fair_comparison``: every variant tuned under the same budget and trials, then compared."""
+
+    cases: List[FairCase] = field(default_factory=list)
+    trials: int = 30
+    seed: int = 0
+    startup_trials: int = 10
+    # Applied to every case's configs after its experiment (the fast tuning route, by default).
+    overrides: List[str] = field(default_factory=list)
+
+
+@dataclass
 class ComparisonVariant:
     """One controller in a comparison: a label and the config overrides that select it."""
 
@@ -422,6 +546,11 @@ class ComparisonConfig:
     mismatch_params: List[str] = field(default_factory=lambda: ["K", "MgL"])
     tracking_tolerance: float = 0.05  # [rad] on the final-window max |s1|
     publish_dir: Optional[str] = None
+    # Scenario options (conf/scenario/) to run the whole comparison in, one after another; empty: the run's own.
+    scenarios: List[str] = field(default_factory=list)
+    # A YAML file of tuned gains by variant label ({label: {controller.c1: ..., ...}}), e.g. a fair comparison's
+    # gains/<case>_budget_<B>.yaml; null: every variant runs its option's gains.
+    tuned_gains: Optional[str] = None
 
 
 @dataclass
@@ -429,6 +558,7 @@ class FlexlabConfig:
     """The whole composed configuration of one run."""
 
     plant: Any = MISSING
+    scenario: Any = MISSING  # what a real rig adds: nominal | noise | disturbance | saturation | mismatch | sampled
     observer: ObserverConfig = MISSING
     controller: Any = MISSING
     reference: Any = MISSING
@@ -438,3 +568,5 @@ class FlexlabConfig:
     run: RunConfig = field(default_factory=RunConfig)
     comparison: Optional[ComparisonConfig] = None  # set: the job is a comparison of variants
     montecarlo: Optional[MonteCarloConfig] = None  # set by +experiment=montecarlo*
+    tune: Optional[TuneConfig] = None  # set by +experiment=tune
+    fair: Optional[FairConfig] = None  # set by +experiment=fair_comparison

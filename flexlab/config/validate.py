@@ -160,6 +160,13 @@ RULES: dict[type, list[Rule]] = {
     S.MeasurementNoiseConfig: [nonnegative("std"), positive("sample_s"),
                                Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
     S.ActuatorConfig: [positive_or_null("limit"), one_of("kind", ["hard", "smooth"])],
+    S.SampledScenario: [positive("rate_hz"),
+                        Rule("segment_integrator", lambda v, _: v is None or v in (*S.SUNDIALS_INTEGRATORS,
+                                                                                     *S.COMPILED_INTEGRATORS),
+                             f"must be one of {[*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS]} or null "
+                             "(sim.integrator)"),
+                        Rule("counts_per_rev", lambda v, _: v is None or v >= 2,
+                             "must be an integer >= 2 (encoder counts per revolution), or null (no quantisation)")],
     S.BacksteppingConfig: [*(positive_per_joint(k) for k in ("k1", "k2", "k3", "k4")),
                            one_of("feedback", ["state", "observer"])],
     S.ESOConfig: [
@@ -190,6 +197,8 @@ RULES: dict[type, list[Rule]] = {
              "must list at least two variants with distinct labels"),
         Rule("mismatch", lambda v, _: all(m > -1 for m in v), "every entry must be > -1 (true = nominal * (1 + m))"),
         positive("tracking_tolerance"),
+        Rule("scenarios", lambda v, _: len(set(v)) == len(v) and all(re.fullmatch(r"[A-Za-z0-9_.-]+", x) for x in v),
+             "must list distinct scenario options (names of conf/scenario/*.yaml)"),
     ],
     S.SimConfig: [
         positive("T"), positive("dt"), Rule("dt", lambda v, n: v <= n.T, "must be <= sim.T"),
@@ -208,6 +217,20 @@ RULES: dict[type, list[Rule]] = {
         one_of("compile", ["auto", "never"]), one_of("linear_solver", ["lapacklu", "csparse", "qr"]),
     ],
     S.MetricsConfig: [positive("final_window_s")],
+    S.SearchRange: [Rule("high", lambda v, n: v > n.low, "must be > its low (a range [low, high] with low < high)"),
+                    Rule("low", lambda v, n: not n.log or v > 0, "must be > 0 for a log-scale range (log: true)")],
+    S.FairCase: [Rule("label", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None and ".." not in v,
+                      "must be a name of letters, digits, '_', '.' or '-' (it names a folder)"),
+                 Rule("budgets", lambda v, _: len(v) >= 1 and all(b > 0 for b in v) and len(set(v)) == len(v),
+                      "must list at least one budget, each > 0 and distinct")],
+    S.FairConfig: [Rule("cases", lambda v, _: len(v) >= 1 and len({c.label for c in v}) == len(v),
+                        "must list at least one case, with distinct labels"),
+                   Rule("trials", lambda v, _: v >= 1, "must be >= 1"),
+                   Rule("startup_trials", lambda v, _: v >= 1, "must be >= 1"),
+                   Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
+    S.TuneConfig: [positive("budget"), Rule("trials", lambda v, _: v >= 1, "must be >= 1"),
+                   Rule("startup_trials", lambda v, _: v >= 1, "must be >= 1"),
+                   Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
     S.ClaimsConfig: [
         *(positive(k) for k in ("tracking_tol", "estimation_tol", "growth_window_s", "growth_floor",
                                 "lmi_alpha_tol", "decay_noise_floor", "decay_min_time_constants")),
@@ -246,6 +269,9 @@ def _walk_numbers(value: Any, key: str):
     elif isinstance(value, (list, tuple)):
         for i, item in enumerate(value):
             yield from _walk_numbers(item, f"{key}[{i}]")
+    elif isinstance(value, dict):
+        for name, item in value.items():
+            yield from _walk_numbers(item, f"{key}.{name}")
     elif isinstance(value, (int, float)) and not isinstance(value, bool):
         yield key, value
 
@@ -260,6 +286,9 @@ def _walk_nodes(value: Any, key: str):
     elif isinstance(value, (list, tuple)):
         for i, item in enumerate(value):
             yield from _walk_nodes(item, f"{key}[{i}]")
+    elif isinstance(value, dict):
+        for name, item in value.items():
+            yield from _walk_nodes(item, f"{key}.{name}")
 
 
 def apply_rules(node: Any, prefix: str, fields: Sequence[str] | None = None) -> None:
@@ -272,6 +301,22 @@ def apply_rules(node: Any, prefix: str, fields: Sequence[str] | None = None) -> 
             raise ConfigError(f"{prefix}.{rule.field}" if prefix else rule.field, value, rule.allowed)
 
 
+def check_search(node: Any, prefix: str) -> None:
+    """Every name in a controller's ``search`` is one of its keys holding a number (a gain it reads)."""
+    for name in getattr(node, "search", None) or {}:
+        parent, _, leaf = name.rpartition(".")
+        owner = node
+        for part in parent.split(".") if parent else []:
+            owner = getattr(owner, part, None)
+        value = getattr(owner, leaf, None) if owner is not None and dataclasses.is_dataclass(owner) else None
+        if owner is None or not dataclasses.is_dataclass(owner) or leaf not in {f.name for f in dataclasses.fields(owner)}:
+            keys = sorted(f.name for f in dataclasses.fields(node) if f.name != "search")
+            raise ConfigError(f"{prefix}.search.{name}", name, f"must be a key of the controller; its keys are {keys}")
+        if numbers(value) is None:
+            raise ConfigError(f"{prefix}.search.{name}", name, f"must name a key holding a number (a gain); "
+                              f"{prefix}.{name} = {value!r}")
+
+
 def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     """Raise :class:`ConfigError` on the first invalid value; return ``cfg``."""
     for key, number in _walk_numbers(cfg, ""):
@@ -279,6 +324,7 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
             raise ConfigError(key, number, "must be a finite number")
     for prefix, node in _walk_nodes(cfg, ""):
         apply_rules(node, prefix)
+    check_search(cfg.controller, "controller")
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
     return cfg
