@@ -5,7 +5,9 @@
 file names (``plant.kind``, ``controller.name``, ``reference.kind``).  Each
 is merged onto the schema registered for that name in Hydra's ConfigStore
 (``<group>/<name>_schema``, as the YAML options do), so the same checks run
-as at composition: an unknown key or a wrong type names the key.
+as at composition: an unknown key or a wrong type names the key.  A
+``scenario`` section names its option (``sampled_1khz``), not its schema, and
+the scenario schemas differ in their keys: it takes the schema with its keys.
 """
 
 from __future__ import annotations
@@ -36,11 +38,26 @@ def _schema(group: str, section) -> DictConfig:
                           "module in FLEXLAB_PLUGINS, or import it first)") from None
 
 
+def _scenario_schema(section) -> DictConfig:
+    """The scenario schema whose fields are exactly the section's keys."""
+    import dataclasses
+
+    from flexlab.config.store import GROUP_SCHEMAS
+
+    keys = set(section.keys()) if isinstance(section, DictConfig) else set()
+    for (group, _), node in GROUP_SCHEMAS.items():
+        if group == "scenario" and {f.name for f in dataclasses.fields(node)} == keys:
+            return OmegaConf.structured(node)
+    raise ConfigError("scenario", sorted(keys), "matches no scenario schema (keys of another flexlab version?)")
+
+
 def read_config(path: Path) -> FlexlabConfig:
     """The validated config in ``path`` (a ``config.yaml`` written by :func:`flexlab.report.run_report.config_yaml`)."""
     try:
         data = OmegaConf.load(Path(path))
         schemas = {group: _schema(group, data.get(group)) for group in TYPED_BY}
+        if "scenario" in data:
+            schemas["scenario"] = _scenario_schema(data.get("scenario"))
         merged = OmegaConf.merge(OmegaConf.structured(FlexlabConfig), schemas, data)
     except OmegaConfBaseException as err:
         key = getattr(err, "full_key", None) or "config"

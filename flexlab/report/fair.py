@@ -142,12 +142,12 @@ def markdown(fair, figure_names: Iterable[str], overrides: Iterable[str] = ()) -
                   f"sim.integrator {base.sim.integrator} rtol {base.sim.rtol:g}.", "", "### Search spaces", "",
                   table(["variant", "controller", "gains searched"], _search_rows(case)), "",
                   "### At the options' gains", "",
-                  table(["variant", "status", "final max \\|s1\\| [rad]", "max \\|u\\|"], _options_rows(case)), "",
+                  table(["variant", "status", "final max |s1| [rad]", "max |u|"], _options_rows(case)), "",
                   "### Tuned gains", "",
-                  table(["budget", "variant", "tuned gains", "final max \\|s1\\| [rad]", "max \\|u\\|",
+                  table(["budget", "variant", "tuned gains", "final max |s1| [rad]", "max |u|",
                          "trials within budget", "trials lost"], _gains_rows(case)), "",
                   "### P7: at the options' gains and at equal effort", "",
-                  table(["baseline", "P7, options' gains", *(f"P7 at equal effort, max \\|u\\| ≤ {fmt(b.budget)}"
+                  table(["baseline", "P7, options' gains", *(f"P7 at equal effort, max |u| ≤ {fmt(b.budget)}"
                                                                for b in case.budgets)], _p7_rows(case)), "",
                   "### P6, P8", "", table(["gains", "claim", "verdict", "measured"], _claims_rows(case)), "",
                   f"In the job folder: the comparison reports `{spec.label}/options/report.md`, "

@@ -103,7 +103,7 @@ def markdown(sc, overrides: Iterable[str] = ()) -> str:
     p7_ids = [c for c in first.claims if c.id.startswith("P7")]
     lines += ["## Who wins where", "",
               "Lowest value among the runs that finished, per scenario; P7 and P8 as in each scenario's comparison.", "",
-              table(["scenario", *(f"best {h}".replace("|", "\\|") for h in WINNER_METRICS.values()),
+              table(["scenario", *(f"best {h}" for h in WINNER_METRICS.values()),
                      *(f"{c.id} ({c.statement.rsplit(' vs ', 1)[-1]})" for c in p7_ids), "P8"],
                     [(s, *(won[s][k] or "none finished" for k in WINNER_METRICS),
                       *(f"**{c.verdict.value}**" for c in comp.claims if c.id.startswith("P7")),

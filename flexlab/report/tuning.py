@@ -69,7 +69,7 @@ def trials_table(tuning, limit: int = 10) -> str:
     names = list(tuning.search)
     ordered = sorted(tuning.rows, key=lambda r: (not r["feasible"], np.nan_to_num(r["objective"], nan=np.inf),
                                                  r["trial"]))[:limit]
-    return table(["trial", *names, "status", "within budget", "final max \\|s1\\| [rad]", "max \\|u\\|"],
+    return table(["trial", *names, "status", "within budget", "final max |s1| [rad]", "max |u|"],
                  [(r["trial"], *(fmt(r[f"controller.{n}"]) for n in names), r["status"], "yes" if r["feasible"] else "no",
                    fmt(r["objective"]), fmt(r.get(EFFORT))) for r in ordered])
 
