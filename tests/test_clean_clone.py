@@ -1,4 +1,4 @@
-"""The README's commands leave a fresh clone clean: a run writes only into its own folder (issue 11).
+"""The README's commands leave a fresh clone clean: a run writes only into its own folder.
 
 The commands are read from README.md's ```bash blocks at test time, shortened where they allow it
 (2-s horizon, no per-job figures, tiny robustness grids, 2 Monte Carlo samples in the job's process, a

@@ -1,5 +1,5 @@
 # @package _global_
-# Issue 14, "fair comparison": NN-DSC, backstepping (state and observer feedback) and the ESO, each tuned
+# A fair comparison: NN-DSC, backstepping (state and observer feedback) and the ESO, each tuned
 # for its own gains (the search space its option declares) under the same budget on max|u| and the same
 # number of TPE trials, then compared with the metrics, P6-P8 of +experiment=baselines; P7 at equal
 # effort is judged beside P7 at the options' gains.  Two budgets per plant: the paper NN-DSC's own peak
