@@ -26,7 +26,6 @@ from flexlab.complexity import StepSize, law_sizes
 from flexlab.config.schema import ComparisonConfig, FlexlabConfig
 from flexlab.config.validate import ConfigError
 from flexlab.metrics import compute_metrics
-from flexlab.report import comparison as report
 from flexlab.sim.integrate import Simulator
 from flexlab.system import resolve
 
@@ -128,6 +127,8 @@ def run(settings: ComparisonConfig, configs: dict[str, FlexlabConfig]) -> Compar
 
 def write(comparison: Comparison, folder: Path, overrides: Sequence[str] = ()) -> runfiles.ComparisonFolder:
     """Variant run folders, the summary JSON, the figures and the comparison report."""
+    from flexlab.report import comparison as report  # matplotlib: imported by the job that draws
+
     out = runfiles.ComparisonFolder(Path(folder))
     for label, outcome in comparison.outcomes.items():
         pipeline.write(outcome, out.variant(label).root)

@@ -17,7 +17,6 @@ from flexlab import runfiles
 from flexlab.claims import Claim, judge_design, judge_run
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
-from flexlab.report import figures as figs
 from flexlab.report.claims_report import certificate_report, observer_section, verdict_table
 from flexlab.report.run_report import config_yaml, run_report
 from flexlab.sim import ClosedLoop, SimResult, build_closed_loop
@@ -83,6 +82,8 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
     runfiles.write_text(run.config, config_yaml(cfg))
     names: list[str] = []
     if cfg.run.figures:
+        from flexlab.report import figures as figs  # matplotlib: only a run that draws pays for it
+
         start = time.perf_counter()
         names = figs.write_figures(figs.run_figures(result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T),
                                    run.figures, fork=fork_figures)

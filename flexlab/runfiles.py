@@ -18,11 +18,12 @@ import tempfile
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any, Callable
 
 from flexlab import runlock, testhook
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TIMESERIES = "timeseries.parquet"
 METRICS = "metrics.json"

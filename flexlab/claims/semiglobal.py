@@ -18,10 +18,12 @@ and every signal stayed within its group's bound in ``claims.signal_bounds``
 from __future__ import annotations
 
 import math
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from flexlab.claims.claim import Claim, Verdict
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 STATEMENT = "all the signals of the closed-loop system are semiglobally uniformly bounded (Sec. 4)"
 

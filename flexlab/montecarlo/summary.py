@@ -8,17 +8,13 @@ from __future__ import annotations
 
 from typing import Sequence
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from flexlab import runfiles  # noqa: E402
-from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval  # noqa: E402
-from flexlab.config.schema import FlexlabConfig  # noqa: E402
-from flexlab.report.run_report import config_yaml, configuration_section, fmt, table as md_table  # noqa: E402
+from flexlab import runfiles
+from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval
+from flexlab.config.schema import FlexlabConfig
+from flexlab.report.run_report import config_yaml, configuration_section, fmt, table as md_table
 
 FIGURE = "fraction_bounded.png"
 
@@ -46,8 +42,18 @@ def per_radius(samples: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _pyplot():
+    """matplotlib's pyplot on the Agg backend, imported only by a job that draws (one with radii)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def fraction_figure(table: pd.DataFrame):
-    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    fig, ax = _pyplot().subplots(figsize=(6.5, 3.6))
     # Error bar lengths; clipped at 0 so an interval end an ulp inside the fraction cannot break the plot.
     err = np.clip(np.vstack([table["fraction"] - table["ci95_low"], table["ci95_high"] - table["fraction"]]), 0, None)
     ax.errorbar(table["radius"], table["fraction"], yerr=err, fmt="o-", capsize=4, label="fraction bounded (95% CI)")
@@ -84,7 +90,7 @@ def write(cfg: FlexlabConfig, run: runfiles.RunFolder, n_rows: int, elapsed_s: f
     if boxed:
         fig = fraction_figure(table)
         runfiles.write_figure(run.figures / FIGURE, fig)
-        plt.close(fig)
+        _pyplot().close(fig)
         figures.append(FIGURE)
     runfiles.write_text(run.report, report(cfg, samples, table, claims, metrics, figures, elapsed_s, overrides))
     verdicts = ", ".join(f"{c.id} {c.verdict.value}" for c in claims)

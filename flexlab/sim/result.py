@@ -9,10 +9,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 class Status(str, Enum):
@@ -59,6 +61,8 @@ class SimResult:
 
     def frame(self) -> pd.DataFrame:
         """Time series table: t, then every logged signal."""
+        import pandas as pd
+
         return pd.DataFrame({"t": self.t, **self.signals})
 
     def window(self, t_from: float) -> np.ndarray:

@@ -28,13 +28,12 @@ from omegaconf import DictConfig, OmegaConf
 
 from flexlab import publish, runguard
 from flexlab.sweep import plan
-from flexlab.sweep.report import PRIMARY_METRIC, write_sweep_report
 
 SHOWN = 10  # invalid jobs listed in the error
 
 
 class SweepReportCallback(Callback):
-    def __init__(self, primary_metric: str = PRIMARY_METRIC, maximize: bool = False,
+    def __init__(self, primary_metric: str = "max_abs_s1_final", maximize: bool = False,  # report.PRIMARY_METRIC
                  publish_dir: str | None = None, validate_first: bool = True):
         self.primary_metric, self.maximize, self.publish_dir = primary_metric, maximize, publish_dir
         self.validate_first = validate_first
@@ -54,6 +53,8 @@ class SweepReportCallback(Callback):
             runguard.publish_allowed(self.publish_dir)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        from flexlab.sweep.report import write_sweep_report  # pandas, matplotlib: here, not in every job
+
         sweep_dir = Path(str(config.hydra.sweep.dir))
         try:
             jobs = self._jobs if self._jobs is not None else plan.planned_jobs(config)

@@ -22,7 +22,6 @@ from flexlab import config as flexlab_config
 from flexlab import runfiles
 from flexlab.config.errors import one_line
 from flexlab.provenance import config_hash
-from flexlab.sweep.aggregate import sweep_plan
 from flexlab.system import resolve
 
 
@@ -47,6 +46,7 @@ def config_loader() -> Iterator:
 
 def planned_jobs(sweep_cfg: DictConfig) -> list[PlannedJob] | None:
     """Every job of the sweep, in Hydra's order (None: another sweeper, whose jobs are not known in advance)."""
+    from flexlab.sweep.aggregate import sweep_plan  # pandas: not in the sweep's jobs, which import this module
     plan = sweep_plan(OmegaConf.to_container(sweep_cfg, resolve=False))
     if plan is None:
         return None
