@@ -70,6 +70,72 @@ def test_rows_are_streamed_in_order_and_match_a_direct_run(mc_job):
         assert metrics["max_abs_u"] == row["max_abs_u"]
 
 
+@pytest.mark.parametrize("integrator", ["cvodes", "bdf"])
+def test_batch_rows_are_the_rows_of_one_simulator_run_per_sample(integrator, tmp_path):
+    """The batch engine's rows (blocks of 2, threads) equal rows made from Simulator.run, sample by sample."""
+    from flexlab.sim import build_closed_loop
+    from flexlab.sim.integrate import Simulator
+
+    cfg = typed([*TINY_MC, f"sim.integrator={integrator}", "montecarlo.block=2", "montecarlo.threads=2",
+                 "montecarlo.workers=1"])
+    runner.run(cfg, tmp_path / "batch.parquet", progress=False)
+    loop = build_closed_loop(cfg)
+    simulator = Simulator(loop, cfg.sim)
+    samples = draw_samples(cfg, *runner.starts(cfg))
+    direct = pd.DataFrame([runner.sample_row(loop, cfg, s, simulator.run(*runner.sample_inputs(loop, s)))
+                           for s in samples])
+    batch = pd.read_parquet(tmp_path / "batch.parquet")
+    assert set(batch["status"]) == {"ok", "diverged"}  # both kinds of run
+    pd.testing.assert_frame_equal(batch, direct)
+
+
+def test_blocks_cover_the_samples_in_order_with_work_for_every_worker():
+    cut = runner.blocks(list(range(10)), size=4, workers=2)
+    assert [list(b) for b in cut] == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9]]
+    assert [list(b) for b in runner.blocks(list(range(6)), size=250, workers=2)] == [[0, 1, 2], [3, 4, 5]]
+    assert [len(b) for b in runner.blocks(list(range(3)), size=250, workers=8)] == [1, 1, 1]
+
+
+def test_ray_backend_gives_the_local_table_row_by_row(mc_job, tmp_path):
+    """The same job's blocks as Ray tasks on a local instance (loopback, 2 CPUs): identical rows."""
+    cfg, run, _ = mc_job
+    on_ray = dataclasses.replace(cfg, montecarlo=dataclasses.replace(cfg.montecarlo, backend="ray", block=2))
+    runner.run(on_ray, tmp_path / "ray.parquet", progress=False)
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "ray.parquet"), pd.read_parquet(run.samples))
+
+
+def _refused(tmp_path, *overrides, python=("-m", "flexlab")):
+    import subprocess
+    import sys
+
+    from cli import ROOT
+
+    out = subprocess.run([sys.executable, *python, *TINY_MC, "montecarlo.backend=ray", *overrides,
+                          f"hydra.run.dir={tmp_path / 'job'}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr[-3000:]
+    assert not (tmp_path / "job" / runfiles.SAMPLES).exists()  # refused before any simulation
+    lines = [line for line in out.stderr.splitlines() if line.startswith("flexlab:")]
+    assert len(lines) == 1, out.stderr[-3000:]
+    return lines[0]
+
+
+def test_ray_backend_without_ray_says_how_to_install_it(tmp_path):
+    hide_ray = ("-c", "import sys, runpy; sys.modules['ray'] = None; sys.argv[0] = 'flexlab'; "
+                "runpy.run_module('flexlab', run_name='__main__')")
+    line = _refused(tmp_path, python=hide_ray)
+    assert "montecarlo.backend = 'ray'" in line and "pip install 'flexlab[ray]'" in line
+
+
+def test_ray_backend_with_an_unreachable_address_names_it(tmp_path):
+    import socket
+
+    with socket.socket() as probe:  # a loopback port nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    line = _refused(tmp_path, f"montecarlo.ray_address=127.0.0.1:{port}")
+    assert f"montecarlo.ray_address = '127.0.0.1:{port}'" in line and "no Ray cluster could be reached" in line
+
+
 def test_one_worker_gives_the_same_table(mc_job, tmp_path):
     cfg, run, _ = mc_job
     serial = dataclasses.replace(cfg, montecarlo=dataclasses.replace(cfg.montecarlo, workers=1))
@@ -179,16 +245,13 @@ def test_montecarlo_jobs_inside_a_joblib_sweep(tmp_path):
 
 def test_a_finished_run_beyond_the_P3_bounds_is_not_bounded():
     """'Bounded' uses claims.signal_bounds, as a single run's P3 does, not only the divergence bound."""
-    from flexlab.sim import build_closed_loop
-    from flexlab.sim.integrate import Simulator
-
     overrides = ["+experiment=montecarlo", "sim.T=2", "metrics.final_window_s=1", "montecarlo.samples=1",
                  "montecarlo.radii=[10.0]"]
     loose = typed([*overrides, *(f"claims.signal_bounds.{g}=1e5" for g in
                                  ("states", "estimates", "filters", "weights", "robust_terms", "lumped", "input"))])
     tight = typed([*overrides, "claims.signal_bounds.states=5"])
     sample = draw_samples(loose, *runner.starts(loose))[0]
-    rows = [runner.simulate_sample(Simulator(build_closed_loop(c), c.sim), c, sample) for c in (loose, tight)]
+    rows = [runner.simulate_block(c, [sample])[0] for c in (loose, tight)]
     assert rows[0]["status"] == rows[1]["status"] == "ok"
     assert rows[0]["sup_x"] == rows[1]["sup_x"] > 5
     assert rows[0]["bounded"] and not rows[1]["bounded"]

@@ -38,6 +38,19 @@ def _values(result: SimResult, name: str) -> np.ndarray:
     return result.states[:, result.state_names.index(name)]
 
 
+def finite_sup(values: np.ndarray) -> float:
+    """sup |v| over the finite entries of ``values`` (NaN if there are none).
+
+    One pass when every entry is finite (the usual case: the max of |v| is then finite), the
+    filtered pass otherwise; the same number either way.
+    """
+    top = np.abs(values).max(initial=-np.inf)
+    if np.isfinite(top):
+        return float(top)
+    finite = values[np.isfinite(values)]
+    return float(np.abs(finite).max()) if finite.size else math.nan
+
+
 def sups_over_bounds(result: SimResult, layout, bounds: dict[str, float]):
     """Per loop state and input: its sup |.| over the run and that sup / its group's bound.
 
@@ -49,9 +62,7 @@ def sups_over_bounds(result: SimResult, layout, bounds: dict[str, float]):
     sups, ratios = {}, {}
     for group, names in groups.items():
         for name in names:
-            values = _values(result, name)
-            finite = values[np.isfinite(values)]
-            sups[name] = float(np.abs(finite).max()) if finite.size else math.nan
+            sups[name] = finite_sup(_values(result, name))
             ratios[name] = sups[name] / bounds[group] if group in bounds else math.nan
     return groups, sups, ratios
 

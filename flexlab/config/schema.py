@@ -394,7 +394,16 @@ class MonteCarloConfig:
     # Uniform ranges of the true plant parameters, e.g. {K: [30, 50]}; the
     # observer and controller keep the nominal model. Empty: the config's plant.
     params: Dict[str, List[float]] = field(default_factory=dict)
-    workers: int = 0  # processes; 0 = every core
+    workers: int = 0  # processes (local) or Ray tasks at once; 0 = every core (of the Ray cluster with ray)
+    # Each worker runs blocks of up to `block` samples through the batch engine of sim.integrator,
+    # on `threads` threads (the compiled drivers release the GIL).
+    block: int = 250
+    threads: int = 1
+    # "local": joblib processes on this machine; "ray": the same blocks as Ray tasks (pip install 'flexlab[ray]').
+    backend: str = "local"
+    # With backend ray: null = start a local Ray instance; "auto" = the cluster this machine is part of;
+    # "HOST:PORT" = that cluster's head.
+    ray_address: Optional[str] = None
     flush_every: int = 50  # rows per write to the streamed table
 
 

@@ -233,6 +233,8 @@ RULES: dict[type, list[Rule]] = {
         Rule("params", lambda v, _: all(len(r) == 2 and r[0] <= r[1] for r in v.values()),
              "each range must be [low, high] with low <= high"),
         Rule("workers", lambda v, _: v >= 0, "must be >= 0 (0 = every core)"),
+        Rule("block", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
+        one_of("backend", ["local", "ray"]),
         Rule("flush_every", lambda v, _: v >= 1, "must be >= 1"),
     ],
 }

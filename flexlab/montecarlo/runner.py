@@ -1,26 +1,32 @@
-"""Run a Monte Carlo job: samples -> simulations in worker processes -> one streamed row each.
+"""Run a Monte Carlo job: samples -> blocks on the batch engine in workers -> one streamed row each.
 
-Each worker process builds the closed loop and its integrator once; every
-sample is then one call of :func:`simulate_sample`, which keeps only a row of numbers
-(the trajectory is dropped at once), so memory does not grow with N.  Rows
-come back in sample order and are streamed into ``samples.parquet``.
+The samples are cut into blocks of at most ``montecarlo.block``; a block is one task of a worker
+(``montecarlo.backend``: a joblib process on this machine, or a Ray task on a local Ray instance or a
+cluster, :mod:`flexlab.montecarlo.ray_backend`).  A worker builds the closed loop and the batch engine
+of ``sim.integrator`` once (:class:`flexlab.sim.batch.Batch`: one C call per sample for the compiled
+drivers, the mapped CVODES integrator otherwise) and runs each block through it on
+``montecarlo.threads`` threads.  Every sample becomes one row of numbers at once (:func:`sample_row`;
+the trajectory is dropped), so memory does not grow with N.  Blocks come back in sample order and
+their rows are streamed into ``samples.parquet``; a row does not depend on the backend, the block or
+the number of workers.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import threading
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Iterator, Sequence
 
 import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from flexlab import lifeline, runfiles
-from flexlab.claims.run_claims import within_bounds
+from flexlab.claims.run_claims import finite_sup, within_bounds
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.model.observer import per_block
@@ -28,24 +34,23 @@ from flexlab.provenance import config_hash
 from flexlab.montecarlo import summary
 from flexlab.montecarlo.samples import Sample, draw_samples
 from flexlab.sim import build_closed_loop
-from flexlab.sim.integrate import Simulator
-from flexlab.sim.result import Status
+from flexlab.sim.batch import Batch
+from flexlab.sim.closed_loop import ClosedLoop
+from flexlab.sim.result import SimResult, Status
 from flexlab.system import resolve
 
 ROW_METRICS = ("max_abs_s1", "max_abs_s1_final", "rms_s1_final", "max_abs_u")
 
 
-def _sup(values: np.ndarray) -> float:
-    finite = np.abs(values[np.isfinite(values)])
-    return float(finite.max()) if finite.size else np.nan
-
-
-def simulate_sample(simulator: Simulator, cfg: FlexlabConfig, sample: Sample) -> dict:
-    """One simulation -> one row: the sample, its status, sup-norms and tracking metrics."""
-    loop = simulator.loop
-    layout = loop.layout
+def sample_inputs(loop: ClosedLoop, sample: Sample) -> tuple[np.ndarray, np.ndarray]:
+    """The sample's runtime parameters (its true plant parameters, the rest as configured) and start state."""
     p = loop.with_params({f"plant.{name}": value for name, value in sample.params.items()})
-    result = simulator.run(p=p, x0=loop.start_state(sample.x0, sample.xhat0, p))
+    return p, loop.start_state(sample.x0, sample.xhat0, p)
+
+
+def sample_row(loop: ClosedLoop, cfg: FlexlabConfig, sample: Sample, result: SimResult) -> dict:
+    """One simulation -> one row: the sample, its status, sup-norms and tracking metrics."""
+    layout = loop.layout
     metrics = compute_metrics(result, cfg, layout)
     n_plant = len(layout.plant_states)
     estimates = [i for i, s in enumerate(layout.states) if s.group == "estimates"]
@@ -56,36 +61,53 @@ def simulate_sample(simulator: Simulator, cfg: FlexlabConfig, sample: Sample) ->
            **{f"xhat0_{i + 1}": float(v) for i, v in enumerate(sample.xhat0)},
            "status": result.status.value,
            "t_stop": np.nan if result.t_stop is None else float(result.t_stop),
-           "sup_x": _sup(result.states[:, :n_plant]),
-           "sup_xhat": _sup(result.states[:, estimates]) if estimates else np.nan,
-           "sup_state": _sup(result.states),
-           "sup_u": _sup(np.column_stack([result.signals[name] for name in layout.inputs]))}
+           "sup_x": finite_sup(result.states[:, :n_plant]),
+           "sup_xhat": finite_sup(result.states[:, estimates]) if estimates else np.nan,
+           "sup_state": finite_sup(result.states),
+           "sup_u": finite_sup(np.column_stack([result.signals[name] for name in layout.inputs]))}
     row["bounded"] = result.status is Status.OK and within_bounds(result, layout, cfg.claims.signal_bounds)
     row.update({k: np.nan if metrics[k] is None else float(metrics[k]) for k in ROW_METRICS})
     row["message"] = result.message
     return row
 
 
-_LOCAL = threading.local()  # per worker (process or thread): the loop built for the job's config
+_LOCAL = threading.local()  # per worker (process or thread): the batch engine built for the job's config
 
 
-def _simulator(cfg: FlexlabConfig) -> Simulator:
-    """This worker's simulator for ``cfg``, built on its first sample."""
+def _batch(cfg: FlexlabConfig) -> Batch:
+    """This worker's batch engine for ``cfg``, built on its first block (the trajectory itself is the record)."""
     key = config_hash(cfg)
     if getattr(_LOCAL, "key", None) != key:
-        _LOCAL.key, _LOCAL.simulator = key, Simulator(build_closed_loop(cfg), cfg.sim)
-    return _LOCAL.simulator
+        _LOCAL.key = key
+        _LOCAL.batch = Batch(build_closed_loop(cfg), cfg, engine=cfg.sim.integrator, workers=cfg.montecarlo.threads,
+                             block=cfg.montecarlo.block, measure=lambda result: result)
+    return _LOCAL.batch
 
 
-def _run_sample(cfg: FlexlabConfig, sample: Sample, job_pid: int) -> dict:
+def simulate_block(cfg: FlexlabConfig, samples: Sequence[Sample]) -> list[dict]:
+    """The rows of a block of samples, in order, from one batch of the worker's engine."""
+    batch = _batch(cfg)
+    loop = batch.loop
+    inputs = [sample_inputs(loop, s) for s in samples]
+    P, X0 = np.array([p for p, _ in inputs]), np.array([x0 for _, x0 in inputs])
+    return [sample_row(loop, cfg, s, result) for s, result in zip(samples, batch.metrics(P, X0))]
+
+
+def _local_block(cfg: FlexlabConfig, samples: Sequence[Sample], job_pid: int) -> list[dict]:
     if os.getpid() != job_pid:  # a worker process: it must not outlive a killed job
         lifeline.die_with(job_pid)
-    return simulate_sample(_simulator(cfg), cfg, sample)
+    return simulate_block(cfg, samples)
 
 
 def worker_count(cfg: FlexlabConfig, n_samples: int) -> int:
     wanted = cfg.montecarlo.workers or os.cpu_count() or 1
     return max(1, min(wanted, n_samples))
+
+
+def blocks(samples: Sequence[Sample], size: int, workers: int) -> list[Sequence[Sample]]:
+    """Consecutive blocks of at most ``size`` samples, and at least one per worker when there are enough."""
+    size = max(1, min(size, math.ceil(len(samples) / workers)))
+    return [samples[i:i + size] for i in range(0, len(samples), size)]
 
 
 def starts(cfg: FlexlabConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -97,27 +119,47 @@ def starts(cfg: FlexlabConfig) -> tuple[np.ndarray, np.ndarray]:
     return system.plant.x0(), per_block(cfg.observer.xhat0, form.blocks, form.block_size, "observer.xhat0").ravel()
 
 
+def _local_rows(cfg: FlexlabConfig, work: list[Sequence[Sample]], workers: int) -> Iterator[list[dict]]:
+    # joblib's loky processes, blocks back in order (a generator).  Inside a joblib sweep's worker,
+    # joblib runs this nested call on threads instead, so the cores are not oversubscribed.
+    return Parallel(n_jobs=workers, return_as="generator", batch_size=1)(
+        delayed(_local_block)(cfg, block, os.getpid()) for block in work)
+
+
 def run(cfg: FlexlabConfig, table: Path, progress: bool = True) -> int:
-    """Simulate every sample, streaming rows into ``table``; return the number of rows."""
-    samples = draw_samples(cfg, *starts(cfg))
-    workers = worker_count(cfg, len(samples))
-    bar = tqdm(total=len(samples), desc=f"monte carlo ({workers} proc)", unit="sim", file=sys.stderr,
-               mininterval=0.5, disable=not progress)
-    # joblib's loky processes: rows come back in sample order (a generator), one sample per
-    # task since runs take milliseconds to seconds.  Inside a joblib sweep's worker, joblib
-    # runs this nested call on threads instead, so the cores are not oversubscribed.
-    rows = Parallel(n_jobs=workers, return_as="generator", batch_size=1)(
-        delayed(_run_sample)(cfg, s, os.getpid()) for s in samples)
-    with runfiles.TableStream(table, cfg.montecarlo.flush_every) as stream:
-        _consume(rows, stream, bar)
-    bar.close()
+    """Simulate every sample, streaming rows into ``table``; return the number of rows.
+
+    With ``montecarlo.backend = ray`` the Ray cluster is reached first: a missing Ray or an
+    unreachable address is a :class:`~flexlab.config.validate.ConfigError` before any simulation.
+    """
+    mc = cfg.montecarlo
+    cluster = None
+    if mc.backend == "ray":
+        from flexlab.montecarlo.ray_backend import RayCluster
+
+        cluster = RayCluster.connect(mc.ray_address, mc.workers or None)
+    try:
+        samples = draw_samples(cfg, *starts(cfg))
+        workers = cluster.workers(len(samples), mc.threads) if cluster else worker_count(cfg, len(samples))
+        work = blocks(samples, mc.block, workers)
+        where = f"{workers} Ray CPUs" if cluster else f"{workers} proc"
+        bar = tqdm(total=len(samples), desc=f"monte carlo ({where})", unit="sim", file=sys.stderr,
+                   mininterval=0.5, disable=not progress)
+        rows = cluster.map(simulate_block, cfg, work, mc.threads) if cluster else _local_rows(cfg, work, workers)
+        with runfiles.TableStream(table, mc.flush_every) as stream:
+            _consume(rows, stream, bar)
+        bar.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
     return stream.count
 
 
-def _consume(rows, stream: runfiles.TableStream, bar) -> None:
-    for row in rows:
-        stream.append(row)
-        bar.update(1)
+def _consume(blocks_of_rows, stream: runfiles.TableStream, bar) -> None:
+    for rows in blocks_of_rows:
+        for row in rows:
+            stream.append(row)
+        bar.update(len(rows))
 
 
 def run_and_write(cfg: FlexlabConfig, folder: Path, overrides: Sequence[str] = (), progress: bool = True) -> str:
