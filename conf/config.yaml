@@ -7,7 +7,8 @@ defaults:
   - controller: nn_dsc
   - reference: sine
   - sim: default
-  - override hydra/launcher: joblib   # multirun: local processes; ray / slurm: see conf/hydra/launcher/
+  - override hydra/launcher: local    # multirun: local processes (joblib), complete jobs not started; ray / slurm: see conf/hydra/launcher/
+  - override hydra/sweeper: planned   # Hydra's basic sweeper, each job composed once (hydra_plugins/flexlab_launch)
   - _self_
 
 hydra:

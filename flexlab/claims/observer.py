@@ -14,6 +14,8 @@ applicable`` throughout for state feedback (:func:`observer_not_applicable`).
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 from dataclasses import dataclass
 
@@ -27,6 +29,7 @@ from flexlab.config.schema import FlexlabConfig
 from flexlab.model.observer import error_matrix, gain_matrix, in_configured_convention
 from flexlab.model.observer_design import linearisation, observer_gain
 from flexlab.model.plant import CanonicalForm, PlantParams
+from flexlab.runfiles import jsonable
 from flexlab.sim.result import SimResult
 from flexlab.system import operating_box, plant_model
 
@@ -59,8 +62,26 @@ class ObserverAnalysis:
     lmi: LMICertificate | None  # None: the hull has more vertices than claims.max_hull_vertices
 
 
+_ANALYSES: dict[str, ObserverAnalysis] = {}  # this process's analyses by what they depend on
+_KEPT = 8
+
+
 def analyse_observer(cfg: FlexlabConfig) -> ObserverAnalysis:
-    """Gain, A, Jacobian hull over the box and both certificates, from the nominal model."""
+    """Gain, A, Jacobian hull over the box and both certificates, from the nominal model.
+
+    A function of ``plant``, ``observer`` and ``claims`` alone, so it is computed once per process
+    for them: the jobs of a sweep over controller gains (one worker runs many) share one LMI.
+    """
+    key = json.dumps(jsonable({k: dataclasses.asdict(getattr(cfg, k)) for k in ("plant", "observer", "claims")}),
+                     sort_keys=True)
+    if key not in _ANALYSES:
+        if len(_ANALYSES) >= _KEPT:
+            _ANALYSES.pop(next(iter(_ANALYSES)))
+        _ANALYSES[key] = _analyse(cfg)
+    return _ANALYSES[key]
+
+
+def _analyse(cfg: FlexlabConfig) -> ObserverAnalysis:
     c = cfg.claims
     plant = plant_model(cfg)
     form = plant.canonical_form(cfg.observer.coupling)

@@ -27,6 +27,7 @@ from flexlab.sweep import job as job_states
 
 CLAIM_PREFIX = "claim:"
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+PLANNED_SWEEPER = "hydra_plugins.flexlab_launch.PlannedSweeper"  # the basic sweeper's jobs, composed once (the default)
 META_COLUMNS = ("job", "status", "message")
 NOT_PLOTTED = ("t_stop", "t_end")  # null / the horizon for every completed run, by definition
 PROVENANCE_COLUMNS = ("config_hash", "wall_time_s", "git_commit", "git_dirty", "job_dir")
@@ -74,7 +75,7 @@ def sweep_plan(cfg: dict) -> list[list[str]] | None:
 
     hydra_cfg = cfg.get("hydra", {})
     sweeper = hydra_cfg.get("sweeper", {}) or {}
-    if sweeper.get("_target_") != BASIC_SWEEPER:
+    if sweeper.get("_target_") not in (BASIC_SWEEPER, PLANNED_SWEEPER):
         return None
     params = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]
     arguments = params + list(hydra_cfg.get("overrides", {}).get("task", []))

@@ -14,11 +14,15 @@ Registered in ``conf/config.yaml`` under ``hydra.callbacks.sweep_report``.
   ``python -m flexlab.report <sweep_dir>`` would, each job folder checked
   against the config hash the sweep defines for it.  A report that fails
   ends the sweep with exit status 1 and says why; with ``run.publish=true``
-  the report is then published to ``publish_dir`` (:mod:`flexlab.publish`).
+  the report is then published to ``publish_dir`` (:mod:`flexlab.publish`).  A resume that
+  finds the report made from exactly its inputs (every job complete for the config hash the
+  sweep defines, the same ranking options, the same clean commit: ``.report_inputs.json``) does
+  not make it again.
 """
 
 from __future__ import annotations
 
+import hashlib
 import sys
 from pathlib import Path
 from typing import Any
@@ -26,10 +30,11 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from flexlab import publish, runguard
+from flexlab import provenance, publish, runfiles, runguard
 from flexlab.sweep import plan
 
 SHOWN = 10  # invalid jobs listed in the error
+REPORT_INPUTS = ".report_inputs.json"  # what the sweep report in the folder was made from
 
 
 class SweepReportCallback(Callback):
@@ -53,25 +58,53 @@ class SweepReportCallback(Callback):
             runguard.publish_allowed(self.publish_dir)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        from flexlab.sweep.report import write_sweep_report  # pandas, matplotlib: here, not in every job
-
         sweep_dir = Path(str(config.hydra.sweep.dir))
         try:
             jobs = self._jobs if self._jobs is not None else plan.planned_jobs(config)
             expected = None if jobs is None else {n: job.config_hash for n, job in enumerate(jobs)}
-            folder = write_sweep_report(sweep_dir, self.primary_metric, maximize=self.maximize,
-                                        expected=expected or {})
+            inputs, stamp = self.report_inputs(sweep_dir, expected), sweep_dir / REPORT_INPUTS
+            if inputs is not None and stamp.exists() and runfiles.read_json(stamp) == inputs:
+                print(f"flexlab: sweep report up to date (made from these very results) -> "
+                      f"{runfiles.SweepFolder(sweep_dir).report}")
+                folder = None
+            else:
+                from flexlab.sweep.report import write_sweep_report  # pandas, matplotlib: here, not in every job
+
+                stamp.unlink(missing_ok=True)
+                folder = write_sweep_report(sweep_dir, self.primary_metric, maximize=self.maximize,
+                                            expected=expected or {})
+                if inputs is not None:
+                    runfiles.write_json(stamp, {**inputs, "report_sha256": _sha256(folder.report)})
         except Exception as err:  # noqa: BLE001 - Hydra would print a warning and exit 0
             print(f"flexlab: the sweep report failed ({type(err).__name__}: {err}); the jobs' results are in "
                   f"{sweep_dir}. Regenerate it with `python -m flexlab.report {sweep_dir}`", file=sys.stderr)
             sys.exit(1)
-        print(f"flexlab: sweep report -> {folder.report}")
+        if folder is not None:
+            print(f"flexlab: sweep report -> {folder.report}")
         if publishing(config):
             try:
                 print(f"flexlab: published -> {publish.publish(sweep_dir, Path(self.publish_dir))}")
             except publish.PublishError as err:
                 print(f"flexlab: not published: {err}", file=sys.stderr)
                 sys.exit(2)
+
+    def report_inputs(self, sweep_dir: Path, expected: dict[int, str | None] | None) -> dict | None:
+        """What the report is made of, when that is fully known: every planned job complete for its
+        hash, the ranking options, a clean commit of flexlab (None otherwise: the report is made)."""
+        if not expected or any(h is None or runfiles.RunFolder(sweep_dir / str(n)).complete_hash() != h
+                               for n, h in expected.items()):
+            return None
+        git = provenance.git_state()
+        if not git["commit"] or git["dirty"] is not False:
+            return None
+        report = runfiles.SweepFolder(sweep_dir).report
+        return {"jobs": {str(n): h for n, h in expected.items()}, "primary_metric": self.primary_metric,
+                "maximize": self.maximize, "commit": git["commit"],
+                "report_sha256": _sha256(report) if report.exists() else None}
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def publishing(config: DictConfig) -> bool:

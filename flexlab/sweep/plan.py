@@ -10,6 +10,7 @@ same folder) is ``stale``, not a result of this sweep.
 
 from __future__ import annotations
 
+import copy
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,23 +45,104 @@ def config_loader() -> Iterator:
         yield GlobalHydra.instance().config_loader()
 
 
+def _without_hydra(cfg: DictConfig) -> DictConfig:
+    with read_write(cfg), open_dict(cfg):
+        del cfg["hydra"]  # as Hydra does before it calls the task function
+    return cfg
+
+
+class JobComposer:
+    """Each job's config as Hydra's ``load_sweep_config`` makes it (without the ``hydra`` node), cheaply.
+
+    Hydra composes a job in two stages (``ConfigLoaderImpl._load_configuration_impl``): the defaults
+    list that the group overrides choose is merged into one config, then the value overrides are
+    applied in order.  A sweep over values repeats the first stage, ~0.1 s, for every job; here it is
+    done once per distinct set of group overrides, and each job only copies it and applies its values.
+    The first job of each such set is also composed by Hydra in full and compared: if the two differ
+    (a Hydra whose internals changed), every job of that set is composed in full.
+    """
+
+    def __init__(self, loader, sweep_cfg: DictConfig):
+        self.loader, self.sweep_cfg = loader, sweep_cfg
+        self.name = sweep_cfg.hydra.job.config_name
+        self.hydra_overrides = list(OmegaConf.to_container(sweep_cfg.hydra.overrides.hydra))
+        self._bases: dict[tuple[str, ...], DictConfig | None] = {}  # None: compose in full
+        self._repo = None  # the config repository on the sweep's search path (the same for every job)
+
+    def full(self, overrides: list[str]) -> DictConfig:
+        """Hydra's own composition of the job."""
+        return _without_hydra(self.loader.load_sweep_config(self.sweep_cfg, list(overrides)))
+
+    def compose(self, overrides: list[str]) -> DictConfig:
+        from hydra._internal.defaults_list import Overrides
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        if self._repo is None:
+            parsed, self._repo = self.loader._parse_overrides_and_create_caching_repo(
+                self.name, self.hydra_overrides + list(overrides))
+        else:
+            parsed = OverridesParser.create().parse_overrides(self.hydra_overrides + list(overrides))
+        repo = self._repo
+        values = [o for o in Overrides(repo, parsed).config_overrides if not o.is_hydra_override()]
+        chosen = {id(o) for o in values}
+        key = tuple(o.input_line for o in parsed if id(o) not in chosen)
+        if key not in self._bases:
+            base = self._base(parsed, repo)
+            self._bases[key] = base if self._apply(base, values) == OmegaConf.to_container(
+                self.full(overrides), resolve=False) else None
+        base = self._bases[key]
+        return self.full(overrides) if base is None else self._apply(base, values, container=False)
+
+    def _base(self, parsed, repo) -> DictConfig:
+        from hydra._internal.defaults_list import create_defaults_list
+
+        defaults = create_defaults_list(repo=repo, config_name=self.name, overrides_list=parsed,
+                                        prepend_hydra=True, skip_missing=False)
+        base = self.loader._compose_config_from_defaults_list(defaults=defaults.defaults, repo=repo)
+        OmegaConf.set_struct(base, True)
+        return _without_hydra(base)
+
+    @staticmethod
+    def _apply(base: DictConfig, values, container: bool = True):
+        from hydra._internal.config_loader_impl import ConfigLoaderImpl
+
+        cfg = copy.deepcopy(base)
+        ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
+        return OmegaConf.to_container(cfg, resolve=False) if container else cfg
+
+
 def planned_jobs(sweep_cfg: DictConfig) -> list[PlannedJob] | None:
     """Every job of the sweep, in Hydra's order (None: another sweeper, whose jobs are not known in advance)."""
     from flexlab.sweep.aggregate import sweep_plan  # pandas: not in the sweep's jobs, which import this module
     plan = sweep_plan(OmegaConf.to_container(sweep_cfg, resolve=False))
-    if plan is None:
-        return None
-    jobs = []
+    return None if plan is None else plan_jobs(sweep_cfg, plan)
+
+
+# This process's valid jobs by (sweep config, overrides): the callback plans the sweep before it
+# starts, the sweeper checks each batch, the report's stale check needs the hashes again.
+_PLANNED: dict[tuple[str, tuple[str, ...]], PlannedJob] = {}
+
+
+def plan_jobs(sweep_cfg: DictConfig, job_overrides, strict: bool = False) -> list[PlannedJob]:
+    """The config hash (or the one-line error) of each job of ``sweep_cfg`` given by its overrides.
+
+    ``strict``: an override that cannot be composed raises, as Hydra's own check of a batch does;
+    otherwise it is that job's error like any invalid value.  A valid job is composed once per process.
+    """
+    jobs, sweep = [], OmegaConf.to_yaml(sweep_cfg)
     with config_loader() as loader:
-        for overrides in plan:
+        composer = JobComposer(loader, sweep_cfg)
+        for overrides in job_overrides:
+            if (known := _PLANNED.get((sweep, tuple(overrides)))) is not None:
+                jobs.append(known)
+                continue
+            composed = composer.compose(list(overrides)) if strict else None
             try:
-                job_cfg = loader.load_sweep_config(sweep_cfg, list(overrides))
-                with read_write(job_cfg), open_dict(job_cfg):
-                    del job_cfg["hydra"]  # as Hydra does before it calls the task function
-                typed = flexlab_config.to_typed(job_cfg)
+                typed = flexlab_config.to_typed(composed if strict else composer.compose(list(overrides)))
                 if typed.comparison is None:
                     resolve(typed)  # the combination checks a single run makes before any work
                 jobs.append(PlannedJob(list(overrides), config_hash(typed)))
+                _PLANNED[(sweep, tuple(overrides))] = jobs[-1]
             except Exception as err:  # noqa: BLE001 - a configuration error becomes the job's one line
                 line = one_line(err)
                 if line is None:
