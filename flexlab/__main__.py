@@ -44,6 +44,12 @@ def verdicts(claims) -> str:
     return " ".join(f"{c.id}={c.verdict.value}" for c in claims)
 
 
+def crosscheck_line(cc) -> str:
+    """'cross-check bdf rtol 1e-11: metrics disagreeing: none; fragile verdicts: P4'."""
+    return (f"cross-check {cc.integrator} rtol {cc.rtol:g}: metrics disagreeing: {', '.join(cc.disagreeing) or 'none'}; "
+            f"fragile verdicts: {', '.join(cc.fragile) or 'none'}")
+
+
 def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
     """Compose each variant (this run's overrides + its own), run them as one job."""
     variants = {v.label: flexlab_config.to_typed(hydra.compose("config", overrides=[*overrides, *v.overrides]))
@@ -54,6 +60,8 @@ def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> 
         m = o.metrics
         print(f"flexlab: {label}: status={m['status']} max|s1|_final={m['max_abs_s1_final']:.4g} "
               f"max|u|={m['max_abs_u']:.4g}")
+        if o.crosscheck is not None:
+            print(f"flexlab: {label}: {crosscheck_line(o.crosscheck)}")
     for claim in comparison.claims:
         print(f"flexlab: {claim.id} {claim.verdict.value}: {claim.detail}")
     return "ok"
@@ -81,6 +89,8 @@ def run_simulation(typed: FlexlabConfig, overrides: list[str], folder: Path, for
     print(f"flexlab: {typed.run.name}: status={m['status']} max|s1|_final={m['max_abs_s1_final']:.4g} "
           f"rms(s1)_final={m['rms_s1_final']:.4g} max|u|={m['max_abs_u']:.4g}")
     print(f"flexlab: {typed.run.name}: {verdicts(outcome.claims)}")
+    if outcome.crosscheck is not None:
+        print(f"flexlab: {typed.run.name}: {crosscheck_line(outcome.crosscheck)}")
     return m["status"]
 
 

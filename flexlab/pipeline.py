@@ -8,6 +8,7 @@ with ``run.mode: certify`` goes through :func:`certify` and
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,9 +16,10 @@ from typing import Sequence
 
 from flexlab import runfiles
 from flexlab.claims import Claim, judge_design, judge_run
+from flexlab.claims.crosscheck import CrossCheck, compare, crosscheck_sim
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
-from flexlab.report.claims_report import certificate_report, observer_section, verdict_table
+from flexlab.report.claims_report import certificate_report, crosscheck_section, observer_section, verdict_table
 from flexlab.report.run_report import config_yaml, run_report
 from flexlab.sim import ClosedLoop, SimResult, build_closed_loop
 from flexlab.sim.integrate import Simulator
@@ -31,6 +33,7 @@ class RunOutcome:
     metrics: dict
     timings: dict[str, float] = field(default_factory=dict)
     claims: list[Claim] = field(default_factory=list)
+    crosscheck: CrossCheck | None = None  # with sim.crosscheck
 
 
 @dataclass
@@ -54,7 +57,22 @@ def execute(cfg: FlexlabConfig) -> RunOutcome:
     judged = time.perf_counter()
     claims = judge_run(cfg, loop, result, metrics)
     timings["claims"] = time.perf_counter() - judged
-    return RunOutcome(cfg, loop, result, metrics, timings, claims)
+    checked = None
+    if cfg.sim.crosscheck is not None:
+        start = time.perf_counter()
+        checked, claims = cross_check(cfg, loop, metrics, claims)
+        timings[f"cross-check ({checked.integrator}, rtol {checked.rtol:g}) + its claims"] = time.perf_counter() - start
+    return RunOutcome(cfg, loop, result, metrics, timings, claims, checked)
+
+
+def cross_check(cfg: FlexlabConfig, loop: ClosedLoop, metrics: dict,
+                claims: list[Claim]) -> tuple[CrossCheck, list[Claim]]:
+    """The run again with ``sim.crosscheck`` at 100 x tighter tolerances, its claims judged, both compared."""
+    second_cfg = dataclasses.replace(cfg, sim=crosscheck_sim(cfg.sim))
+    result = Simulator(loop, second_cfg.sim).run()
+    second = compute_metrics(result, second_cfg, loop.layout)
+    return compare(cfg, loop.layout, metrics, second, claims, judge_run(second_cfg, loop, result, second),
+                   result.status.value)
 
 
 def certify(cfg: FlexlabConfig) -> CertifyOutcome:
@@ -79,6 +97,8 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
     runfiles.write_parquet(run.timeseries, result.frame())
     runfiles.write_json(run.metrics, outcome.metrics)
     runfiles.write_json(run.claims, _claims_json(outcome.claims))
+    if outcome.crosscheck is not None:
+        runfiles.write_json(run.crosscheck, outcome.crosscheck.to_dict())
     runfiles.write_text(run.config, config_yaml(cfg))
     names: list[str] = []
     if cfg.run.figures:
@@ -90,7 +110,8 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
         outcome.timings["figures"] = time.perf_counter() - start
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
     runfiles.write_text(run.report, run_report(cfg, outcome.metrics, names, outcome.timings, overrides,
-                                               verdicts=verdicts, sections=observer_section(outcome.claims),
+                                               verdicts=verdicts, sections=crosscheck_section(outcome.crosscheck)
+                                               + observer_section(outcome.claims),
                                                system=outcome.loop.system))
     return run
 

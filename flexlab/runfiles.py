@@ -30,6 +30,7 @@ METRICS = "metrics.json"
 REPORT = "report.md"
 CONFIG = "config.yaml"
 CLAIMS = "claims.json"
+CROSSCHECK = "crosscheck.json"  # with sim.crosscheck: the run repeated by a second integrator, compared
 FIGURES = "figures"
 # Written last by every job: its presence (with a matching config hash) means
 # the job's result is complete, so a resumed sweep may skip it.
@@ -67,6 +68,10 @@ class RunFolder:
     @property
     def claims(self) -> Path:
         return self.root / CLAIMS
+
+    @property
+    def crosscheck(self) -> Path:
+        return self.root / CROSSCHECK
 
     @property
     def figures(self) -> Path:

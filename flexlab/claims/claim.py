@@ -32,10 +32,22 @@ class Claim:
     detail: str  # one line: the comparison and its outcome
     # The numbers behind the verdict (eigenvalues, P, vertices ...), plain JSON values.
     evidence: dict = field(default_factory=dict)
+    # With sim.crosscheck: the same claim judged on the run repeated by a second integrator at 100 x
+    # tighter tolerances (integrator, rtol, atol, verdict, value; flexlab.claims.crosscheck).
+    crosscheck: dict | None = None
+
+    @property
+    def fragile(self) -> bool:
+        """Does the verdict change with the numerics (the cross-check's verdict differs)?"""
+        return self.crosscheck is not None and self.crosscheck["verdict"] != self.verdict.value
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["verdict"] = self.verdict.value
+        if self.crosscheck is None:
+            del d["crosscheck"]
+        else:
+            d["fragile"] = self.fragile
         return d
 
 

@@ -312,6 +312,9 @@ class SimConfig:
     # Memory a run may hold for its output grid (states and logged signals) and its sensor-noise
     # samples; a horizon, grid or noise step beyond it is refused before the simulation [MiB].
     memory_budget_mib: float = 2048.0
+    # null, or an integrator that repeats the run at rtol / 100, atol / 100: every claim judged again
+    # and the headline metrics compared (flexlab.claims.crosscheck); a verdict that differs is "fragile".
+    crosscheck: Optional[str] = None
 
 
 LOOSEST_RTOL, LOOSEST_ATOL = 1e-4, 1e-6
@@ -336,6 +339,8 @@ class ClaimsConfig:
     signal_bounds: Dict[str, float] = field(default_factory=lambda: {
         "states": 50.0, "estimates": 50.0, "filters": 100.0, "weights": 100.0,
         "robust_terms": 100.0, "lumped": 1.0e4, "input": 500.0})
+    # sim.crosscheck: a headline metric agrees when |a - b| / max(|a|, |b|) <= this.
+    crosscheck_rtol: float = 1e-4
     # P3 growth check: a signal whose peak over the last window exceeds its peak over the
     # window before by more than growth_tol (relative) is still growing.  One period of
     # the paper's sin t by default, so both windows see the same phases.

@@ -19,10 +19,38 @@ VERDICT_MARK = {Verdict.HOLDS: "holds", Verdict.FAILS: "**fails**", Verdict.INCO
                 Verdict.NOT_APPLICABLE: "not applicable"}
 
 
+def _verdict(c: Claim) -> str:
+    """The verdict, and when it changes with the numerics (sim.crosscheck) what the second run says."""
+    if not c.fragile:
+        return VERDICT_MARK[c.verdict]
+    x = c.crosscheck
+    return f"{VERDICT_MARK[c.verdict]}, **fragile**: {x['verdict']} with {x['integrator']} rtol {x['rtol']:g}"
+
+
 def verdict_table(claims: Sequence[Claim]) -> str:
-    """One row per claim: id, verdict, measured value, threshold, one-line detail."""
+    """One row per claim: id, verdict (marked fragile when a cross-check disagrees), value, threshold, detail."""
     return table(["claim", "verdict", "value", "threshold", "detail"],
-                 [(c.id, VERDICT_MARK[c.verdict], c.value, c.threshold, c.detail) for c in claims])
+                 [(c.id, _verdict(c), c.value, c.threshold, c.detail) for c in claims])
+
+
+def crosscheck_section(cc) -> str:
+    """The run against its repetition by a second integrator (sim.crosscheck): metrics, then verdicts."""
+    if cc is None:
+        return ""
+    second = f"{cc.integrator} rtol {cc.rtol:g}"
+    fragile = ", ".join(cc.fragile) or "none"
+    lines = ["## Cross-check", "",
+             f"The run repeated by `{cc.integrator}` at 100 x tighter tolerances (rtol {cc.rtol:g}, atol "
+             f"{cc.atol:g}; status {cc.status}). A metric agrees when its relative difference is at most "
+             f"{cc.threshold:g} (`claims.crosscheck_rtol`); a claim whose verdict differs is fragile. "
+             f"Metrics that disagree: {', '.join(cc.disagreeing) or 'none'}; fragile claims: {fragile}.", "",
+             table(["metric", cc.reference, second, "relative difference", "agree"],
+                   [(m["metric"], m["value"], m["crosscheck"], m["rel_diff"], "yes" if m["agree"] else "**no**")
+                    for m in cc.metrics]), "",
+             table(["claim", cc.reference, second, "value", "value (cross-check)", "fragile"],
+                   [(c["id"], c["verdict"], c["crosscheck_verdict"], c["value"], c["crosscheck_value"],
+                     "**yes**" if c["fragile"] else "no") for c in cc.claims])]
+    return "\n".join(lines) + "\n\n"
 
 
 def _complex(pair) -> str:

@@ -1,0 +1,100 @@
+"""Verdicts that check their own numerics: the run again with a second integrator, 100 x tighter.
+
+With ``sim.crosscheck: <integrator>`` the run is repeated by that integrator at ``sim.rtol / 100`` and
+``sim.atol / 100`` (same loop, parameters, start and grid).  Two things are compared:
+
+- the headline metrics (final-window max |s1| and RMS s1, max |u|, the final-window max of every
+  estimation error): they *agree* when their relative difference |a - b| / max(|a|, |b|) is at most
+  ``claims.crosscheck_rtol`` (1e-4 by default, the agreement the benchmark asks of every route;
+  the reference integrators agree to ~1e-7 on the paper's runs), or when neither run reached the
+  final window;
+- every claim's verdict, judged again on the second run: a verdict that differs is *fragile* (it
+  depends on the numerics, not on the system).  Such a claim keeps its own verdict and value and
+  carries the second run's in ``crosscheck``, with ``fragile: true`` (``claims.json``, the verdict table).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from flexlab.claims.claim import Claim
+from flexlab.config.schema import FlexlabConfig, SimConfig
+
+TIGHTER = 100.0  # the second run's tolerances are the run's divided by this
+TRACKING = ("max_abs_s1_final", "rms_s1_final", "max_abs_u")
+
+
+def crosscheck_sim(sim: SimConfig) -> SimConfig:
+    """The second run's settings: integrator ``sim.crosscheck``, tolerances 100 x tighter, no further cross-check."""
+    return dataclasses.replace(sim, integrator=sim.crosscheck, rtol=sim.rtol / TIGHTER, atol=sim.atol / TIGHTER,
+                               crosscheck=None)
+
+
+def headline_metrics(layout) -> list[str]:
+    """The metrics compared: tracking, effort, and the final-window max of each estimation error."""
+    return [*TRACKING, *(f"max_abs_{e}_final" for e in layout.estimation_errors)]
+
+
+def relative_difference(a, b) -> float | None:
+    """|a - b| / max(|a|, |b|) (0 when both are 0); None when a run has no value (NaN or None)."""
+    if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in (a, b)):
+        return None
+    scale = max(abs(a), abs(b))
+    return 0.0 if scale == 0 else abs(a - b) / scale
+
+
+def _missing(v) -> bool:
+    return v is None or (isinstance(v, float) and math.isnan(v))
+
+
+@dataclass(frozen=True)
+class CrossCheck:
+    """The second run and how it compares with the first."""
+
+    integrator: str  # the second run's
+    rtol: float
+    atol: float
+    reference: str  # the first run's integrator and tolerance, for the reader
+    status: str  # the second run's status
+    threshold: float  # claims.crosscheck_rtol
+    metrics: list[dict]  # metric, value, crosscheck, rel_diff, agree
+    claims: list[dict]  # id, verdict, crosscheck_verdict, value, crosscheck_value, fragile
+
+    @property
+    def fragile(self) -> list[str]:
+        return [c["id"] for c in self.claims if c["fragile"]]
+
+    @property
+    def disagreeing(self) -> list[str]:
+        return [m["metric"] for m in self.metrics if not m["agree"]]
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "fragile_claims": self.fragile, "disagreeing_metrics": self.disagreeing}
+
+
+def compare(cfg: FlexlabConfig, layout, metrics: dict, second: dict, claims: Sequence[Claim],
+            second_claims: Sequence[Claim], second_status: str) -> tuple[CrossCheck, list[Claim]]:
+    """The cross-check record, and the claims with the second run's verdict and value attached."""
+    threshold, sim = cfg.claims.crosscheck_rtol, crosscheck_sim(cfg.sim)
+    rows = []
+    for name in headline_metrics(layout):
+        a, b = metrics.get(name), second.get(name)
+        diff = relative_difference(a, b)
+        rows.append({"metric": name, "value": a, "crosscheck": b, "rel_diff": diff,
+                     "agree": (diff is not None and diff <= threshold) or (_missing(a) and _missing(b))})
+    by_id = {c.id: c for c in second_claims}
+    annotated, verdicts = [], []
+    for claim in claims:
+        other = by_id[claim.id]
+        record = {"integrator": sim.integrator, "rtol": sim.rtol, "atol": sim.atol,
+                  "verdict": other.verdict.value, "value": other.value}
+        annotated.append(dataclasses.replace(claim, crosscheck=record))
+        verdicts.append({"id": claim.id, "verdict": claim.verdict.value, "crosscheck_verdict": other.verdict.value,
+                         "value": claim.value, "crosscheck_value": other.value,
+                         "fragile": other.verdict is not claim.verdict})
+    reference = f"{cfg.sim.integrator} rtol {cfg.sim.rtol:g}"
+    return (CrossCheck(sim.integrator, sim.rtol, sim.atol, reference, second_status, threshold, rows, verdicts),
+            annotated)

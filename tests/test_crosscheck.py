@@ -1,0 +1,90 @@
+"""sim.crosscheck: the run repeated by a second integrator 100 x tighter; metrics compared, fragile verdicts shown."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from flexlab import compare, config, pipeline, runfiles
+from flexlab.claims.crosscheck import crosscheck_sim, relative_difference
+from flexlab.config.schema import ComparisonConfig, ComparisonVariant
+from flexlab.config.validate import ConfigError
+
+SHORT = ["+experiment=paper", "sim.T=6", "metrics.final_window_s=2", "claims.growth_window_s=2", "run.figures=false"]
+
+
+def typed(*overrides):
+    return config.to_typed(config.compose([*SHORT, *overrides]))
+
+
+def test_off_by_default_and_claims_json_unchanged(tmp_path):
+    outcome = pipeline.execute(typed())
+    assert outcome.crosscheck is None and all(c.crosscheck is None for c in outcome.claims)
+    run = pipeline.write(outcome, tmp_path / "run")
+    assert not run.crosscheck.exists()
+    assert all("fragile" not in c and "crosscheck" not in c for c in runfiles.read_json(run.claims))
+    assert "## Cross-check" not in run.report.read_text()
+
+
+def test_a_second_integrator_tighter_agrees_on_every_headline_metric(tmp_path):
+    cfg = typed("sim.crosscheck=bdf")
+    second = crosscheck_sim(cfg.sim)
+    assert (second.integrator, second.rtol, second.atol) == ("bdf", cfg.sim.rtol / 100, cfg.sim.atol / 100)
+    outcome = pipeline.execute(cfg)
+    cc = outcome.crosscheck
+    assert [m["metric"] for m in cc.metrics] == ["max_abs_s1_final", "rms_s1_final", "max_abs_u",
+                                                 "max_abs_e1_final", "max_abs_e2_final", "max_abs_e3_final",
+                                                 "max_abs_e4_final"]
+    for m in cc.metrics:
+        assert m["value"] == outcome.metrics[m["metric"]]
+        assert m["agree"] and 0 < m["rel_diff"] <= 1e-4  # two integrators never agree to the last bit
+    assert not cc.fragile and all(c.crosscheck["verdict"] == c.verdict.value for c in outcome.claims)
+    run = pipeline.write(outcome, tmp_path / "run")
+    stored = runfiles.read_json(run.claims)
+    assert all(c["fragile"] is False and c["crosscheck"]["integrator"] == "bdf" for c in stored)
+    assert runfiles.read_json(run.crosscheck)["disagreeing_metrics"] == []
+    text = run.report.read_text()
+    assert "## Cross-check" in text and "| max_abs_s1_final | " in text and "fragile claims: none" in text
+
+
+def test_a_verdict_that_hangs_on_the_numerics_is_fragile(tmp_path):
+    """P4's tolerance set between the two integrators' max|s1|: one verdict holds, the other fails."""
+    plain = pipeline.execute(typed())
+    tight = pipeline.execute(dataclasses.replace(plain.cfg, sim=crosscheck_sim(typed("sim.crosscheck=bdf").sim)))
+    a, b = plain.metrics["max_abs_s1_final"], tight.metrics["max_abs_s1_final"]
+    assert a != b
+    outcome = pipeline.execute(typed("sim.crosscheck=bdf", f"claims.tracking_tol={(a + b) / 2!r}"))
+    p4 = next(c for c in outcome.claims if c.id == "P4")
+    assert p4.fragile and {p4.verdict.value, p4.crosscheck["verdict"]} == {"holds", "fails"}
+    assert p4.value == a and p4.crosscheck["value"] == b
+    assert outcome.crosscheck.fragile == ["P4"]
+    assert all(not c.fragile for c in outcome.claims if c.id != "P4")
+    run = pipeline.write(outcome, tmp_path / "run")
+    stored = {c["id"]: c for c in runfiles.read_json(run.claims)}
+    assert stored["P4"]["fragile"] is True and stored["P4"]["crosscheck"]["value"] == b
+    row = next(line for line in run.report.read_text().splitlines() if line.startswith("| P4 | "))
+    assert "**fragile**" in row and "with bdf rtol 1e-11" in row
+
+
+def test_every_variant_of_a_comparison_is_cross_checked(tmp_path):
+    labels = {"nn_dsc": ["controller=nn_dsc"], "eso": ["controller=eso"]}
+    configs = {label: typed(*o, "sim.crosscheck=bdf") for label, o in labels.items()}
+    settings = ComparisonConfig(variants=[ComparisonVariant(label=label) for label in labels], mismatch=[0.1],
+                                mismatch_params=["K"])
+    comparison = compare.run(settings, configs)
+    out = compare.write(comparison, tmp_path / "job")
+    for label, outcome in comparison.outcomes.items():
+        assert outcome.crosscheck is not None and not outcome.crosscheck.disagreeing
+        assert "## Cross-check" in out.variant(label).report.read_text()
+        assert runfiles.RunFolder(out.variant(label).root).crosscheck.exists()
+    assert comparison.outcomes["eso"].crosscheck.metrics[3]["metric"] == "max_abs_ez1_final"
+
+
+def test_relative_difference_and_bad_values():
+    assert relative_difference(2.0, 1.0) == 0.5 and relative_difference(0.0, 0.0) == 0.0
+    assert relative_difference(None, 1.0) is None and relative_difference(float("nan"), 1.0) is None
+    with pytest.raises(ConfigError, match=r"sim.crosscheck = 'lsoda' is invalid: must be null or one of"):
+        typed("sim.crosscheck=lsoda")
+    with pytest.raises(ConfigError, match=r"sim.crosscheck = 'bdf' is invalid: must be null, cvodes or idas"):
+        typed("sim.crosscheck=bdf", "sim.compile=never")
