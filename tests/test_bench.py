@@ -24,9 +24,13 @@ def test_three_routes_agree_on_the_headline_metric(routes):
         assert value == pytest.approx(ref, rel=1e-4)
 
 
-def _result(routes, batch_rate: float, cli_s: float, rss: float) -> dict:
-    engine = {"sims": 200, "workers": 2, "wall_s": 200 / batch_rate, "sims_per_s": batch_rate, "build_s": 0.1,
-              "step_s": 0.005, "not_ok": 0}
+def _result(routes, good: bool) -> dict:
+    engine = {"sims": 200, "workers": 2, "wall_s": 0.5, "sims_per_s": 400.0, "build_s": 0.1, "step_s": 0.005,
+              "not_ok": 0}
+    rss, cli_s, mc_s = (500.0, 2.0, 12.0) if good else (2000.0, 3.0, 20.0)
+    tau_s, resumed_s, libraries = (10.0, 2.0, 1) if good else (13.0, 4.0, 2)
+    arm = {"median_s": 0.002, "min_s": 0.002, "cpu_median_s": 0.002, "runs": 5, "integrator": "bdf", "rtol": 1e-7,
+           "status": "ok", "states": 18, "max_abs_s1_final": 0.0312, "routes": {"bdf": 0.002, "adams": 0.003}}
     return {**routes,
             "machine": {"cpu": "x", "cores_available": 2, "platform": "p", "python": "3", "casadi": "3.8",
                         "scipy": "1", "control": "0.10", "load_average_at_start": 0.0, "load_average_at_end": 0.0},
@@ -37,27 +41,35 @@ def _result(routes, batch_rate: float, cli_s: float, rss: float) -> dict:
             "batch": {**{e: engine for e in BATCH_ENGINES},
                       **{f"{e}_vs_cvodes_max_rel_diff_max_abs_s1_final": 1e-7 for e in BATCH_ENGINES[:-1]},
                       "plants": "test"},
+            "twolink": {"nn_dsc_twolink": {**arm, "states": 54}, "eso_twolink": arm, "eso_agreement": 1e-6,
+                        "eso_twolink_scipy_lsoda": {"median_s": 1.0, "min_s": 1.0, "cpu_median_s": 1.0, "runs": 1,
+                                                    "success": True, "max_abs_s1_final": 0.0312}},
             "monte_carlo": {"runs": 10_000, "engine": "rk4", "wall_s": 1.0, "sims_per_s": 1.0, "ok": 1,
                             "worst_max_abs_s1_final": 0.1, "peak_rss_mib": rss, "peak_rss_before_mib": 1.0,
                             "python_heap_peak_mib": 1.0},
-            "monte_carlo_job": {"runs": 10_000, "integrator": "bdf", "wall_s": 40.0, "sims_per_s": 250.0,
+            "monte_carlo_job": {"runs": 10_000, "integrator": "bdf", "wall_s": mc_s, "sims_per_s": 10_000 / mc_s,
                                 "rows": 10_000, "ok": 10_000, "bounded": 10_000, "peak_tree_rss_mib": rss,
                                 "poll_s": 0.2, "command": "python -m flexlab +experiment=montecarlo"},
             "cli": {"runs": 1, "wall_s": [cli_s], "median_s": cli_s},
+            "sweeps": {"ablate_tau_jobs": 25, "ablate_tau_s": tau_s, "ablate_tau_resumed_s": resumed_s,
+                       "gain_sweep_values": 25, "gain_sweep_s": 5.0, "gain_sweep_libraries": libraries,
+                       "gain_sweep_library_names": ["flexlab_x.so"] * libraries, "git": {"dirty": False}},
             "agreement": {"scipy LSODA": 1e-6}}
 
 
 def test_target_verdicts_follow_the_numbers(routes):
-    good = {t["target"]: t["met"] for t in targets(_result(routes, 400.0, 4.0, 500.0))}
-    bad = {t["target"]: t["met"] for t in targets(_result(routes, 100.0, 7.0, 2000.0))}
-    for name in good:
-        if "batch throughput" in name or "wall [s]" in name or "peak RSS" in name:
-            assert good[name] and not bad[name], name
-    result = _result(routes, 400.0, 4.0, 500.0)
+    good = {t["target"]: t["met"] for t in targets(_result(routes, True))}
+    bad = {t["target"]: t["met"] for t in targets(_result(routes, False))}
+    timed = [name for name in good if any(k in name for k in ("[s]", "[MiB]", "libraries compiled"))]
+    assert len(timed) == 7  # CLI, sweep, resume, libraries, Monte Carlo wall and memory, streamed batch memory
+    for name in timed:
+        assert good[name] and not bad[name], name
+    result = _result(routes, True)
     result["targets"] = targets(result)
     text = markdown(result)
     assert "## Targets" in text and "scipy solve_ivp LSODA" in text and "python-control" in text
-    assert sum("peak RSS" in name for name in good) == 2 and "The Monte Carlo job itself" in text
+    assert "The Monte Carlo job itself" in text and "## The two-link arm" in text and "## Sweeps" in text
+    assert any(name.startswith("paper sim, fastest route (") for name in good)
 
 
 def test_process_tree_memory_counts_the_children():

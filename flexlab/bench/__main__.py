@@ -54,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--mc-runs = {args.mc_runs} is invalid: must be >= 1")
         sizes["mc_n"] = sizes["mc_job_n"] = args.mc_runs
     out = args.out or default_out()
-    result = benchmark(workers=args.workers, **sizes)
+    result = benchmark(workers=args.workers, say=lambda line: print(f"flexlab.bench: {line}", file=sys.stderr,
+                                                                    flush=True), **sizes)
     result["mode"] = "quick (smoke) run" if args.quick else "full"
     result["git"] = provenance.git_state()
     text = markdown(result)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from flexlab.bench.run import BATCH_ENGINES
+from flexlab.bench.run import BATCH_ENGINES, TWOLINK
 from flexlab.config.schema import COMPILED_INTEGRATORS
 from flexlab.report.run_report import fmt, table
 
@@ -100,6 +100,8 @@ def markdown(r: dict) -> str:
           "per process, so this overstates the physical memory)."
           for job in ([r["monte_carlo_job"]] if "monte_carlo_job" in r else [])),
         "",
+        *_twolink(r.get("twolink")),
+        *_sweeps(r.get("sweeps")),
         "## `python -m flexlab +experiment=paper`, end to end in a fresh process",
         "",
         "Wall times: " + ", ".join(f"{t:.2f} s" for t in r["cli"]["wall_s"]) + " (start-up, config, build, simulation, "
@@ -113,6 +115,40 @@ def markdown(r: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _twolink(t: dict | None) -> list[str]:
+    if not t:
+        return []
+    lsoda = t["eso_twolink_scipy_lsoda"]
+    rows = [(f"flexlab Simulator.run, {t[c]['integrator']} rtol 1e-7, {TWOLINK[c]} (`controller={c}`, "
+             f"{t[c]['states']} states)", f"{t[c]['median_s'] * 1e3:.2f}", f"{t[c]['cpu_median_s'] * 1e3:.2f}",
+             fmt(t[c]["max_abs_s1_final"]), t[c]["runs"]) for c in TWOLINK]
+    rows.append(("scipy solve_ivp LSODA rtol 1e-7, NumPy arm (closed-form D, C, g) + ESO",
+                 f"{lsoda['median_s'] * 1e3:.1f}", f"{lsoda['cpu_median_s'] * 1e3:.1f}", fmt(lsoda["max_abs_s1_final"]),
+                 lsoda["runs"]))
+    others = "; ".join(f"{c}: " + ", ".join(f"{route} {s * 1e3:.2f} ms" for route, s in t[c]["routes"].items())
+                       for c in TWOLINK)
+    return ["## The two-link arm (`+experiment=twolink`), fastest route against scipy", "",
+            table(["route", "wall ms", "CPU ms", "max abs s1 over [15, 20] (worst joint)", "runs"], rows), "",
+            f"Routes tried (median wall): {others}.", "",
+            f"The ESO loop by LSODA on the independent NumPy arm (`flexlab/bench/numpy_arm.py`, tested equal to the "
+            f"CasADi loop) agrees with flexlab's on final-window max |s1| to {t['eso_agreement']:.1e} (relative); "
+            f"LSODA takes {lsoda['median_s'] / t['eso_twolink']['median_s']:.0f} x as long.", ""]
+
+
+def _sweeps(sw: dict | None) -> list[str]:
+    if not sw:
+        return []
+    clean = sw["git"].get("dirty") is False
+    return ["## Sweeps", "",
+            f"- `python -m flexlab -m +experiment=ablate_tau` ({sw['ablate_tau_jobs']} jobs, new folder): "
+            f"{sw['ablate_tau_s']:.1f} s; the same command again (every job complete): {sw['ablate_tau_resumed_s']:.1f} s"
+            + (" (the sweep report, made from the same inputs, was not made again)" if clean else
+               " (uncommitted code: the sweep report is made again on every resume)") + ".",
+            f"- A {sw['gain_sweep_values']}-value sweep of `controller.c1` (`+experiment=paper sim.T=2`) with an "
+            f"empty compile cache: {sw['gain_sweep_s']:.1f} s, {sw['gain_sweep_libraries']} library compiled "
+            f"({', '.join(sw['gain_sweep_library_names']) or 'none'}): gains are runtime parameters.", ""]
 
 
 def _source_line(git: dict | None) -> str:

@@ -1,7 +1,8 @@
 """The measurements of ``python -m flexlab.bench``: one process, one machine, every route.
 
 Each function measures one thing and returns plain numbers; :func:`benchmark`
-runs them all and :func:`targets` compares them with the issue's targets.
+runs them all, saying each section's headline as it completes, and :func:`targets`
+compares them with the issue's targets.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
+from flexlab import provenance
 from flexlab.config import compose, to_typed
 from flexlab.config.schema import COMPILED_INTEGRATORS, FlexlabConfig
 from flexlab.metrics import compute_metrics
@@ -304,19 +306,115 @@ def cli_wall(repeat: int) -> dict:
     return {"runs": repeat, "wall_s": times, "median_s": statistics.median(times)}
 
 
+TWOLINK = {"nn_dsc_twolink": "NN-DSC per joint", "eso_twolink": "ESO per joint"}
+
+
+def twolink_runs(repeat: int, alt_repeat: int, routes: tuple[str, ...] = ("bdf", "adams")) -> dict:
+    """``+experiment=twolink`` with each controller of TWOLINK at rtol 1e-7 on the faster of ``routes``
+    (Simulator.run, every signal; each route's time kept), and the ESO loop by scipy LSODA on the independent
+    NumPy arm (:mod:`flexlab.bench.numpy_arm`)."""
+    from scipy.integrate import solve_ivp
+
+    from flexlab.bench.numpy_arm import NumpyArmESO
+    out = {}
+    for controller in TWOLINK:
+        base = to_typed(compose(["+experiment=twolink", f"controller={controller}"]))
+        loop = build_closed_loop(base)
+        tried = {}
+        for route in routes:
+            cfg = _with(base, integrator=route, rtol=ALT_RTOL, atol=ALT_ATOL)
+            sim = Simulator(loop, cfg.sim)
+            sim.run()
+            median, times, result, cpu = timed(sim.run, repeat)
+            tried[route] = {"median_s": median, "min_s": min(times), "cpu_median_s": cpu, "runs": repeat,
+                            "integrator": route, "rtol": ALT_RTOL, "status": result.status.value,
+                            "states": loop.x0.size,
+                            "max_abs_s1_final": compute_metrics(result, cfg, loop.layout)["max_abs_s1_final"]}
+        best = min(tried, key=lambda route: tried[route]["median_s"])
+        out[controller] = {**tried[best], "routes": {route: t["median_s"] for route, t in tried.items()}}
+    cfg = to_typed(compose(["+experiment=twolink", "controller=eso_twolink"]))
+    arm, grid = NumpyArmESO(cfg), output_grid(cfg.sim)
+
+    def lsoda():
+        return solve_ivp(arm.rhs, (0.0, cfg.sim.T), arm.x0, method="LSODA", t_eval=grid, rtol=ALT_RTOL, atol=ALT_ATOL)
+
+    median, times, sol, cpu = timed(lsoda, alt_repeat)
+    window = grid >= cfg.sim.T - cfg.metrics.final_window_s - 1e-12
+    s1 = sol.y[[0, 4]] - np.array([arm.reference(t)[0] for t in grid]).T
+    out["eso_twolink_scipy_lsoda"] = {"median_s": median, "min_s": min(times), "cpu_median_s": cpu,
+                                      "runs": alt_repeat, "success": bool(sol.success),
+                                      "max_abs_s1_final": float(np.abs(s1[:, window]).max())}
+    ours = out["eso_twolink"]["max_abs_s1_final"]
+    out["eso_agreement"] = abs(out["eso_twolink_scipy_lsoda"]["max_abs_s1_final"] / ours - 1)
+    return out
+
+
+def _flexlab(*args: str, env: dict | None = None) -> float:
+    """Wall time of ``python -m flexlab ARGS`` in a fresh process (RuntimeError with its stderr if it fails)."""
+    start = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "flexlab", *args], cwd=ROOT, capture_output=True, text=True,
+                          env={**os.environ, **(env or {})})
+    if proc.returncode != 0:
+        raise RuntimeError(f"python -m flexlab {' '.join(args)} failed: {proc.stderr[-2000:]}")
+    return time.perf_counter() - start
+
+
+def sweep_runs(gain_values: int = 25) -> dict:
+    """``-m +experiment=ablate_tau`` (25 jobs) into a new folder, then the same command again (a resume of a
+    complete sweep); and a ``gain_values``-value sweep of ``controller.c1`` with an empty compile cache, whose
+    cache entries afterwards are the libraries the sweep compiled."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = f"hydra.sweep.dir={tmp}/ablate_tau"
+        full = _flexlab("-m", "+experiment=ablate_tau", folder)
+        resumed = _flexlab("-m", "+experiment=ablate_tau", folder)
+        jobs = len([p for p in Path(tmp, "ablate_tau").iterdir() if p.name.isdigit()])
+        values = ",".join(f"{4 + 0.25 * i:g}" for i in range(gain_values))
+        cache = Path(tmp) / "cache"
+        gains = _flexlab("-m", "+experiment=paper", "sim.T=2", "metrics.final_window_s=1", "run.figures=false",
+                         f"controller.c1={values}", f"hydra.sweep.dir={tmp}/gains", env={CACHE_ENV: str(cache)})
+        libraries = sorted(p.name for p in cache.glob("*.so")) if cache.exists() else []
+    return {"ablate_tau_jobs": jobs, "ablate_tau_s": full, "ablate_tau_resumed_s": resumed,
+            "gain_sweep_values": gain_values, "gain_sweep_s": gains, "gain_sweep_libraries": len(libraries),
+            "gain_sweep_library_names": libraries, "git": provenance.git_state()}
+
+
 def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: int = 10_000,
-              mc_cvodes_n: int = 2_000, workers: int = 2, cli_repeat: int = 2, mc_job_n: int = 10_000) -> dict:
+              mc_cvodes_n: int = 2_000, workers: int = 2, cli_repeat: int = 2, mc_job_n: int = 10_000,
+              say: Callable[[str], None] = lambda line: None) -> dict:
+    """Every measurement; ``say`` gets one line per section as it completes."""
     cfg = paper_config()
     result = {"machine": machine(), "command": "python -m flexlab.bench"}
     result["build"] = build_times(cfg)
+    say(f"build: simulator with a cold compile cache {result['build']['simulator_cold_cache_s']:.2f} s, "
+        f"warm {result['build']['simulator_warm_cache_s']:.3f} s")
     result["flexlab"] = flexlab_runs(cfg, repeat)
+    fast = fastest(result["flexlab"])
+    say(f"one paper simulation: fastest route at rtol 1e-7 with every signal {fast} "
+        f"{result['flexlab'][fast]['median_s'] * 1e3:.2f} ms; CVODES paper config "
+        f"{result['flexlab']['paper']['median_s'] * 1e3:.2f} ms")
     result["scipy_lsoda"] = scipy_run(cfg, alt_repeat)
     result["python_control"] = control_run(cfg, alt_repeat)
+    say(f"alternatives: scipy LSODA {result['scipy_lsoda']['median_s'] * 1e3:.0f} ms, python-control "
+        f"{result['python_control']['median_s'] * 1e3:.0f} ms")
+    result["twolink"] = twolink_runs(min(repeat, 5), alt_repeat)
+    say("two-link arm (rtol 1e-7): " + ", ".join(f"{c} {result['twolink'][c]['integrator']} "
+                                                f"{result['twolink'][c]['median_s'] * 1e3:.2f} ms" for c in TWOLINK)
+        + f"; scipy LSODA on the NumPy ESO arm {result['twolink']['eso_twolink_scipy_lsoda']['median_s'] * 1e3:.0f} ms")
     result["batch"] = batch_runs(cfg, batch_n, workers)
+    say("batch: " + ", ".join(f"{e} {result['batch'][e]['sims_per_s']:.0f} sims/s" for e in BATCH_ENGINES))
     result["monte_carlo"] = monte_carlo_in_fresh_process(mc_n, workers)
     result["monte_carlo_cvodes"] = monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes")
+    say(f"streamed batch memory: {result['monte_carlo']['peak_rss_mib']:.0f} MiB ({mc_n} rk4 runs), "
+        f"{result['monte_carlo_cvodes']['peak_rss_mib']:.0f} MiB ({mc_cvodes_n} cvodes runs)")
     result["monte_carlo_job"] = monte_carlo_job(mc_job_n)
+    job = result["monte_carlo_job"]
+    say(f"Monte Carlo job, {job['runs']} runs: {job['wall_s']:.1f} s, peak {job['peak_tree_rss_mib']:.0f} MiB")
     result["cli"] = cli_wall(cli_repeat)
+    say(f"python -m flexlab +experiment=paper: {result['cli']['median_s']:.2f} s")
+    result["sweeps"] = sweep_runs()
+    sw = result["sweeps"]
+    say(f"sweeps: ablate_tau {sw['ablate_tau_s']:.1f} s, resumed {sw['ablate_tau_resumed_s']:.1f} s; "
+        f"{sw['gain_sweep_values']}-value gain sweep compiled {sw['gain_sweep_libraries']} library(ies)")
     result["machine"]["load_average_at_end"] = os.getloadavg()[0]
     ref = result["flexlab"]["paper"]["max_abs_s1_final"]
     result["agreement"] = {name: abs(value / ref - 1) for name, value in {
@@ -324,36 +422,47 @@ def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: i
            if route != "paper" and "max_abs_s1_final" in entry},
         "scipy LSODA": result["scipy_lsoda"]["max_abs_s1_final"],
         "python-control": result["python_control"]["max_abs_s1_final"]}.items()}
+    result["agreement"]["two-link ESO: scipy LSODA (NumPy arm) vs flexlab bdf"] = result["twolink"]["eso_agreement"]
     result["targets"] = targets(result)
     return result
 
 
+def fastest(routes: dict) -> str:
+    """The fastest Simulator.run route at rtol 1e-7 (full result: states and every logged signal)."""
+    return min((name for name in routes if name.endswith("rtol1e-7") and "uncompiled" not in name),
+               key=lambda name: routes[name]["median_s"])
+
+
 def targets(r: dict) -> list[dict]:
-    """The issue's targets, each with the measured number of every route and whether it is met."""
+    """The issue's targets (round 2), each with its measured number and whether it is met."""
     f = r["flexlab"]
+    fast = fastest(f)
     lsoda, control = r["scipy_lsoda"]["median_s"], r["python_control"]["median_s"]
-    paper_routes = [("CVODES", "paper"), *((n, f"{n}_paper") for n in COMPILED_INTEGRATORS)]
-    like_for_like = [("CVODES", "rtol1e-7"), ("rk4 engine, fixed step, one run with metrics", "rk4"),
-                     *((n, f"{n}_rtol1e-7") for n in COMPILED_INTEGRATORS)]
-    rows = [(f"paper sim after build, paper config (rtol 1e-9), {label} [ms]", f[key]["median_s"] * 1e3, "<= 5",
-             f[key]["median_s"] * 1e3 <= 5) for label, key in paper_routes]
-    rows += [(f"paper sim after build, rtol 1e-7 (as the alternatives), {label} [ms]", f[key]["median_s"] * 1e3,
-              "<= 5", f[key]["median_s"] * 1e3 <= 5) for label, key in like_for_like]
-    rows += [(f"speed-up vs scipy LSODA (both rtol 1e-7), {label}", lsoda / f[key]["median_s"], ">= 25",
-              lsoda / f[key]["median_s"] >= 25) for label, key in like_for_like]
-    rows += [(f"speed-up vs python-control (both rtol 1e-7), {label}", control / f[key]["median_s"], ">= 100",
-              control / f[key]["median_s"] >= 100) for label, key in like_for_like]
+    rows = [(f"paper sim, fastest route ({fast}) at rtol 1e-7, with every logged signal [ms]",
+             f[fast]["median_s"] * 1e3, "<= 1.0", f[fast]["median_s"] * 1e3 <= 1.0),
+            (f"speed-up vs scipy LSODA (both rtol 1e-7), {fast}", lsoda / f[fast]["median_s"], ">= 25",
+             lsoda / f[fast]["median_s"] >= 25),
+            (f"speed-up vs python-control (both rtol 1e-7), {fast}", control / f[fast]["median_s"], ">= 100",
+             control / f[fast]["median_s"] >= 100)]
     worst = max(r["agreement"].values())
-    rows.append(("agreement of final-window max|s1| (worst relative)", worst, "<= 1e-4", worst <= 1e-4))
-    rows += [(f"batch throughput, {e} engine [sims/s]", r["batch"][e]["sims_per_s"], ">= 300",
-              r["batch"][e]["sims_per_s"] >= 300) for e in BATCH_ENGINES if e in r["batch"]]
+    rows.append(("agreement of final-window max|s1| (worst relative, every route and the two-link ESO)", worst,
+                 "<= 1e-4", worst <= 1e-4))
     cli = r["cli"]["median_s"]
-    rows.append(("python -m flexlab +experiment=paper wall [s]", cli, "<= 6", cli <= 6))
-    rows.append((f"{r['monte_carlo']['runs']}-run Monte Carlo, streamed batch in one process, peak RSS [MiB]",
-                 r["monte_carlo"]["peak_rss_mib"], "< 1024", r["monte_carlo"]["peak_rss_mib"] < 1024))
+    rows.append(("python -m flexlab +experiment=paper, warm compile cache [s]", cli, "<= 2.5", cli <= 2.5))
+    if "sweeps" in r:
+        sw = r["sweeps"]
+        rows += [(f"-m +experiment=ablate_tau ({sw['ablate_tau_jobs']} jobs) [s]", sw["ablate_tau_s"], "<= 12",
+                  sw["ablate_tau_s"] <= 12),
+                 ("the same sweep resumed when complete [s]", sw["ablate_tau_resumed_s"], "<= 3",
+                  sw["ablate_tau_resumed_s"] <= 3),
+                 (f"libraries compiled by a {sw['gain_sweep_values']}-value gain sweep", sw["gain_sweep_libraries"],
+                  "= 1", sw["gain_sweep_libraries"] == 1)]
     if "monte_carlo_job" in r:
         job = r["monte_carlo_job"]
-        rows.append((f"{job['runs']}-run Monte Carlo job (+experiment=montecarlo, {job['integrator']}), "
-                     "peak RSS of job + workers [MiB]", job["peak_tree_rss_mib"], "< 1024",
-                     job["peak_tree_rss_mib"] < 1024))
+        rows += [(f"{job['runs']}-run Monte Carlo job (+experiment=montecarlo, {job['integrator']}) wall [s]",
+                  job["wall_s"], "<= 15", job["wall_s"] <= 15),
+                 (f"{job['runs']}-run Monte Carlo job, peak RSS of job + workers [MiB]", job["peak_tree_rss_mib"],
+                  "< 1024", job["peak_tree_rss_mib"] < 1024)]
+    rows.append((f"{r['monte_carlo']['runs']}-run streamed batch in one process, peak RSS [MiB]",
+                 r["monte_carlo"]["peak_rss_mib"], "< 1024", r["monte_carlo"]["peak_rss_mib"] < 1024))
     return [{"target": name, "measured": value, "required": req, "met": bool(met)} for name, value, req, met in rows]
