@@ -400,8 +400,8 @@ class MonteCarloConfig:
     # observer and controller keep the nominal model. Empty: the config's plant.
     params: Dict[str, List[float]] = field(default_factory=dict)
     workers: int = 0  # processes (local) or Ray tasks at once; 0 = every core (of the Ray cluster with ray)
-    # Each worker runs blocks of up to `block` samples through the batch engine of sim.integrator,
-    # on `threads` threads (the compiled drivers release the GIL).
+    # Each worker runs blocks of up to `block` samples (one task each) through the batch engine of
+    # sim.integrator, on `threads` threads (the compiled drivers release the GIL).
     block: int = 250
     threads: int = 1
     # "local": joblib processes on this machine; "ray": the same blocks as Ray tasks (pip install 'flexlab[ray]').

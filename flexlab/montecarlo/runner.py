@@ -72,15 +72,17 @@ def sample_row(loop: ClosedLoop, cfg: FlexlabConfig, sample: Sample, result: Sim
 
 
 _LOCAL = threading.local()  # per worker (process or thread): the batch engine built for the job's config
+IN_FLIGHT = 4  # trajectories per thread held at once (each ~1 MB on the paper's grid): memory, not speed
 
 
 def _batch(cfg: FlexlabConfig) -> Batch:
     """This worker's batch engine for ``cfg``, built on its first block (the trajectory itself is the record)."""
     key = config_hash(cfg)
     if getattr(_LOCAL, "key", None) != key:
+        threads = cfg.montecarlo.threads
         _LOCAL.key = key
-        _LOCAL.batch = Batch(build_closed_loop(cfg), cfg, engine=cfg.sim.integrator, workers=cfg.montecarlo.threads,
-                             block=cfg.montecarlo.block, measure=lambda result: result)
+        _LOCAL.batch = Batch(build_closed_loop(cfg), cfg, engine=cfg.sim.integrator, workers=threads,
+                             block=IN_FLIGHT * threads, measure=lambda result: result)
     return _LOCAL.batch
 
 
