@@ -27,7 +27,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from flexlab import compare, pipeline, publish, runguard
+from flexlab import compare, pipeline, publish, runfiles, runguard
 from flexlab import config as flexlab_config
 from flexlab.config.errors import one_line
 from flexlab.config.schema import FlexlabConfig
@@ -83,7 +83,7 @@ def run_montecarlo(typed: FlexlabConfig, overrides: list[str], folder: Path) -> 
 
 
 def run_simulation(typed: FlexlabConfig, overrides: list[str], folder: Path, fork_figures: bool = False) -> str:
-    outcome = pipeline.execute(typed)
+    outcome = pipeline.execute(typed, figures_to=runfiles.RunFolder(folder).figures if fork_figures else None)
     pipeline.write(outcome, folder, overrides=overrides, fork_figures=fork_figures)
     m = outcome.metrics
     print(f"flexlab: {typed.run.name}: status={m['status']} max|s1|_final={m['max_abs_s1_final']:.4g} "
@@ -97,8 +97,8 @@ def run_simulation(typed: FlexlabConfig, overrides: list[str], folder: Path, for
 def job_kind(typed: FlexlabConfig, sweeping: bool = False):
     """The function that runs this config's kind of job.
 
-    A single run draws half its figures in a forked process (the second core is idle then);
-    a sweep's jobs do not, since the launcher already keeps every core busy.
+    A single run draws its figures in a forked process while it judges its claims (the second
+    core is idle then); a sweep's jobs do not, since the launcher already keeps every core busy.
     """
     if typed.comparison is not None:
         return run_comparison

@@ -20,6 +20,7 @@ from flexlab.claims.crosscheck import CrossCheck, compare, crosscheck_sim
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.report.claims_report import certificate_report, crosscheck_section, observer_section, verdict_table
+from flexlab.report.figure_process import FigureProcess
 from flexlab.report.run_report import config_yaml, run_report
 from flexlab.sim import ClosedLoop, SimResult, build_closed_loop
 from flexlab.sim.integrate import Simulator
@@ -34,6 +35,7 @@ class RunOutcome:
     timings: dict[str, float] = field(default_factory=dict)
     claims: list[Claim] = field(default_factory=list)
     crosscheck: CrossCheck | None = None  # with sim.crosscheck
+    figures: FigureProcess | None = None  # being drawn while the claims were judged (execute(figures_to=...))
 
 
 @dataclass
@@ -45,8 +47,13 @@ class CertifyOutcome:
     timings: dict[str, float] = field(default_factory=dict)
 
 
-def execute(cfg: FlexlabConfig) -> RunOutcome:
-    """Build the closed loop, simulate it, measure it and judge the paper's claims."""
+def execute(cfg: FlexlabConfig, figures_to: Path | None = None) -> RunOutcome:
+    """Build the closed loop, simulate it, measure it and judge the paper's claims.
+
+    ``figures_to`` (a run folder's figure folder, with ``run.figures``): the figures are drawn there
+    by a forked process while the claims are judged (:mod:`flexlab.report.figure_process`);
+    :func:`write` waits for them.
+    """
     start = time.perf_counter()
     loop = build_closed_loop(cfg)
     simulator = Simulator(loop, cfg.sim)
@@ -55,6 +62,8 @@ def execute(cfg: FlexlabConfig) -> RunOutcome:
     metrics = compute_metrics(result, cfg, loop.layout)
     timings = {"symbolic build + integrator setup": built - start, "simulation": result.wall_time_s}
     judged = time.perf_counter()
+    figures = (FigureProcess(result, loop.layout, cfg.metrics.final_window_s, cfg.sim.T, figures_to)
+               if figures_to is not None and cfg.run.figures else None)
     claims = judge_run(cfg, loop, result, metrics)
     timings["claims"] = time.perf_counter() - judged
     checked = None
@@ -62,7 +71,7 @@ def execute(cfg: FlexlabConfig) -> RunOutcome:
         start = time.perf_counter()
         checked, claims = cross_check(cfg, loop, metrics, claims)
         timings[f"cross-check ({checked.integrator}, rtol {checked.rtol:g}) + its claims"] = time.perf_counter() - start
-    return RunOutcome(cfg, loop, result, metrics, timings, claims, checked)
+    return RunOutcome(cfg, loop, result, metrics, timings, claims, checked, figures)
 
 
 def cross_check(cfg: FlexlabConfig, loop: ClosedLoop, metrics: dict,
@@ -101,7 +110,10 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
         runfiles.write_json(run.crosscheck, outcome.crosscheck.to_dict())
     runfiles.write_text(run.config, config_yaml(cfg))
     names: list[str] = []
-    if cfg.run.figures:
+    if outcome.figures is not None:  # drawn since the simulation, by a forked process
+        names = outcome.figures.finish()
+        outcome.timings["figures (forked, during the claims)"] = time.perf_counter() - outcome.figures.started
+    elif cfg.run.figures:
         from flexlab.report import figures as figs  # matplotlib: only a run that draws pays for it
 
         start = time.perf_counter()

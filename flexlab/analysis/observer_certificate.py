@@ -167,13 +167,13 @@ def is_hurwitz(M: np.ndarray) -> bool:
 
 def norm_bound_test(A: np.ndarray, polytope: JacobianPolytope) -> NormBound:
     """λmin(Q) > 2 γ ‖P‖ with Aᵀ P + P A = -Q, Q = I, P from python-control's ``lyap``."""
-    import control  # slow to import (scipy.signal, matplotlib): only the certificate needs it
-
     gamma = float(max(np.linalg.norm(D, 2) for D in polytope.vertices) if polytope.vertices
                   else np.linalg.norm(polytope.entrywise_bound, 2))
     Q = np.eye(A.shape[0])
     if not is_hurwitz(A):
         return NormBound(False, None, 1.0, math.nan, gamma, math.nan)
+    import control  # slow to import (scipy.signal, matplotlib): only a Hurwitz A needs it
+
     P = np.asarray(control.lyap(A.T, Q))  # lyap(a, q) solves a X + X aᵀ + q = 0
     P = (P + P.T) / 2
     P_norm = float(np.linalg.norm(P, 2))

@@ -1,0 +1,66 @@
+"""A run's figures drawn by a forked process while the claims are judged: every file, whatever the child does."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from flexlab import config, pipeline
+from flexlab.report import figures as figs
+from flexlab.report.figure_process import FigureProcess
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def outcome():
+    return pipeline.execute(config.to_typed(config.compose(["+experiment=paper", "sim.T=6", "metrics.final_window_s=2",
+                                                            "claims.growth_window_s=2"])))
+
+
+def _draw(outcome, folder):
+    cfg = outcome.cfg
+    return FigureProcess(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T, folder)
+
+
+def test_the_child_draws_every_figure(outcome, tmp_path):
+    job = _draw(outcome, tmp_path)
+    assert job.child is not None and job.child.pid != os.getpid()
+    names = job.finish()
+    cfg = outcome.cfg
+    assert names == list(figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T))
+    assert len(names) == 7 and all((tmp_path / n).read_bytes()[:8] == PNG for n in names)
+    assert job.child.exitcode == 0
+
+
+def test_what_a_failing_child_did_not_draw_is_drawn_here(outcome, tmp_path, monkeypatch):
+    parent, real = os.getpid(), figs.run_figures
+
+    def failing_in_the_child(*args):
+        builders = real(*args)
+        names = list(builders)
+
+        def broken(name):
+            def build():
+                if os.getpid() != parent and name == names[3]:
+                    raise RuntimeError("child failure")
+                return builders[name]()
+            return build
+        return {name: broken(name) for name in names}
+
+    monkeypatch.setattr(figs, "run_figures", failing_in_the_child)
+    job = _draw(outcome, tmp_path)
+    names = job.finish()
+    assert job.child.exitcode != 0 and len(names) == 7
+    assert all((tmp_path / n).read_bytes()[:8] == PNG for n in names)
+    assert not list(tmp_path.glob(".*"))  # no temporary file left behind
+
+
+def test_a_single_run_draws_its_figures_while_judging(outcome, tmp_path):
+    run = tmp_path / "run"
+    late = pipeline.execute(outcome.cfg, figures_to=run / "figures")
+    assert late.figures is not None
+    written = pipeline.write(late, run)
+    assert sorted(p.name for p in written.figures.iterdir()) == sorted(late.figures.finish())
+    assert "figures (forked, during the claims)" in late.timings
