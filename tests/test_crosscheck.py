@@ -88,3 +88,5 @@ def test_relative_difference_and_bad_values():
         typed("sim.crosscheck=lsoda")
     with pytest.raises(ConfigError, match=r"sim.crosscheck = 'bdf' is invalid: must be null, cvodes or idas"):
         typed("sim.crosscheck=bdf", "sim.compile=never")
+    with pytest.raises(ConfigError, match=r"sim.crosscheck = 'bdf' is invalid: must be null in a Monte Carlo job"):
+        config.to_typed(config.compose(["+experiment=montecarlo", "sim.crosscheck=bdf"]))

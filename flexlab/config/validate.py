@@ -287,4 +287,7 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
         apply_rules(node, prefix)
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
+    if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:
+        raise ConfigError("sim.crosscheck", cfg.sim.crosscheck, "must be null in a Monte Carlo job (montecarlo is set): "
+                          "its rows are not cross-checked")
     return cfg
