@@ -255,3 +255,26 @@ def test_a_finished_run_beyond_the_P3_bounds_is_not_bounded():
     assert rows[0]["status"] == rows[1]["status"] == "ok"
     assert rows[0]["sup_x"] == rows[1]["sup_x"] > 5
     assert rows[0]["bounded"] and not rows[1]["bounded"]
+
+
+def test_p3_sups_are_each_signals_largest_finite_magnitude():
+    """P3's sup-norms (one pass over all rows) against a plain loop over each signal, NaN and inf included."""
+    from flexlab.claims.run_claims import sups_over_bounds
+    from flexlab.sim import build_closed_loop
+    from flexlab.sim.integrate import Simulator
+
+    cfg = typed(["+experiment=paper", "sim.T=2", "metrics.final_window_s=1"])
+    loop = build_closed_loop(cfg)
+    result = Simulator(loop, cfg.sim).run()
+    result.signals["u"] = result.signals["u"].copy()
+    result.signals["u"][[3, 9]] = [np.nan, -np.inf]
+    unlogged = [i for i, name in enumerate(loop.state_names) if name not in result.signals]
+    assert unlogged  # states read from the state matrix (the weights), the others from their signals
+    result.states[:, unlogged[0]] = np.nan  # no finite value at all
+    result.states[4, unlogged[1]] = np.inf
+    groups, sups, _ = sups_over_bounds(result, loop.layout, cfg.claims.signal_bounds)
+    for name in (n for members in groups.values() for n in members):
+        values = result.signals[name] if name in result.signals else result.states[:, loop.state_names.index(name)]
+        finite = values[np.isfinite(values)]
+        expected = float(np.abs(finite).max()) if finite.size else math.nan
+        assert sups[name] == expected or (math.isnan(expected) and math.isnan(sups[name])), name

@@ -59,12 +59,27 @@ def sups_over_bounds(result: SimResult, layout, bounds: dict[str, float]):
     and in a Monte Carlo job alike.
     """
     groups = grouped_signals(result, layout)
+    names = [name for members in groups.values() for name in members]
+    logged = [n for n in names if n in result.signals]  # read as _values reads them: the signal, else the state
+    columns = [result.state_names.index(n) for n in names if n not in result.signals]
+    found = {**dict(zip(logged, _finite_sups(np.array([result.signals[n] for n in logged])))),
+             **dict(zip((n for n in names if n not in result.signals), _finite_sups(result.states[:, columns].T)))}
     sups, ratios = {}, {}
-    for group, names in groups.items():
-        for name in names:
-            sups[name] = finite_sup(_values(result, name))
+    for group, members in groups.items():
+        for name in members:
+            sups[name] = float(found[name])
             ratios[name] = sups[name] / bounds[group] if group in bounds else math.nan
     return groups, sups, ratios
+
+
+def _finite_sups(rows: np.ndarray) -> np.ndarray:
+    """:func:`finite_sup` of every row of ``rows``, all finite rows in one pass."""
+    if rows.size == 0 and rows.ndim < 2:
+        return np.zeros(0)
+    top = np.abs(rows).max(axis=1, initial=-np.inf)
+    for i in np.flatnonzero(~np.isfinite(top)):
+        top[i] = finite_sup(rows[i])
+    return top
 
 
 def within_bounds(result: SimResult, layout, bounds: dict[str, float]) -> bool:
