@@ -21,10 +21,10 @@ def test_a_job_that_raises_is_a_row_and_the_sweep_goes_on(tmp_path, monkeypatch)
 
     real = pipeline.execute
 
-    def execute(cfg):
+    def execute(cfg, **options):
         if cfg.controller.c1 == 5.0:
             raise RuntimeError("injected failure")
-        return real(cfg)
+        return real(cfg, **options)
 
     monkeypatch.setattr(entry.pipeline, "execute", execute)
     monkeypatch.chdir(tmp_path)
