@@ -1,9 +1,13 @@
 """One run, end to end, with plain values: config -> loop -> result -> metrics -> claims -> files.
 
 Nothing here knows about Hydra; ``__main__`` composes the config and hands
-it over, tests call :func:`execute` and :func:`write` directly.  A config
-with ``run.mode: certify`` goes through :func:`certify` and
-:func:`write_certificate` instead: the observer claims alone, no simulation.
+it over, tests call :func:`execute` and :func:`write` directly, and
+:mod:`flexlab.api` (``flexlab.run``, ``flexlab.load``) hands a
+:class:`RunOutcome` to notebooks and scripts.  :func:`render` draws the
+figures and the report from an outcome alone, so a run read back from its
+folder is re-rendered by the same code.  A config with ``run.mode: certify``
+goes through :func:`certify` and :func:`write_certificate` instead: the
+observer claims alone, no simulation.
 """
 
 from __future__ import annotations
@@ -12,9 +16,9 @@ import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
-from flexlab import runfiles
+from flexlab import runfiles, runlock
 from flexlab.claims import Claim, judge_design, judge_run
 from flexlab.claims.crosscheck import CrossCheck, compare, crosscheck_sim
 from flexlab.config.schema import FlexlabConfig
@@ -25,17 +29,32 @@ from flexlab.report.run_report import config_yaml, run_report
 from flexlab.sim import ClosedLoop, SimResult, build_closed_loop
 from flexlab.sim.integrate import Simulator
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 
 @dataclass
 class RunOutcome:
+    """One simulated run: config, loop, result, metrics and judged claims (``flexlab.run`` / ``flexlab.load``)."""
+
     cfg: FlexlabConfig
     loop: ClosedLoop
     result: SimResult
     metrics: dict
     timings: dict[str, float] = field(default_factory=dict)
     claims: list[Claim] = field(default_factory=list)
+    overrides: list[str] = field(default_factory=list)  # what the config was composed with (for the report)
     crosscheck: CrossCheck | None = None  # with sim.crosscheck
     figures: FigureProcess | None = None  # being drawn while the claims were judged (execute(figures_to=...))
+
+    @property
+    def frame(self) -> pd.DataFrame:
+        """The time series: ``t`` and every logged signal, as ``timeseries.parquet`` holds it."""
+        return self.result.frame()
+
+    def write(self, folder: Path) -> runfiles.RunFolder:
+        """Write a complete run folder, as ``python -m flexlab`` leaves it (see :func:`write_complete`)."""
+        return write_complete(self, Path(folder))
 
 
 @dataclass
@@ -71,7 +90,7 @@ def execute(cfg: FlexlabConfig, figures_to: Path | None = None) -> RunOutcome:
         start = time.perf_counter()
         checked, claims = cross_check(cfg, loop, metrics, claims)
         timings[f"cross-check ({checked.integrator}, rtol {checked.rtol:g}) + its claims"] = time.perf_counter() - start
-    return RunOutcome(cfg, loop, result, metrics, timings, claims, checked, figures)
+    return RunOutcome(cfg, loop, result, metrics, timings, claims, crosscheck=checked, figures=figures)
 
 
 def cross_check(cfg: FlexlabConfig, loop: ClosedLoop, metrics: dict,
@@ -102,29 +121,62 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
     ``fork_figures``: draw half the figures in a forked process (see :func:`flexlab.report.figures.write_figures`).
     """
     run = runfiles.RunFolder(Path(folder))
-    cfg, result = outcome.cfg, outcome.result
-    runfiles.write_parquet(run.timeseries, result.frame())
+    runfiles.write_parquet(run.timeseries, outcome.result.frame())
     runfiles.write_json(run.metrics, outcome.metrics)
     runfiles.write_json(run.claims, _claims_json(outcome.claims))
     if outcome.crosscheck is not None:
         runfiles.write_json(run.crosscheck, outcome.crosscheck.to_dict())
-    runfiles.write_text(run.config, config_yaml(cfg))
+    runfiles.write_text(run.config, config_yaml(outcome.cfg))
+    render(outcome, run.root, overrides, fork_figures=fork_figures, figures=outcome.cfg.run.figures)
+    return run
+
+
+def render(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (), fork_figures: bool = False,
+           figures: bool = True, note: str = "") -> list[str]:
+    """Draw the figures (with ``figures``) and write ``report.md`` into ``folder``; the figures' names.
+
+    Figures a forked process has been drawing since the simulation (``execute(figures_to=...)``) are
+    waited for instead.  ``note``: a line under the report's opening (e.g. that it was re-rendered
+    from the folder's files).
+    """
+    run = runfiles.RunFolder(Path(folder))
+    cfg = outcome.cfg
     names: list[str] = []
-    if outcome.figures is not None:  # drawn since the simulation, by a forked process
+    if figures and outcome.figures is not None:  # drawn since the simulation, by a forked process
         names = outcome.figures.finish()
         outcome.timings["figures (forked, during the claims)"] = time.perf_counter() - outcome.figures.started
-    elif cfg.run.figures:
+    elif figures:
         from flexlab.report import figures as figs  # matplotlib: only a run that draws pays for it
 
         start = time.perf_counter()
-        names = figs.write_figures(figs.run_figures(result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T),
-                                   run.figures, fork=fork_figures)
+        names = figs.write_figures(figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s,
+                                                    cfg.sim.T), run.figures, fork=fork_figures)
         outcome.timings["figures"] = time.perf_counter() - start
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
-    runfiles.write_text(run.report, run_report(cfg, outcome.metrics, names, outcome.timings, overrides,
-                                               verdicts=verdicts, sections=crosscheck_section(outcome.crosscheck)
-                                               + observer_section(outcome.claims),
-                                               system=outcome.loop.system))
+    report = run_report(cfg, outcome.metrics, names, outcome.timings, overrides, verdicts=verdicts,
+                        sections=crosscheck_section(outcome.crosscheck) + observer_section(outcome.claims),
+                        system=outcome.loop.system)
+    if note:
+        title, _, rest = report.partition("\n")
+        report = f"{title}\n\n> {note}\n{rest}"
+    runfiles.write_text(run.report, report)
+    return names
+
+
+def write_complete(outcome: RunOutcome, folder: Path) -> runfiles.RunFolder:
+    """:func:`write`, then ``provenance.json`` (written last: the folder is complete), holding the folder's lock.
+
+    Raises :class:`flexlab.runlock.FolderBusy` if another process is writing the folder.
+    """
+    from flexlab.sweep import job
+
+    folder = Path(folder)
+    with runlock.FolderLock(folder):
+        runfiles.remove_stale_tmp(folder)
+        job.begin(folder)
+        run = write(outcome, folder, overrides=outcome.overrides)
+        job.record_provenance(folder, outcome.cfg, complete=True, status=outcome.metrics["status"],
+                              wall_time_s=sum(outcome.timings.values()), overrides=outcome.overrides)
     return run
 
 

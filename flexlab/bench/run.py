@@ -1,7 +1,7 @@
 """The measurements of ``python -m flexlab.bench``: one process, one machine, every route.
 
 Each function measures one thing and returns plain numbers; :func:`benchmark`
-runs them all, saying each section's headline as it completes, and :func:`targets`
+runs them all (a progress call as each section completes) and :func:`targets`
 compares them with the issue's targets.
 """
 
@@ -378,43 +378,31 @@ def sweep_runs(gain_values: int = 25) -> dict:
             "gain_sweep_library_names": libraries, "git": provenance.git_state()}
 
 
+SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "twolink", "batch", "monte_carlo",
+            "monte_carlo_cvodes", "monte_carlo_job", "cli", "sweeps")  # measured in this order
+
+
 def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: int = 10_000,
               mc_cvodes_n: int = 2_000, workers: int = 2, cli_repeat: int = 2, mc_job_n: int = 10_000,
-              say: Callable[[str], None] = lambda line: None) -> dict:
-    """Every measurement; ``say`` gets one line per section as it completes."""
+              progress: Callable[[str, dict, float], None] | None = None) -> dict:
+    """Every measurement; ``progress(section, its numbers, seconds)`` is called as each section of
+    :data:`SECTIONS` completes (the whole run takes minutes)."""
     cfg = paper_config()
     result = {"machine": machine(), "command": "python -m flexlab.bench"}
-    result["build"] = build_times(cfg)
-    say(f"build: simulator with a cold compile cache {result['build']['simulator_cold_cache_s']:.2f} s, "
-        f"warm {result['build']['simulator_warm_cache_s']:.3f} s")
-    result["flexlab"] = flexlab_runs(cfg, repeat)
-    fast = fastest(result["flexlab"])
-    say(f"one paper simulation: fastest route at rtol 1e-7 with every signal {fast} "
-        f"{result['flexlab'][fast]['median_s'] * 1e3:.2f} ms; CVODES paper config "
-        f"{result['flexlab']['paper']['median_s'] * 1e3:.2f} ms")
-    result["scipy_lsoda"] = scipy_run(cfg, alt_repeat)
-    result["python_control"] = control_run(cfg, alt_repeat)
-    say(f"alternatives: scipy LSODA {result['scipy_lsoda']['median_s'] * 1e3:.0f} ms, python-control "
-        f"{result['python_control']['median_s'] * 1e3:.0f} ms")
-    result["twolink"] = twolink_runs(min(repeat, 5), alt_repeat)
-    say("two-link arm (rtol 1e-7): " + ", ".join(f"{c} {result['twolink'][c]['integrator']} "
-                                                f"{result['twolink'][c]['median_s'] * 1e3:.2f} ms" for c in TWOLINK)
-        + f"; scipy LSODA on the NumPy ESO arm {result['twolink']['eso_twolink_scipy_lsoda']['median_s'] * 1e3:.0f} ms")
-    result["batch"] = batch_runs(cfg, batch_n, workers)
-    say("batch: " + ", ".join(f"{e} {result['batch'][e]['sims_per_s']:.0f} sims/s" for e in BATCH_ENGINES))
-    result["monte_carlo"] = monte_carlo_in_fresh_process(mc_n, workers)
-    result["monte_carlo_cvodes"] = monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes")
-    say(f"streamed batch memory: {result['monte_carlo']['peak_rss_mib']:.0f} MiB ({mc_n} rk4 runs), "
-        f"{result['monte_carlo_cvodes']['peak_rss_mib']:.0f} MiB ({mc_cvodes_n} cvodes runs)")
-    result["monte_carlo_job"] = monte_carlo_job(mc_job_n)
-    job = result["monte_carlo_job"]
-    say(f"Monte Carlo job, {job['runs']} runs: {job['wall_s']:.1f} s, peak {job['peak_tree_rss_mib']:.0f} MiB")
-    result["cli"] = cli_wall(cli_repeat)
-    say(f"python -m flexlab +experiment=paper: {result['cli']['median_s']:.2f} s")
-    result["sweeps"] = sweep_runs()
-    sw = result["sweeps"]
-    say(f"sweeps: ablate_tau {sw['ablate_tau_s']:.1f} s, resumed {sw['ablate_tau_resumed_s']:.1f} s; "
-        f"{sw['gain_sweep_values']}-value gain sweep compiled {sw['gain_sweep_libraries']} library(ies)")
+    measures = {"build": lambda: build_times(cfg), "flexlab": lambda: flexlab_runs(cfg, repeat),
+                "scipy_lsoda": lambda: scipy_run(cfg, alt_repeat),
+                "python_control": lambda: control_run(cfg, alt_repeat),
+                "twolink": lambda: twolink_runs(min(repeat, 5), alt_repeat),
+                "batch": lambda: batch_runs(cfg, batch_n, workers),
+                "monte_carlo": lambda: monte_carlo_in_fresh_process(mc_n, workers),
+                "monte_carlo_cvodes": lambda: monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes"),
+                "monte_carlo_job": lambda: monte_carlo_job(mc_job_n), "cli": lambda: cli_wall(cli_repeat),
+                "sweeps": sweep_runs}
+    for name in SECTIONS:
+        start = time.perf_counter()
+        result[name] = measures[name]()
+        if progress is not None:
+            progress(name, result[name], time.perf_counter() - start)
     result["machine"]["load_average_at_end"] = os.getloadavg()[0]
     ref = result["flexlab"]["paper"]["max_abs_s1_final"]
     result["agreement"] = {name: abs(value / ref - 1) for name, value in {
@@ -422,7 +410,8 @@ def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: i
            if route != "paper" and "max_abs_s1_final" in entry},
         "scipy LSODA": result["scipy_lsoda"]["max_abs_s1_final"],
         "python-control": result["python_control"]["max_abs_s1_final"]}.items()}
-    result["agreement"]["two-link ESO: scipy LSODA (NumPy arm) vs flexlab bdf"] = result["twolink"]["eso_agreement"]
+    route = result["twolink"]["eso_twolink"]["integrator"]
+    result["agreement"][f"two-link ESO: scipy LSODA (NumPy arm) vs flexlab {route}"] = result["twolink"]["eso_agreement"]
     result["targets"] = targets(result)
     return result
 

@@ -74,6 +74,11 @@ class CrossCheck:
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "fragile_claims": self.fragile, "disagreeing_metrics": self.disagreeing}
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "CrossCheck":
+        """The record :meth:`to_dict` wrote (``crosscheck.json`` read back)."""
+        return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls)})
+
 
 def compare(cfg: FlexlabConfig, layout, metrics: dict, second: dict, claims: Sequence[Claim],
             second_claims: Sequence[Claim], second_status: str) -> tuple[CrossCheck, list[Claim]]:

@@ -82,9 +82,25 @@ def _finite_sups(rows: np.ndarray) -> np.ndarray:
     return top
 
 
-def within_bounds(result: SimResult, layout, bounds: dict[str, float]) -> bool:
-    """Did every state and input stay within its group's bound over the run?"""
-    _, _, ratios = sups_over_bounds(result, layout, bounds)
+def worst_signal(result: SimResult, layout, bounds: dict[str, float], measured=None) -> dict[str, object]:
+    """The state or input with the largest sup |.| / its group's bound: group, name, sup, bound.
+
+    Beyond its bound (sup > bound) it is what makes a run unbounded; within, how close the run came.
+    Empty strings and NaN when no signal has a finite sup and a bound.  ``measured``: this run's
+    :func:`sups_over_bounds`, when already at hand.
+    """
+    groups, sups, ratios = measured or sups_over_bounds(result, layout, bounds)
+    finite = [n for n, r in ratios.items() if not math.isnan(r)]
+    if not finite:
+        return {"worst_group": "", "worst_signal": "", "worst_sup": math.nan, "worst_bound": math.nan}
+    name = max(finite, key=lambda n: ratios[n])
+    group = next(g for g, names in groups.items() if name in names)
+    return {"worst_group": group, "worst_signal": name, "worst_sup": sups[name], "worst_bound": float(bounds[group])}
+
+
+def within_bounds(result: SimResult, layout, bounds: dict[str, float], measured=None) -> bool:
+    """Did every state and input stay within its group's bound over the run? (``measured``: as in worst_signal.)"""
+    _, _, ratios = measured or sups_over_bounds(result, layout, bounds)
     return all(r <= 1 for r in ratios.values() if not math.isnan(r))
 
 

@@ -26,7 +26,7 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from flexlab import lifeline, runfiles
-from flexlab.claims.run_claims import finite_sup, within_bounds
+from flexlab.claims.run_claims import finite_sup, sups_over_bounds, within_bounds, worst_signal
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.model.observer import per_block
@@ -65,7 +65,10 @@ def sample_row(loop: ClosedLoop, cfg: FlexlabConfig, sample: Sample, result: Sim
            "sup_xhat": finite_sup(result.states[:, estimates]) if estimates else np.nan,
            "sup_state": finite_sup(result.states),
            "sup_u": finite_sup(np.column_stack([result.signals[name] for name in layout.inputs]))}
-    row["bounded"] = result.status is Status.OK and within_bounds(result, layout, cfg.claims.signal_bounds)
+    bounds = cfg.claims.signal_bounds
+    measured = sups_over_bounds(result, layout, bounds)  # P3's one measurement, for both uses below
+    row["bounded"] = result.status is Status.OK and within_bounds(result, layout, bounds, measured)
+    row.update(worst_signal(result, layout, bounds, measured))  # which bound an unbounded run left
     row.update({k: np.nan if metrics[k] is None else float(metrics[k]) for k in ROW_METRICS})
     row["message"] = result.message
     return row
