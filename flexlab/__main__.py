@@ -36,7 +36,21 @@ from flexlab.system import resolve
 from flexlab.sweep import job
 
 
+def register_sweep_plugins() -> None:
+    """Register the default sweeper and launcher (``hydra_plugins.flexlab_launch``) with Hydra, which does not
+    see them in an editable install.  After Hydra's own scan: it executes the core plugin modules again, and
+    the classes must derive from the basic sweeper it then holds."""
+    from hydra.core.plugins import Plugins
+
+    plugins = Plugins.instance()
+    from hydra_plugins.flexlab_launch import LocalLauncher, PlannedSweeper
+
+    for plugin in (PlannedSweeper, LocalLauncher):
+        plugins.register(plugin)
+
+
 load_plugins()  # user plants and controllers, here and in every sweep worker that imports this module
+register_sweep_plugins()
 
 
 def verdicts(claims) -> str:

@@ -102,8 +102,10 @@ def test_each_section_is_announced_with_its_headline_number(capsys):
     announce("scipy_lsoda", {"median_s": 0.0452, "runs": 3}, 0.3)
     announce("cli", {"median_s": 4.91, "runs": 2}, 9.9)
     lines = capsys.readouterr().err.splitlines()
+    cli = SECTIONS.index("cli") + 1
     assert lines == [f"flexlab.bench: [3/{len(SECTIONS)}] scipy_lsoda done in 0.3 s: median 45.2 ms",
-                     f"flexlab.bench: [9/{len(SECTIONS)}] cli done in 9.9 s: median 4.91 s"]
+                     f"flexlab.bench: [{cli}/{len(SECTIONS)}] cli done in 9.9 s: median 4.91 s"]
+    assert section_summary({"ablate_tau_jobs": 25, "ablate_tau_s": 11.5, "git": {}}) == ": ablate_tau 11.5 s"
     assert section_summary({"rk4": {"sims_per_s": 3000.0}, "bdf": {"sims_per_s": 500.0}}) == \
         ": 2 routes; rk4: 3000 sims/s"
     assert section_summary({"note": "nothing measured"}) == ""

@@ -17,6 +17,8 @@ import pytest
 
 from clone import porcelain, run, snapshot_clone
 
+from flexlab.bench.run import SECTIONS
+
 SHORT = ["sim.T=2", "metrics.final_window_s=1", "run.figures=false"]
 SKIPPED = {"hydra/launcher=ray_local": "starting a Ray instance takes ~30 s",
            "hydra/launcher=ray_cluster": "needs a Ray cluster",
@@ -74,7 +76,8 @@ def test_readme_commands_leave_the_clone_clean(clone):
         assert porcelain(clone) == "", f"{command} changed the clone:\n{porcelain(clone)}"
         if args[1] == "flexlab.bench":
             assert "quick (smoke) run" in out.stdout and "quick (smoke) run" in out.stderr
-            assert "flexlab.bench: [1/9] build done in" in out.stderr and "[9/9] cli done in" in out.stderr
+            n = len(SECTIONS)
+            assert f"flexlab.bench: [1/{n}] build done in" in out.stderr and f"[{n}/{n}] sweeps done in" in out.stderr
             assert "published" not in out.stderr
         ran += 1
     assert ran >= 16

@@ -69,7 +69,7 @@ def test_help_lists_every_experiment_and_option_with_its_first_comment(page):
     assert "_schema" not in page
     assert "paper *" in "\n".join(found["plant"]) and "nn_dsc *" in "\n".join(found["controller"])
     launchers = [line.split()[0] for line in found["Sweep launchers, with -m"]]
-    assert {"joblib", "ray_local", "ray_cluster", "slurm"} <= set(launchers)
+    assert {"local", "ray_local", "ray_cluster", "slurm"} <= set(launchers)  # local: the default (joblib, planned)
     assert "--cfg job" in page and "docs/" in page and "--hydra-help" in page
 
 

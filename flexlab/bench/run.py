@@ -359,14 +359,15 @@ def _flexlab(*args: str, env: dict | None = None) -> float:
     return time.perf_counter() - start
 
 
-def sweep_runs(gain_values: int = 25) -> dict:
-    """``-m +experiment=ablate_tau`` (25 jobs) into a new folder, then the same command again (a resume of a
-    complete sweep); and a ``gain_values``-value sweep of ``controller.c1`` with an empty compile cache, whose
-    cache entries afterwards are the libraries the sweep compiled."""
+def sweep_runs(gain_values: int = 25, grid: tuple[str, ...] = ()) -> dict:
+    """``-m +experiment=ablate_tau`` (25 jobs; ``grid``: overrides of its axes, for a smoke run) into a new
+    folder, then the same command again (a resume of a complete sweep); and a ``gain_values``-value sweep of
+    ``controller.c1`` with an empty compile cache, whose cache entries afterwards are the libraries the sweep
+    compiled."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = f"hydra.sweep.dir={tmp}/ablate_tau"
-        full = _flexlab("-m", "+experiment=ablate_tau", folder)
-        resumed = _flexlab("-m", "+experiment=ablate_tau", folder)
+        full = _flexlab("-m", "+experiment=ablate_tau", *grid, folder)
+        resumed = _flexlab("-m", "+experiment=ablate_tau", *grid, folder)
         jobs = len([p for p in Path(tmp, "ablate_tau").iterdir() if p.name.isdigit()])
         values = ",".join(f"{4 + 0.25 * i:g}" for i in range(gain_values))
         cache = Path(tmp) / "cache"
@@ -384,9 +385,11 @@ SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "twolink", "bat
 
 def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: int = 10_000,
               mc_cvodes_n: int = 2_000, workers: int = 2, cli_repeat: int = 2, mc_job_n: int = 10_000,
-              progress: Callable[[str, dict, float], None] | None = None) -> dict:
+              progress: Callable[[str, dict, float], None] | None = None, gain_values: int = 25,
+              sweep_grid: tuple[str, ...] = ()) -> dict:
     """Every measurement; ``progress(section, its numbers, seconds)`` is called as each section of
-    :data:`SECTIONS` completes (the whole run takes minutes)."""
+    :data:`SECTIONS` completes (the whole run takes minutes).  ``gain_values``, ``sweep_grid``: see
+    :func:`sweep_runs`."""
     cfg = paper_config()
     result = {"machine": machine(), "command": "python -m flexlab.bench"}
     measures = {"build": lambda: build_times(cfg), "flexlab": lambda: flexlab_runs(cfg, repeat),
@@ -397,7 +400,7 @@ def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: i
                 "monte_carlo": lambda: monte_carlo_in_fresh_process(mc_n, workers),
                 "monte_carlo_cvodes": lambda: monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes"),
                 "monte_carlo_job": lambda: monte_carlo_job(mc_job_n), "cli": lambda: cli_wall(cli_repeat),
-                "sweeps": sweep_runs}
+                "sweeps": lambda: sweep_runs(gain_values, sweep_grid)}
     for name in SECTIONS:
         start = time.perf_counter()
         result[name] = measures[name]()

@@ -16,6 +16,10 @@ defaults; Hydra takes sweepers and launchers only from the ``hydra_plugins`` nam
 
 A job still checks for its own result when it starts (:func:`flexlab.sweep.job.already_done`), as
 under the other launchers: the launcher's skip is a shortcut, never the only guard.
+
+Hydra finds plugins by listing the ``hydra_plugins`` folders on ``sys.path``; an editable install
+maps this package through an import hook that cannot be listed, so ``python -m flexlab`` also
+registers both classes itself (``flexlab.__main__.register_sweep_plugins``).
 """
 
 from __future__ import annotations
@@ -99,3 +103,4 @@ class LocalLauncher(JoblibLauncher):
         return list(Parallel(**joblib_cfg)(
             delayed(execute_job)(num, overrides, self.hydra_context, self.config, self.task_function, state)
             for num, overrides in pending))
+
