@@ -12,9 +12,11 @@ value written beside it (:func:`value_axis`).  Legends sit below the panels.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from itertools import product
+from typing import Callable
 
 import matplotlib
 
@@ -229,20 +231,16 @@ def _sort_key(v):
 
 
 def sweep_figures(table: SweepTable, metrics: list[str], primary: str,
-                  units: dict[str, str] | None = None) -> dict[str, "plt.Figure"]:
-    """Every figure of the sweep report, by file name; ``units``: signal name -> unit
+                  units: dict[str, str] | None = None) -> dict[str, Callable[[], "plt.Figure"]]:
+    """Every figure of the sweep report, by file name, each built when its entry is called (so that two
+    processes can draw them, :func:`flexlab.report.figures.write_figures`); ``units``: signal name -> unit
     (:func:`flexlab.sweep.labels.loop_units`)."""
-    figs = {f"metrics_vs_{_slug(p)}.png": metric_figure(table, p, metrics, units)
-            for p in table.swept} if metrics else {}
+    builders = {f"metrics_vs_{_slug(p)}.png": functools.partial(metric_figure, table, p, metrics, units)
+                for p in table.swept} if metrics else {}
     if len(table.swept) == 2 and primary in table.frame.columns:
-        figs[f"heatmap_{primary}.png"] = heatmap_figure(table, primary, units)
-    return figs
+        builders[f"heatmap_{primary}.png"] = functools.partial(heatmap_figure, table, primary, units)
+    return builders
 
 
 def _slug(name: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
-
-
-def close(figs) -> None:
-    for fig in figs.values():
-        plt.close(fig)

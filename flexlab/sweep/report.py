@@ -16,6 +16,7 @@ import pandas as pd
 
 from flexlab import runfiles, runlock
 from flexlab.report.run_report import fmt, table as md_table
+from flexlab.report.figures import write_figures
 from flexlab.sweep import figures as sweep_figs
 from flexlab.sweep import labels
 from flexlab.sweep import plan
@@ -54,11 +55,10 @@ def _write_report(folder: runfiles.SweepFolder, primary: str, title: str | None,
     jobs = folder.jobs()
     finished = [jobs[n].root for n, status in zip(table.frame["job"], table.frame["status"])
                 if status == "ok" and n in jobs]  # their loop gives the figures' units
-    figures = sweep_figs.sweep_figures(table, metrics, primary, labels.loop_units(finished))
-    for name, fig in figures.items():
-        runfiles.write_figure(folder.figures / name, fig)
-    sweep_figs.close(figures)
-    runfiles.write_text(folder.report, sweep_report(table, primary, list(figures), title or _title(folder),
+    # Half of them drawn in a forked process (each takes ~0.5-1 s; the submitting process has the machine).
+    figures = write_figures(sweep_figs.sweep_figures(table, metrics, primary, labels.loop_units(finished)),
+                            folder.figures, fork=True)
+    runfiles.write_text(folder.report, sweep_report(table, primary, figures, title or _title(folder),
                                                     maximize, unbounded=unbounded_jobs(folder, table)))
 
 
