@@ -28,7 +28,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from flexlab import compare, pipeline, publish, runguard, usage
+from flexlab import compare, pipeline, publish, runfiles, runguard, usage
 from flexlab import config as flexlab_config
 from flexlab.config.errors import one_line
 from flexlab.config.schema import FlexlabConfig
@@ -37,12 +37,32 @@ from flexlab.system import resolve
 from flexlab.sweep import job
 
 
+def register_sweep_plugins() -> None:
+    """Register the default sweeper and launcher (``hydra_plugins.flexlab_launch``) with Hydra, which does not
+    see them in an editable install.  After Hydra's own scan: it executes the core plugin modules again, and
+    the classes must derive from the basic sweeper it then holds."""
+    from hydra.core.plugins import Plugins
+
+    plugins = Plugins.instance()
+    from hydra_plugins.flexlab_launch import LocalLauncher, PlannedSweeper
+
+    for plugin in (PlannedSweeper, LocalLauncher):
+        plugins.register(plugin)
+
+
 load_plugins()  # user plants and controllers, here and in every sweep worker that imports this module
+register_sweep_plugins()
 
 
 def verdicts(claims) -> str:
     """'P1=fails P2a=fails ...': the claims in one line."""
     return " ".join(f"{c.id}={c.verdict.value}" for c in claims)
+
+
+def crosscheck_line(cc) -> str:
+    """'cross-check bdf rtol 1e-11: metrics disagreeing: none; fragile verdicts: P4'."""
+    return (f"cross-check {cc.integrator} rtol {cc.rtol:g}: metrics disagreeing: {', '.join(cc.disagreeing) or 'none'}; "
+            f"fragile verdicts: {', '.join(cc.fragile) or 'none'}")
 
 
 def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:
@@ -79,6 +99,8 @@ def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> 
         m = o.metrics
         print(f"flexlab: {label}: status={m['status']} max|s1|_final={m['max_abs_s1_final']:.4g} "
               f"max|u|={m['max_abs_u']:.4g}")
+        if o.crosscheck is not None:
+            print(f"flexlab: {label}: {crosscheck_line(o.crosscheck)}")
     for claim in comparison.claims:
         print(f"flexlab: {claim.id} {claim.verdict.value}: {claim.detail}")
     return "ok"
@@ -126,20 +148,22 @@ def run_montecarlo(typed: FlexlabConfig, overrides: list[str], folder: Path) -> 
 
 
 def run_simulation(typed: FlexlabConfig, overrides: list[str], folder: Path, fork_figures: bool = False) -> str:
-    outcome = pipeline.execute(typed)
+    outcome = pipeline.execute(typed, figures_to=runfiles.RunFolder(folder).figures if fork_figures else None)
     pipeline.write(outcome, folder, overrides=overrides, fork_figures=fork_figures)
     m = outcome.metrics
     print(f"flexlab: {typed.run.name}: status={m['status']} max|s1|_final={m['max_abs_s1_final']:.4g} "
           f"rms(s1)_final={m['rms_s1_final']:.4g} max|u|={m['max_abs_u']:.4g}")
     print(f"flexlab: {typed.run.name}: {verdicts(outcome.claims)}")
+    if outcome.crosscheck is not None:
+        print(f"flexlab: {typed.run.name}: {crosscheck_line(outcome.crosscheck)}")
     return m["status"]
 
 
 def job_kind(typed: FlexlabConfig, sweeping: bool = False):
     """The function that runs this config's kind of job.
 
-    A single run draws half its figures in a forked process (the second core is idle then);
-    a sweep's jobs do not, since the launcher already keeps every core busy.
+    A single run draws its figures in a forked process while it judges its claims (the second
+    core is idle then); a sweep's jobs do not, since the launcher already keeps every core busy.
     """
     if typed.comparison is not None:
         return run_comparison

@@ -67,6 +67,7 @@ def run(overrides: Sequence[str] = ()) -> RunOutcome:
 def load(run_dir: Path | str) -> RunOutcome:
     """The finished run in ``run_dir``, read back from its files and checked (see the module's docstring)."""
     from flexlab.claims import Claim
+    from flexlab.claims.crosscheck import CrossCheck
     from flexlab.config import ConfigError
     from flexlab.config.readback import read_config
     from flexlab.provenance import config_hash
@@ -103,9 +104,11 @@ def load(run_dir: Path | str) -> RunOutcome:
     result = _result(frame, loop, metrics)
     _check_metrics(files, result, cfg, loop, metrics)
     claims = [Claim.from_dict(c) for c in runfiles.read_json(files.claims)]
+    checked = CrossCheck.from_dict(runfiles.read_json(files.crosscheck)) if files.crosscheck.exists() else None
     timings = {"simulation (metrics.json)": metrics.get("sim_wall_time_s") or 0.0,
                "whole job (provenance.json)": record.get("wall_time_s") or 0.0}
-    return RunOutcome(cfg, loop, result, metrics, timings, claims, overrides=list(record.get("overrides") or []))
+    return RunOutcome(cfg, loop, result, metrics, timings, claims, overrides=list(record.get("overrides") or []),
+                      crosscheck=checked)
 
 
 def _result(frame: pd.DataFrame, loop, metrics: dict):

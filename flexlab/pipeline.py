@@ -12,22 +12,25 @@ observer claims alone, no simulation.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
-
-import pandas as pd
+from typing import TYPE_CHECKING, Sequence
 
 from flexlab import runfiles, runlock
 from flexlab.claims import Claim, judge_design, judge_run
+from flexlab.claims.crosscheck import CrossCheck, compare, crosscheck_sim
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
-from flexlab.report import figures as figs
-from flexlab.report.claims_report import certificate_report, observer_section, verdict_table
+from flexlab.report.claims_report import certificate_report, crosscheck_section, observer_section, verdict_table
+from flexlab.report.figure_process import FigureProcess
 from flexlab.report.run_report import config_yaml, run_report
 from flexlab.sim import ClosedLoop, SimResult, build_closed_loop
 from flexlab.sim.integrate import Simulator
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass
@@ -41,6 +44,8 @@ class RunOutcome:
     timings: dict[str, float] = field(default_factory=dict)
     claims: list[Claim] = field(default_factory=list)
     overrides: list[str] = field(default_factory=list)  # what the config was composed with (for the report)
+    crosscheck: CrossCheck | None = None  # with sim.crosscheck
+    figures: FigureProcess | None = None  # being drawn while the claims were judged (execute(figures_to=...))
 
     @property
     def frame(self) -> pd.DataFrame:
@@ -61,8 +66,13 @@ class CertifyOutcome:
     timings: dict[str, float] = field(default_factory=dict)
 
 
-def execute(cfg: FlexlabConfig) -> RunOutcome:
-    """Build the closed loop, simulate it, measure it and judge the paper's claims."""
+def execute(cfg: FlexlabConfig, figures_to: Path | None = None) -> RunOutcome:
+    """Build the closed loop, simulate it, measure it and judge the paper's claims.
+
+    ``figures_to`` (a run folder's figure folder, with ``run.figures``): the figures are drawn there
+    by a forked process while the claims are judged (:mod:`flexlab.report.figure_process`);
+    :func:`write` waits for them.
+    """
     start = time.perf_counter()
     loop = build_closed_loop(cfg)
     simulator = Simulator(loop, cfg.sim)
@@ -71,9 +81,26 @@ def execute(cfg: FlexlabConfig) -> RunOutcome:
     metrics = compute_metrics(result, cfg, loop.layout)
     timings = {"symbolic build + integrator setup": built - start, "simulation": result.wall_time_s}
     judged = time.perf_counter()
+    figures = (FigureProcess(result, loop.layout, cfg.metrics.final_window_s, cfg.sim.T, figures_to)
+               if figures_to is not None and cfg.run.figures else None)
     claims = judge_run(cfg, loop, result, metrics)
     timings["claims"] = time.perf_counter() - judged
-    return RunOutcome(cfg, loop, result, metrics, timings, claims)
+    checked = None
+    if cfg.sim.crosscheck is not None:
+        start = time.perf_counter()
+        checked, claims = cross_check(cfg, loop, metrics, claims)
+        timings[f"cross-check ({checked.integrator}, rtol {checked.rtol:g}) + its claims"] = time.perf_counter() - start
+    return RunOutcome(cfg, loop, result, metrics, timings, claims, crosscheck=checked, figures=figures)
+
+
+def cross_check(cfg: FlexlabConfig, loop: ClosedLoop, metrics: dict,
+                claims: list[Claim]) -> tuple[CrossCheck, list[Claim]]:
+    """The run again with ``sim.crosscheck`` at 100 x tighter tolerances, its claims judged, both compared."""
+    second_cfg = dataclasses.replace(cfg, sim=crosscheck_sim(cfg.sim))
+    result = Simulator(loop, second_cfg.sim).run()
+    second = compute_metrics(result, second_cfg, loop.layout)
+    return compare(cfg, loop.layout, metrics, second, claims, judge_run(second_cfg, loop, result, second),
+                   result.status.value)
 
 
 def certify(cfg: FlexlabConfig) -> CertifyOutcome:
@@ -97,6 +124,8 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
     runfiles.write_parquet(run.timeseries, outcome.result.frame())
     runfiles.write_json(run.metrics, outcome.metrics)
     runfiles.write_json(run.claims, _claims_json(outcome.claims))
+    if outcome.crosscheck is not None:
+        runfiles.write_json(run.crosscheck, outcome.crosscheck.to_dict())
     runfiles.write_text(run.config, config_yaml(outcome.cfg))
     render(outcome, run.root, overrides, fork_figures=fork_figures, figures=outcome.cfg.run.figures)
     return run
@@ -106,19 +135,27 @@ def render(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (), for
            figures: bool = True, note: str = "") -> list[str]:
     """Draw the figures (with ``figures``) and write ``report.md`` into ``folder``; the figures' names.
 
-    ``note``: a line under the report's opening (e.g. that it was re-rendered from the folder's files).
+    Figures a forked process has been drawing since the simulation (``execute(figures_to=...)``) are
+    waited for instead.  ``note``: a line under the report's opening (e.g. that it was re-rendered
+    from the folder's files).
     """
     run = runfiles.RunFolder(Path(folder))
     cfg = outcome.cfg
     names: list[str] = []
-    if figures:
+    if figures and outcome.figures is not None:  # drawn since the simulation, by a forked process
+        names = outcome.figures.finish()
+        outcome.timings["figures (forked, during the claims)"] = time.perf_counter() - outcome.figures.started
+    elif figures:
+        from flexlab.report import figures as figs  # matplotlib: only a run that draws pays for it
+
         start = time.perf_counter()
         names = figs.write_figures(figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s,
                                                     cfg.sim.T), run.figures, fork=fork_figures)
         outcome.timings["figures"] = time.perf_counter() - start
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
     report = run_report(cfg, outcome.metrics, names, outcome.timings, overrides, verdicts=verdicts,
-                        sections=observer_section(outcome.claims), system=outcome.loop.system)
+                        sections=crosscheck_section(outcome.crosscheck) + observer_section(outcome.claims),
+                        system=outcome.loop.system)
     if note:
         title, _, rest = report.partition("\n")
         report = f"{title}\n\n> {note}\n{rest}"

@@ -18,11 +18,12 @@ import tempfile
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any, Callable
 
 from flexlab import runlock, testhook
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TIMESERIES = "timeseries.parquet"
 TIMESERIES_CSV = "timeseries.csv"  # the same table as CSV, on request (python -m flexlab.report RUN_DIR --csv)
@@ -30,6 +31,7 @@ METRICS = "metrics.json"
 REPORT = "report.md"
 CONFIG = "config.yaml"
 CLAIMS = "claims.json"
+CROSSCHECK = "crosscheck.json"  # with sim.crosscheck: the run repeated by a second integrator, compared
 FIGURES = "figures"
 # Written last by every job: its presence (with a matching config hash) means
 # the job's result is complete, so a resumed sweep may skip it.
@@ -71,6 +73,10 @@ class RunFolder:
     @property
     def claims(self) -> Path:
         return self.root / CLAIMS
+
+    @property
+    def crosscheck(self) -> Path:
+        return self.root / CROSSCHECK
 
     @property
     def figures(self) -> Path:

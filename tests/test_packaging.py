@@ -32,10 +32,13 @@ def folders(root: Path) -> list[Path]:
 
 
 def expected_packages() -> set[str]:
-    """Every folder under flexlab/ and conf/, as the package name it has in an installed flexlab."""
+    """Every folder under flexlab/ and conf/, as the package name it has in an installed flexlab, and the
+    sweeper and launcher under hydra_plugins/ (a namespace package: its own folder is not one)."""
     names = {"flexlab", "flexlab.conf"}
     names |= {".".join(("flexlab", *p.relative_to(ROOT / "flexlab").parts)) for p in folders(ROOT / "flexlab")}
     names |= {".".join(("flexlab.conf", *p.relative_to(ROOT / "conf").parts)) for p in folders(ROOT / "conf")}
+    names |= {".".join(("hydra_plugins", *p.relative_to(ROOT / "hydra_plugins").parts))
+              for p in folders(ROOT / "hydra_plugins")}
     return names
 
 
@@ -55,6 +58,8 @@ def shipped(root: Path) -> set[str]:
              if p.is_file() and (p.suffix == ".py" or p.suffix in DATA_SUFFIXES) and "__pycache__" not in p.parts}
     files |= {f"flexlab/conf/{p.relative_to(root / 'conf').as_posix()}" for p in (root / "conf").rglob("*")
               if p.suffix in {".py", ".yaml"} and "__pycache__" not in p.parts}
+    files |= {p.relative_to(root).as_posix() for p in (root / "hydra_plugins").rglob("*.py")
+              if "__pycache__" not in p.parts}
     return files
 
 

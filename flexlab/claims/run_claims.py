@@ -38,6 +38,19 @@ def _values(result: SimResult, name: str) -> np.ndarray:
     return result.states[:, result.state_names.index(name)]
 
 
+def finite_sup(values: np.ndarray) -> float:
+    """sup |v| over the finite entries of ``values`` (NaN if there are none).
+
+    One pass when every entry is finite (the usual case: the max of |v| is then finite), the
+    filtered pass otherwise; the same number either way.
+    """
+    top = np.abs(values).max(initial=-np.inf)
+    if np.isfinite(top):
+        return float(top)
+    finite = values[np.isfinite(values)]
+    return float(np.abs(finite).max()) if finite.size else math.nan
+
+
 def sups_over_bounds(result: SimResult, layout, bounds: dict[str, float]):
     """Per loop state and input: its sup |.| over the run and that sup / its group's bound.
 
@@ -46,23 +59,37 @@ def sups_over_bounds(result: SimResult, layout, bounds: dict[str, float]):
     and in a Monte Carlo job alike.
     """
     groups = grouped_signals(result, layout)
+    names = [name for members in groups.values() for name in members]
+    logged = [n for n in names if n in result.signals]  # read as _values reads them: the signal, else the state
+    columns = [result.state_names.index(n) for n in names if n not in result.signals]
+    found = {**dict(zip(logged, _finite_sups(np.array([result.signals[n] for n in logged])))),
+             **dict(zip((n for n in names if n not in result.signals), _finite_sups(result.states[:, columns].T)))}
     sups, ratios = {}, {}
-    for group, names in groups.items():
-        for name in names:
-            values = _values(result, name)
-            finite = values[np.isfinite(values)]
-            sups[name] = float(np.abs(finite).max()) if finite.size else math.nan
+    for group, members in groups.items():
+        for name in members:
+            sups[name] = float(found[name])
             ratios[name] = sups[name] / bounds[group] if group in bounds else math.nan
     return groups, sups, ratios
 
 
-def worst_signal(result: SimResult, layout, bounds: dict[str, float]) -> dict[str, object]:
+def _finite_sups(rows: np.ndarray) -> np.ndarray:
+    """:func:`finite_sup` of every row of ``rows``, all finite rows in one pass."""
+    if rows.size == 0 and rows.ndim < 2:
+        return np.zeros(0)
+    top = np.abs(rows).max(axis=1, initial=-np.inf)
+    for i in np.flatnonzero(~np.isfinite(top)):
+        top[i] = finite_sup(rows[i])
+    return top
+
+
+def worst_signal(result: SimResult, layout, bounds: dict[str, float], measured=None) -> dict[str, object]:
     """The state or input with the largest sup |.| / its group's bound: group, name, sup, bound.
 
     Beyond its bound (sup > bound) it is what makes a run unbounded; within, how close the run came.
-    Empty strings and NaN when no signal has a finite sup and a bound.
+    Empty strings and NaN when no signal has a finite sup and a bound.  ``measured``: this run's
+    :func:`sups_over_bounds`, when already at hand.
     """
-    groups, sups, ratios = sups_over_bounds(result, layout, bounds)
+    groups, sups, ratios = measured or sups_over_bounds(result, layout, bounds)
     finite = [n for n, r in ratios.items() if not math.isnan(r)]
     if not finite:
         return {"worst_group": "", "worst_signal": "", "worst_sup": math.nan, "worst_bound": math.nan}
@@ -71,9 +98,9 @@ def worst_signal(result: SimResult, layout, bounds: dict[str, float]) -> dict[st
     return {"worst_group": group, "worst_signal": name, "worst_sup": sups[name], "worst_bound": float(bounds[group])}
 
 
-def within_bounds(result: SimResult, layout, bounds: dict[str, float]) -> bool:
-    """Did every state and input stay within its group's bound over the run?"""
-    _, _, ratios = sups_over_bounds(result, layout, bounds)
+def within_bounds(result: SimResult, layout, bounds: dict[str, float], measured=None) -> bool:
+    """Did every state and input stay within its group's bound over the run? (``measured``: as in worst_signal.)"""
+    _, _, ratios = measured or sups_over_bounds(result, layout, bounds)
     return all(r <= 1 for r in ratios.values() if not math.isnan(r))
 
 

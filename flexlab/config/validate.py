@@ -215,6 +215,10 @@ RULES: dict[type, list[Rule]] = {
         Rule("max_num_steps", lambda v, _: v >= 1, "must be >= 1"),
         positive("divergence_bound"), positive("chunk_s"),
         one_of("compile", ["auto", "never"]), one_of("linear_solver", ["lapacklu", "csparse", "qr"]),
+        Rule("crosscheck", lambda v, _: v is None or v in (*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS),
+             f"must be null or one of {[*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS]}"),
+        Rule("crosscheck", lambda v, n: not (v in S.COMPILED_INTEGRATORS and n.compile == "never"),
+             "must be null, cvodes or idas with sim.compile = never (dopri5, adams and bdf run only as compiled C)"),
     ],
     S.MetricsConfig: [positive("final_window_s")],
     S.SearchRange: [Rule("high", lambda v, n: v > n.low, "must be > its low (a range [low, high] with low < high)"),
@@ -233,7 +237,7 @@ RULES: dict[type, list[Rule]] = {
                    Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
     S.ClaimsConfig: [
         *(positive(k) for k in ("tracking_tol", "estimation_tol", "growth_window_s", "growth_floor",
-                                "lmi_alpha_tol", "decay_noise_floor", "decay_min_time_constants")),
+                                "lmi_alpha_tol", "decay_noise_floor", "decay_min_time_constants", "crosscheck_rtol")),
         *(nonnegative(k) for k in ("growth_tol", "hull_tol", "decay_rtol")),
         Rule("signal_bounds", lambda v, _: all(math.isfinite(b) and b > 0 for b in v.values()),
              "must map signal groups to bounds > 0 (the groups are checked against the loop's states)"),
@@ -256,6 +260,8 @@ RULES: dict[type, list[Rule]] = {
         Rule("params", lambda v, _: all(len(r) == 2 and r[0] <= r[1] for r in v.values()),
              "each range must be [low, high] with low <= high"),
         Rule("workers", lambda v, _: v >= 0, "must be >= 0 (0 = every core)"),
+        Rule("block", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
+        one_of("backend", ["local", "ray"]),
         Rule("flush_every", lambda v, _: v >= 1, "must be >= 1"),
     ],
 }
@@ -327,4 +333,7 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     check_search(cfg.controller, "controller")
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
+    if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:
+        raise ConfigError("sim.crosscheck", cfg.sim.crosscheck, "must be null in a Monte Carlo job (montecarlo is set): "
+                          "its rows are not cross-checked")
     return cfg
