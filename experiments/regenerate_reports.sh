@@ -2,24 +2,29 @@
 # Regenerate every committed report under reports/ from the code as it is.
 # The only command that publishes: each run asks for it (run.publish=true), which
 # needs a clean commit (commit the code first; the reports then carry that commit).
-# About 10-12 minutes on 2 cores. Run from the repository root.
+# Every published run is repeated by a second, independent integrator (sim.crosscheck=bdf, flexlab's
+# own C BDF at rtol/100) so each report says whether a verdict is fragile; a Monte Carlo job's rows
+# are not cross-checked.  About 25 minutes on 2 cores.  Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run() { echo "+ python -m flexlab $*"; python -m flexlab "$@" run.publish=true > /dev/null; }
+checked() { run "$@" sim.crosscheck=bdf; }
 
-run +experiment=paper                                                        # reports/paper
-run +experiment=observer_check run.publish_dir=reports/observer_check        # reports/observer_check
-run +experiment=paper sim.T=200 run.name=paper_T200 run.publish_dir=reports/paper_T200
-run +experiment=paper controller.tau3=0.01 controller.tau4=0.01 run.name=paper_all_tau_fast run.publish_dir=reports/paper_all_tau_fast
-run +experiment=baselines                                                    # reports/baselines
-run +experiment=baselines_quanser                                            # reports/baselines_quanser
+checked +experiment=paper                                                        # reports/paper
+checked +experiment=observer_check run.publish_dir=reports/observer_check        # reports/observer_check
+checked +experiment=paper sim.T=200 run.name=paper_T200 run.publish_dir=reports/paper_T200
+checked +experiment=paper controller.tau3=0.01 controller.tau4=0.01 run.name=paper_all_tau_fast run.publish_dir=reports/paper_all_tau_fast
+checked +experiment=baselines                                                    # reports/baselines
+checked +experiment=baselines_quanser                                            # reports/baselines_quanser
+checked +experiment=twolink                                                  # reports/twolink
+checked +experiment=baselines_twolink                                        # reports/baselines_twolink
 for a in tau rbf nn gains adaptation observer controllers; do
-  run -m +experiment=ablate_$a                                               # reports/ablations/<a>
+  checked -m +experiment=ablate_$a                                               # reports/ablations/<a>
 done
 run +experiment=montecarlo                                                   # reports/montecarlo
 fair=experiments/runs/fair_comparison_for_reports   # its gains file feeds the scenarios comparison
 run +experiment=fair_comparison hydra.run.dir=$fair                          # reports/fair_comparison
-run +experiment=scenarios comparison.tuned_gains=$fair/gains/paper_budget_15.5.yaml   # reports/scenarios
+checked +experiment=scenarios comparison.tuned_gains=$fair/gains/paper_budget_15.5.yaml   # reports/scenarios
 if [ "${1:-}" != "--no-bench" ]; then
   echo "+ python -m flexlab.bench --publish"; python -m flexlab.bench --publish > /dev/null   # reports/bench
 fi

@@ -62,7 +62,8 @@ def verdicts(claims) -> str:
 def crosscheck_line(cc) -> str:
     """'cross-check bdf rtol 1e-11: metrics disagreeing: none; fragile verdicts: P4'."""
     return (f"cross-check {cc.integrator} rtol {cc.rtol:g}: metrics disagreeing: {', '.join(cc.disagreeing) or 'none'}; "
-            f"fragile verdicts: {', '.join(cc.fragile) or 'none'}")
+            f"fragile verdicts: {', '.join(cc.fragile) or 'none'}"
+            + (f"; unconfirmed (cross-check {cc.status}): {', '.join(cc.unconfirmed)}" if cc.unconfirmed else ""))
 
 
 def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:

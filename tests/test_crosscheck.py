@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from flexlab import compare, config, pipeline, runfiles
-from flexlab.claims.crosscheck import crosscheck_sim, relative_difference
+from flexlab.claims.crosscheck import agree, crosscheck_sim, relative_difference
 from flexlab.config.schema import ComparisonConfig, ComparisonVariant
 from flexlab.config.validate import ConfigError
 
@@ -65,6 +65,28 @@ def test_a_verdict_that_hangs_on_the_numerics_is_fragile(tmp_path):
     assert stored["P4"]["fragile"] is True and stored["P4"]["crosscheck"]["value"] == b
     row = next(line for line in run.report.read_text().splitlines() if line.startswith("| P4 | "))
     assert "**fragile**" in row and "with bdf rtol 1e-11" in row
+
+
+def test_a_second_run_whose_solver_gives_up_leaves_verdicts_unconfirmed_not_fragile(tmp_path):
+    """200 steps per 1-s chunk suffice for cvodes at rtol 1e-9, not for bdf at 1e-11: the second run
+    fails before the final window, so P4 and P5 (judged there) are unconfirmed, not contradicted."""
+    outcome = pipeline.execute(typed("sim.crosscheck=bdf", "sim.max_num_steps=200"))
+    cc = outcome.crosscheck
+    assert outcome.result.status.value == "ok" and cc.status == "failed"
+    assert cc.fragile == [] and cc.unconfirmed == ["P4", "P5"]
+    p4 = next(c for c in outcome.claims if c.id == "P4")
+    assert p4.unconfirmed and not p4.fragile and p4.crosscheck["verdict"] == "inconclusive"
+    run = pipeline.write(outcome, tmp_path / "run")
+    assert runfiles.read_json(run.crosscheck)["unconfirmed_claims"] == ["P4", "P5"]
+    row = next(line for line in run.report.read_text().splitlines() if line.startswith("| P4 | "))
+    assert "*unconfirmed*: bdf rtol 1e-11 failed" in row
+
+
+def test_metrics_agree_relatively_or_below_the_absolute_floor():
+    assert agree(1e-13, 3e-13, 1e-4, 1e-8)  # rounding-level errors of an exact observer
+    assert agree(1.0, 1.00005, 1e-4, 1e-8) and not agree(1.0, 1.001, 1e-4, 1e-8)
+    assert not agree(1e-6, 3e-6, 1e-4, 1e-8)  # above the floor, relatively far apart
+    assert agree(None, float("nan"), 1e-4, 1e-8) and not agree(None, 1.0, 1e-4, 1e-8)
 
 
 def test_every_variant_of_a_comparison_is_cross_checked(tmp_path):

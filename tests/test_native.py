@@ -103,6 +103,22 @@ def test_diverging_config_stops_in_the_output_step_the_bound_is_crossed(name):
 
 
 @pytest.mark.parametrize("name", INTEGRATORS)
+def test_step_budget_is_per_chunk_of_the_horizon(name):
+    """sim.max_num_steps bounds the steps per sim.chunk_s, as for the SUNDIALS route: a 20-s run with
+    one 20-s chunk gets 50 steps, with 1-s chunks 1000 (the paper run needs more than either)."""
+    one_chunk = Simulator(*_loop_and_sim(name, "sim.chunk_s=20")).run()
+    twenty = Simulator(*_loop_and_sim(name, "sim.chunk_s=1")).run()
+    assert one_chunk.status.value == twenty.status.value == "failed"
+    assert "1000 steps (sim.max_num_steps = 50 per sim.chunk_s = 1 s)" in twenty.message
+    assert one_chunk.t_stop < twenty.t_stop
+
+
+def _loop_and_sim(name, *overrides):
+    cfg, loop = setup(f"sim.integrator={name}", "sim.max_num_steps=50", *overrides)
+    return loop, cfg.sim
+
+
+@pytest.mark.parametrize("name", INTEGRATORS)
 def test_step_budget_exhausted_is_failed_with_a_message(name):
     cfg, loop = setup(f"sim.integrator={name}", "sim.max_num_steps=50")
     result = Simulator(loop, cfg.sim).run()

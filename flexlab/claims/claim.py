@@ -33,13 +33,21 @@ class Claim:
     # The numbers behind the verdict (eigenvalues, P, vertices ...), plain JSON values.
     evidence: dict = field(default_factory=dict)
     # With sim.crosscheck: the same claim judged on the run repeated by a second integrator at 100 x
-    # tighter tolerances (integrator, rtol, atol, verdict, value; flexlab.claims.crosscheck).
+    # tighter tolerances (integrator, rtol, atol, status, verdict, value; flexlab.claims.crosscheck).
     crosscheck: dict | None = None
+
+    def _differs(self) -> bool:
+        return self.crosscheck is not None and self.crosscheck["verdict"] != self.verdict.value
 
     @property
     def fragile(self) -> bool:
-        """Does the verdict change with the numerics (the cross-check's verdict differs)?"""
-        return self.crosscheck is not None and self.crosscheck["verdict"] != self.verdict.value
+        """Does the verdict change with the numerics (a second run that completed or diverged says otherwise)?"""
+        return self._differs() and self.crosscheck.get("status") != "failed"
+
+    @property
+    def unconfirmed(self) -> bool:
+        """Could the cross-check not judge it (its solver gave up, so its verdict differs for want of data)?"""
+        return self._differs() and self.crosscheck.get("status") == "failed"
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -47,7 +55,7 @@ class Claim:
         if self.crosscheck is None:
             del d["crosscheck"]
         else:
-            d["fragile"] = self.fragile
+            d["fragile"], d["unconfirmed"] = self.fragile, self.unconfirmed
         return d
 
     @classmethod

@@ -4,13 +4,16 @@ With ``sim.crosscheck: <integrator>`` the run is repeated by that integrator at 
 ``sim.atol / 100`` (same loop, parameters, start and grid).  Two things are compared:
 
 - the headline metrics (final-window max |s1| and RMS s1, max |u|, the final-window max of every
-  estimation error): they *agree* when their relative difference |a - b| / max(|a|, |b|) is at most
-  ``claims.crosscheck_rtol`` (1e-4 by default, the agreement the benchmark asks of every route;
-  the reference integrators agree to ~1e-7 on the paper's runs), or when neither run reached the
-  final window;
+  estimation error): they *agree* when |a - b| <= max(``claims.crosscheck_rtol`` * max(|a|, |b|),
+  ``claims.crosscheck_atol``) — relative agreement 1e-4 by default, the agreement the benchmark asks
+  of every route (the reference integrators agree to ~1e-7 on the paper's runs), with an absolute
+  floor of 1e-8 below which differences are rounding (an exact observer's errors are ~1e-13 and
+  differ between integrators by tens of percent) — or when neither run reached the final window;
 - every claim's verdict, judged again on the second run: a verdict that differs is *fragile* (it
-  depends on the numerics, not on the system).  Such a claim keeps its own verdict and value and
-  carries the second run's in ``crosscheck``, with ``fragile: true`` (``claims.json``, the verdict table).
+  depends on the numerics, not on the system), unless the second run's solver gave up (status
+  ``failed``): then the claim is *unconfirmed* (the second run could not judge it).  Such a claim keeps
+  its own verdict and value and carries the second run's in ``crosscheck``, with ``fragile`` and
+  ``unconfirmed`` (``claims.json``, the verdict table).
 """
 
 from __future__ import annotations
@@ -38,6 +41,13 @@ def headline_metrics(layout) -> list[str]:
     return [*TRACKING, *(f"max_abs_{e}_final" for e in layout.estimation_errors)]
 
 
+def agree(a, b, rtol: float, atol: float) -> bool:
+    """|a - b| <= max(rtol * max(|a|, |b|), atol); two missing values agree, one missing does not."""
+    if _missing(a) or _missing(b):
+        return _missing(a) and _missing(b)
+    return abs(a - b) <= max(rtol * max(abs(a), abs(b)), atol)
+
+
 def relative_difference(a, b) -> float | None:
     """|a - b| / max(|a|, |b|) (0 when both are 0); None when a run has no value (NaN or None)."""
     if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in (a, b)):
@@ -60,6 +70,7 @@ class CrossCheck:
     reference: str  # the first run's integrator and tolerance, for the reader
     status: str  # the second run's status
     threshold: float  # claims.crosscheck_rtol
+    floor: float  # claims.crosscheck_atol
     metrics: list[dict]  # metric, value, crosscheck, rel_diff, agree
     claims: list[dict]  # id, verdict, crosscheck_verdict, value, crosscheck_value, fragile
 
@@ -68,11 +79,16 @@ class CrossCheck:
         return [c["id"] for c in self.claims if c["fragile"]]
 
     @property
+    def unconfirmed(self) -> list[str]:
+        return [c["id"] for c in self.claims if c.get("unconfirmed")]
+
+    @property
     def disagreeing(self) -> list[str]:
         return [m["metric"] for m in self.metrics if not m["agree"]]
 
     def to_dict(self) -> dict:
-        return {**dataclasses.asdict(self), "fragile_claims": self.fragile, "disagreeing_metrics": self.disagreeing}
+        return {**dataclasses.asdict(self), "fragile_claims": self.fragile, "unconfirmed_claims": self.unconfirmed,
+                "disagreeing_metrics": self.disagreeing}
 
     @classmethod
     def from_dict(cls, d: dict) -> "CrossCheck":
@@ -83,23 +99,23 @@ class CrossCheck:
 def compare(cfg: FlexlabConfig, layout, metrics: dict, second: dict, claims: Sequence[Claim],
             second_claims: Sequence[Claim], second_status: str) -> tuple[CrossCheck, list[Claim]]:
     """The cross-check record, and the claims with the second run's verdict and value attached."""
-    threshold, sim = cfg.claims.crosscheck_rtol, crosscheck_sim(cfg.sim)
+    threshold, floor, sim = cfg.claims.crosscheck_rtol, cfg.claims.crosscheck_atol, crosscheck_sim(cfg.sim)
     rows = []
     for name in headline_metrics(layout):
         a, b = metrics.get(name), second.get(name)
-        diff = relative_difference(a, b)
-        rows.append({"metric": name, "value": a, "crosscheck": b, "rel_diff": diff,
-                     "agree": (diff is not None and diff <= threshold) or (_missing(a) and _missing(b))})
+        rows.append({"metric": name, "value": a, "crosscheck": b, "rel_diff": relative_difference(a, b),
+                     "agree": agree(a, b, threshold, floor)})
     by_id = {c.id: c for c in second_claims}
     annotated, verdicts = [], []
     for claim in claims:
         other = by_id[claim.id]
-        record = {"integrator": sim.integrator, "rtol": sim.rtol, "atol": sim.atol,
+        record = {"integrator": sim.integrator, "rtol": sim.rtol, "atol": sim.atol, "status": second_status,
                   "verdict": other.verdict.value, "value": other.value}
-        annotated.append(dataclasses.replace(claim, crosscheck=record))
+        checked = dataclasses.replace(claim, crosscheck=record)
+        annotated.append(checked)
         verdicts.append({"id": claim.id, "verdict": claim.verdict.value, "crosscheck_verdict": other.verdict.value,
                          "value": claim.value, "crosscheck_value": other.value,
-                         "fragile": other.verdict is not claim.verdict})
+                         "fragile": checked.fragile, "unconfirmed": checked.unconfirmed})
     reference = f"{cfg.sim.integrator} rtol {cfg.sim.rtol:g}"
-    return (CrossCheck(sim.integrator, sim.rtol, sim.atol, reference, second_status, threshold, rows, verdicts),
-            annotated)
+    return (CrossCheck(sim.integrator, sim.rtol, sim.atol, reference, second_status, threshold, floor, rows,
+                       verdicts), annotated)

@@ -386,6 +386,7 @@ class SimConfig:
     # paper run's final-window max|s1| by 0.8 %, 1e-4 by 0.3 %, 1e-5 by 0.04 %).
     rtol: float = 1e-9
     atol: float = 1e-11
+    # Step attempts per chunk_s of the horizon, for every integrator (SUNDIALS: per chunk call).
     max_num_steps: int = 200000
     # A run is `diverged` once any closed-loop state leaves |.| <= bound.
     divergence_bound: float = 1e4
@@ -425,8 +426,10 @@ class ClaimsConfig:
     signal_bounds: Dict[str, float] = field(default_factory=lambda: {
         "states": 50.0, "estimates": 50.0, "filters": 100.0, "weights": 100.0,
         "robust_terms": 100.0, "lumped": 1.0e4, "input": 500.0})
-    # sim.crosscheck: a headline metric agrees when |a - b| / max(|a|, |b|) <= this.
+    # sim.crosscheck: a headline metric agrees when |a - b| <= max(crosscheck_rtol * max(|a|, |b|),
+    # crosscheck_atol); below the floor (in the metric's unit) a difference is rounding, not a finding.
     crosscheck_rtol: float = 1e-4
+    crosscheck_atol: float = 1e-8
     # P3 growth check: a signal whose peak over the last window exceeds its peak over the
     # window before by more than growth_tol (relative) is still growing.  One period of
     # the paper's sin t by default, so both windows see the same phases.

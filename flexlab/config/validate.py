@@ -237,7 +237,8 @@ RULES: dict[type, list[Rule]] = {
                    Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
     S.ClaimsConfig: [
         *(positive(k) for k in ("tracking_tol", "estimation_tol", "growth_window_s", "growth_floor",
-                                "lmi_alpha_tol", "decay_noise_floor", "decay_min_time_constants", "crosscheck_rtol")),
+                                "lmi_alpha_tol", "decay_noise_floor", "decay_min_time_constants", "crosscheck_rtol",
+                                "crosscheck_atol")),
         *(nonnegative(k) for k in ("growth_tol", "hull_tol", "decay_rtol")),
         Rule("signal_bounds", lambda v, _: all(math.isfinite(b) and b > 0 for b in v.values()),
              "must map signal groups to bounds > 0 (the groups are checked against the loop's states)"),

@@ -21,10 +21,12 @@ VERDICT_MARK = {Verdict.HOLDS: "holds", Verdict.FAILS: "**fails**", Verdict.INCO
 
 def _verdict(c: Claim) -> str:
     """The verdict, and when it changes with the numerics (sim.crosscheck) what the second run says."""
-    if not c.fragile:
-        return VERDICT_MARK[c.verdict]
     x = c.crosscheck
-    return f"{VERDICT_MARK[c.verdict]}, **fragile**: {x['verdict']} with {x['integrator']} rtol {x['rtol']:g}"
+    if c.fragile:
+        return f"{VERDICT_MARK[c.verdict]}, **fragile**: {x['verdict']} with {x['integrator']} rtol {x['rtol']:g}"
+    if c.unconfirmed:
+        return f"{VERDICT_MARK[c.verdict]}, *unconfirmed*: {x['integrator']} rtol {x['rtol']:g} failed"
+    return VERDICT_MARK[c.verdict]
 
 
 def verdict_table(claims: Sequence[Claim]) -> str:
@@ -42,14 +44,17 @@ def crosscheck_section(cc) -> str:
     lines = ["## Cross-check", "",
              f"The run repeated by `{cc.integrator}` at 100 x tighter tolerances (rtol {cc.rtol:g}, atol "
              f"{cc.atol:g}; status {cc.status}). A metric agrees when its relative difference is at most "
-             f"{cc.threshold:g} (`claims.crosscheck_rtol`); a claim whose verdict differs is fragile. "
-             f"Metrics that disagree: {', '.join(cc.disagreeing) or 'none'}; fragile claims: {fragile}.", "",
+             f"{cc.threshold:g} (`claims.crosscheck_rtol`) or its difference at most {cc.floor:g} "
+             f"(`claims.crosscheck_atol`); a claim whose verdict differs is fragile, or unconfirmed when the "
+             f"second run's solver gave up. Metrics that disagree: {', '.join(cc.disagreeing) or 'none'}; "
+             f"fragile claims: {fragile}; unconfirmed claims: {', '.join(cc.unconfirmed) or 'none'}.", "",
              table(["metric", cc.reference, second, "relative difference", "agree"],
                    [(m["metric"], m["value"], m["crosscheck"], m["rel_diff"], "yes" if m["agree"] else "**no**")
                     for m in cc.metrics]), "",
-             table(["claim", cc.reference, second, "value", "value (cross-check)", "fragile"],
+             table(["claim", cc.reference, second, "value", "value (cross-check)", "verdicts"],
                    [(c["id"], c["verdict"], c["crosscheck_verdict"], c["value"], c["crosscheck_value"],
-                     "**yes**" if c["fragile"] else "no") for c in cc.claims])]
+                     "**fragile**" if c["fragile"] else "*unconfirmed*" if c.get("unconfirmed") else "agree")
+                    for c in cc.claims])]
     return "\n".join(lines) + "\n\n"
 
 
