@@ -16,7 +16,7 @@ sim:
   integrator: bdf      # as the fair comparison tuned: the same numbers for the same gains
   rtol: 1.0e-7
   atol: 1.0e-9
-  max_num_steps: 200000   # the whole run (compiled BDF): noise kinks every 0.01 s need more than 20000
+  max_num_steps: 10000    # per 1-s chunk, 200000 over the 20 s: the noise's kinks every 0.01 s need more than 1000
 
 comparison:
   publish_dir: reports/scenarios

@@ -22,7 +22,7 @@ sim:
   integrator: bdf
   rtol: 1.0e-7
   atol: 1.0e-9
-  max_num_steps: 20000
+  max_num_steps: 1000     # per 1-s chunk (20000 over the 20 s): a trial the solver struggles with ends in a second
 
 tune:
   budget: 15.5      # [N m] max|u|: the paper NN-DSC's own peak (15.06 N m on the paper plant), so its gains are feasible
