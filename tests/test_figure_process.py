@@ -64,3 +64,22 @@ def test_a_single_run_draws_its_figures_while_judging(outcome, tmp_path):
     written = pipeline.write(late, run)
     assert sorted(p.name for p in written.figures.iterdir()) == sorted(late.figures.finish())
     assert "figures (forked, during the claims)" in late.timings
+
+
+def test_log_error_axes_are_labelled_in_plain_text(outcome):
+    """The |error| panels label their decades as text (no mathtext to parse), several of them."""
+    cfg = outcome.cfg
+    builders = figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T)
+    fig = builders["fig3_x2.png"]()
+    try:
+        fig.canvas.draw()
+        bottom = fig.axes[1]
+        assert bottom.get_yscale() == "log"
+        low, high = bottom.get_ylim()
+        shown = [(tick, label.get_text()) for tick, label in zip(bottom.get_yticks(), bottom.get_yticklabels())
+                 if label.get_text() and low <= tick <= high]
+        assert len(shown) >= 3 and not any("$" in text for _, text in shown)
+        for tick, text in shown:  # each label is the number at its tick
+            assert float(text.replace("\u2212", "-")) == pytest.approx(tick, rel=1e-9)
+    finally:
+        figs.plt.close(fig)

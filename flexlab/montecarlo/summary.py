@@ -77,6 +77,8 @@ def _pyplot():
 
 
 def fraction_figure(table: pd.DataFrame):
+    from flexlab.report.figures import plain_log_ticks
+
     fig, ax = _pyplot().subplots(figsize=(6.5, 3.6))
     # Error bar lengths; clipped at 0 so an interval end an ulp inside the fraction cannot break the plot.
     err = np.clip(np.vstack([table["fraction"] - table["ci95_low"], table["ci95_high"] - table["fraction"]]), 0, None)
@@ -85,6 +87,7 @@ def fraction_figure(table: pd.DataFrame):
            ylim=(-0.05, 1.05), title="P3: runs that stay bounded, by initial-condition radius")
     if (table["radius"] > 0).all() and table["radius"].max() / table["radius"].min() >= 10:
         ax.set_xscale("log")
+        plain_log_ticks(ax.xaxis)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -29,6 +29,18 @@ from flexlab.sim.result import SimResult  # noqa: E402
 TINY = 1e-300  # |error| floor on a log axis (an exact zero has no logarithm)
 
 
+def plain_log_ticks(axis) -> None:
+    """Label a log axis in plain text (1e-06, 0.01) rather than mathtext ($10^{-6}$).
+
+    Why: parsing mathtext tick labels took ~0.8 s of the ~2 s a run's seven figures cost.
+    matplotlib's own LogFormatter decides which ticks get a label, as on any log axis.
+    """
+    from matplotlib.ticker import LogFormatter
+
+    axis.set_major_formatter(LogFormatter())
+    axis.set_minor_formatter(LogFormatter())
+
+
 def _finish(ax, result: SimResult, legend: bool = True) -> None:
     """Mark where a diverged/failed run stopped; grid and legend (placed where it covers least)."""
     if result.status.value != "ok" and result.t_stop is not None:
@@ -50,6 +62,7 @@ def estimate_figure(result: SimResult, pair, number: int | None):
     error = np.abs(result.signals[pair.error])
     bottom.semilogy(result.t, np.maximum(error, TINY), color="tab:red", lw=1.2,
                     label=f"|{pair.error}| = |{pair.true} − {pair.estimate}|")
+    plain_log_ticks(bottom.yaxis)
     finite = error[np.isfinite(error) & (error > 0)]
     if finite.size:
         bottom.set_ylim(max(finite.min(), finite.max() * 1e-12) / 2, finite.max() * 2)
@@ -183,4 +196,4 @@ def _write(builders: dict[str, Callable[[], "plt.Figure"]], names: list[str], fo
             plt.close(fig)
 
 
-__all__ = ["run_figures", "write_figures"]
+__all__ = ["plain_log_ticks", "run_figures", "write_figures"]

@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from flexlab.report.figures import plain_log_ticks  # noqa: E402
 from flexlab.sweep.aggregate import SweepTable, is_number  # noqa: E402
 from flexlab.sweep.labels import key_label, metric_label  # noqa: E402
 
@@ -133,6 +134,7 @@ def _draw_panel(ax, series, numeric: bool, many: bool) -> None:
     axis = value_axis(np.concatenate([y for _, _, y in series]) if series else [])
     if axis.log:
         ax.set_yscale("log")
+        plain_log_ticks(ax.yaxis)
     for label, xs, ys in series:
         style = "o-" if numeric and not many else "o"
         line, = ax.plot(xs, ys, style, ms=4, label=label or None)
@@ -169,6 +171,7 @@ def metric_figure(table: SweepTable, param: str, metrics: list[str], units: dict
             _mark_missing(ax, xs[~np.isfinite(ys)])
         if numeric and (frame[param] > 0).all() and frame[param].max() / frame[param].min() >= 20:
             ax.set_xscale("log")
+            plain_log_ticks(ax.xaxis)
         if not numeric:
             ax.set_xticks(range(len(categories)), categories, rotation=20, ha="right", fontsize=8)
             ax.set_xlim(-0.6, len(categories) - 0.4)
