@@ -108,8 +108,13 @@ def run_comparison(typed: FlexlabConfig, overrides: list[str], folder: Path) -> 
 
 
 def compose_typed(overrides) -> FlexlabConfig:
-    """A validated config composed with ``overrides`` inside the running Hydra app (jobs that compose others)."""
-    return flexlab_config.to_typed(hydra.compose("config", overrides=list(overrides)))
+    """A validated config composed with ``overrides`` inside the running Hydra app (jobs that compose others).
+
+    The command line's ``hydra.searchpath`` comes along: Hydra keeps it among its own overrides, not the
+    task's, and without it a variant could not name an option or experiment of the user's config folders.
+    """
+    searchpath = [o for o in HydraConfig.get().overrides.hydra if o.lstrip("+").split("=", 1)[0] == "hydra.searchpath"]
+    return flexlab_config.to_typed(hydra.compose("config", overrides=[*searchpath, *overrides]))
 
 
 def run_fair(typed: FlexlabConfig, overrides: list[str], folder: Path) -> str:

@@ -39,12 +39,29 @@ def _missing_option(err) -> str:
     group, _, name = str(err.missing_cfg_file).rpartition("/")
     if group == LAUNCHER_GROUP and name in LAUNCHER_EXTRAS:
         return _missing_launcher(err, name)
-    options = [o for o in (err.options or []) if not o.endswith(SCHEMA_SUFFIX)]
     if not group:
         return f"no config named {name!r}"
+    if name.endswith(SCHEMA_SUFFIX):
+        return _missing_schema(group, name)
+    options = [o for o in (err.options or []) if not o.endswith(SCHEMA_SUFFIX)]
     what = "experiment" if group == "experiment" else f"option of '{group}'"
     prefix = "+" if group == "experiment" else ""
     return f"{prefix}{group}={name}: no such {what}; the choices are: {', '.join(options) or '(none)'}"
+
+
+def _missing_schema(group: str, name: str) -> str:
+    """An option whose defaults name a schema nobody stored: the module that registers it was not imported."""
+    from hydra.core.config_store import ConfigStore
+
+    from flexlab.registry import PLUGIN_GROUP, PLUGINS_ENV
+
+    try:
+        stored = sorted(n.removesuffix(".yaml") for n in ConfigStore.instance().list(group))
+    except OSError:  # no schema stored in this group at all
+        stored = []
+    return (f"{group}={name}: no schema {name!r} is registered (registered: {', '.join(stored) or 'none'}); "
+            f"it is stored by the module that registers the {group} {name.removesuffix(SCHEMA_SUFFIX)!r}: "
+            f"name that module in {PLUGINS_ENV} (or as an entry point of {PLUGIN_GROUP})")
 
 
 def _omegaconf(err) -> str:
