@@ -29,8 +29,8 @@ def estimator_claims(cfg: FlexlabConfig, loop: ClosedLoop, result: SimResult) ->
         return [*judge_design(cfg, analysis), judge_decay(cfg, analysis, result, layout, true)]
     if layout.estimator == ESO:
         return [judge_eso_hurwitz(loop.evaluate(loop.error_matrix)), *observer_not_applicable(ESO_P2, include_p1=False)]
-    return observer_not_applicable(f"controller '{layout.controller}' uses the true state (state feedback): "
-                                   "there is no estimator in the loop")
+    return observer_not_applicable(f"controller '{layout.controller}' declares no state estimator (it reads the "
+                                   "plant's state or output directly): there is no estimator in the loop to judge")
 
 
 def judge_run(cfg: FlexlabConfig, loop: ClosedLoop, result: SimResult, metrics: dict) -> list[Claim]:

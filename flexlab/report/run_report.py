@@ -69,7 +69,7 @@ def system_section(system) -> str:
     plant = system.plant
     true, nominal = plant.true_values(), plant.nominal_values()
     rows = [(name, true[name], nominal[name], plant.param_units.get(name, "")) for name in plant.param_names]
-    estimator = system.estimator or "none (the controller uses the true state)"
+    estimator = system.estimator or "none (the controller reads the plant directly)"
     lines = ["## System simulated", "",
              f"Plant `{plant.name}` ({plant.kind}; {plant.cfg.source or 'no source given'}), "
              f"{plant.n_states} states, {plant.n_inputs} input(s), {plant.n_outputs} output(s).", "",
