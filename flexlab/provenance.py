@@ -94,7 +94,17 @@ def provenance(cfg: FlexlabConfig | None, *, complete: bool, wall_time_s: float,
         "packages": package_versions(),
         "host": socket.gethostname(),
         "argv": list(sys.argv),
+        "implementation": implementation(cfg) if cfg is not None else {},
     }
+
+
+def implementation(cfg: FlexlabConfig) -> dict[str, str]:
+    """The module of the plant and of the controller class the config selects: a plugin's module is
+    needed to run (or read back) the job again, and the command line alone does not name it."""
+    from flexlab.registry import CONTROLLERS, PLANTS
+
+    return {"plant": PLANTS.for_schema(cfg.plant).__module__,
+            "controller": CONTROLLERS.for_schema(cfg.controller).__module__}
 
 
 def comparable(metrics: dict[str, Any]) -> dict[str, Any]:

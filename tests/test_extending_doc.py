@@ -87,6 +87,9 @@ def test_the_documented_run_judges_the_observer_claims(tmp_path):
     assert {"xi", "theta_d", "xhat3", "xhat4"} <= set(frame.columns)
     report = (run / "report.md").read_text()
     assert "Controller: my PID, kp = 100.0, kd = 20.0, ki = 10.0, feedback = observer" in report
+    # The plugin's module is recorded: the command line alone does not say which code ran.
+    implementation = json.loads((run / "provenance.json").read_text())["implementation"]
+    assert implementation == {"plant": "flexlab.model.flexible_joint", "controller": "my_pid"}
 
 
 def test_the_documented_state_feedback_run_has_no_estimator_claims(tmp_path):
