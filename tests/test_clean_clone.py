@@ -1,8 +1,8 @@
 """The README's commands leave a fresh clone clean: a run writes only into its own folder.
 
 The commands are read from README.md's ```bash blocks at test time, shortened where they allow it
-(2-s horizon, no per-job figures, tiny robustness grids, 2 Monte Carlo samples in the job's process, a
-100-run benchmark Monte Carlo), so a new command in the README is tested too (~100 s in all).  Skipped,
+(2-s horizon, no per-job figures, tiny robustness grids and scenario lists, 2 Monte Carlo samples in the
+job's process, 2-trial tuning searches, a 100-run benchmark Monte Carlo), so a new command in the README is tested too (~100 s in all).  Skipped,
 each for a reason: the Ray and SLURM launcher lines (a Ray instance takes ~30 s to start, the others need
 a cluster); the full benchmark (`python -m flexlab.bench`, minutes; its `--quick` form runs); the README's
 9-job example sweep (25 s here), since the sweep that matters is one with a publish folder: the ablations,
@@ -25,6 +25,19 @@ SKIPPED = {"hydra/launcher=ray_local": "starting a Ray instance takes ~30 s",
            "hydra/launcher=slurm": "needs SLURM",
            "controller.c1=3.5,4.5,5.5 controller.tau4=1,2,3": "9 jobs; the ablation below is the sweep that publishes"}
 EXTRA = ["python -m flexlab -m +experiment=ablate_tau controller.tau3=1,3 controller.tau4=2"]
+# Per experiment, what makes it small (a value the README sets is replaced, not given twice).
+_GRID = ["comparison.mismatch=[0.1]"]
+SMALLER = {
+    "baselines": [*_GRID, "comparison.mismatch_params=[MgL]"],
+    "baselines_quanser": [*_GRID, "comparison.mismatch_params=[MgL]"],
+    "baselines_twolink": [*_GRID, "comparison.mismatch_params=[k]"],
+    "scenarios": [*_GRID, "comparison.mismatch_params=[K]", "comparison.scenarios=[nominal,sampled_200hz]"],
+    "montecarlo": ["montecarlo.samples=2", "montecarlo.workers=1"],
+    "montecarlo_params": ["montecarlo.samples=2", "montecarlo.workers=1"],
+    "tune": ["tune.trials=2", "tune.startup_trials=1"],
+    "fair_comparison": ["fair.cases=[{label: paper, experiment: baselines, budgets: [15.5], "
+                        "overrides: ['comparison.mismatch=[0.2]']}]", "fair.trials=2", "fair.startup_trials=1"],
+}
 
 
 def readme_commands(readme: str) -> list[str]:
@@ -43,12 +56,10 @@ def shortened(command: str) -> list[str] | None:
         return [*args, "--mc-runs", "100"]
     if "--cfg" in args:
         return args
-    extra = list(SHORT)
-    if "+experiment=baselines" in command or "+experiment=baselines_quanser" in command:
-        extra += ["comparison.mismatch=[0.1]", "comparison.mismatch_params=[MgL]"]
-    if "+experiment=montecarlo" in command or "+experiment=montecarlo_params" in command:
-        extra += ["montecarlo.samples=2", "montecarlo.workers=1"]
-    return [*args, *extra]
+    experiment = next((a.split("=", 1)[1] for a in args if a.startswith("+experiment=")), None)
+    extra = [*SHORT, *SMALLER.get(experiment, [])]
+    keys = {o.split("=", 1)[0] for o in extra}
+    return [*(a for a in args if a.split("=", 1)[0] not in keys), *extra]
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +91,6 @@ def test_readme_commands_leave_the_clone_clean(clone):
             assert f"flexlab.bench: [1/{n}] build done in" in out.stderr and f"[{n}/{n}] sweeps done in" in out.stderr
             assert "published" not in out.stderr
         ran += 1
-    assert ran >= 16
+    assert ran >= 24
     refused = run("-m", "flexlab.bench", "--quick", "--publish", cwd=clone)
     assert refused.returncode == 2 and "--quick numbers are a smoke run" in refused.stderr
