@@ -22,6 +22,7 @@ import numpy as np
 from flexlab import pipeline, runfiles
 from flexlab.claims.claim import Claim
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
+from flexlab.claims.crosscheck import crosscheck_sim, recheck
 from flexlab.complexity import StepSize, law_sizes
 from flexlab.config.schema import ComparisonConfig, FlexlabConfig
 from flexlab.config.validate import ConfigError
@@ -120,9 +121,22 @@ def run(settings: ComparisonConfig, configs: dict[str, FlexlabConfig]) -> Compar
 
     claimed = next(iter(configs))
     claims = [p6_complexity(_first(outcomes, "dsc", sizes), _first(outcomes, "backstepping", sizes)),
-              *p7_superiority(claimed, {label: o.metrics for label, o in outcomes.items()}),
+              *crosschecked_p7(claimed, outcomes),
               p8_robustness(claimed, grid, settings.tracking_tolerance)]
     return Comparison(settings, outcomes, sizes, grid, claims, timings)
+
+
+def crosschecked_p7(claimed: str, outcomes: dict[str, pipeline.RunOutcome]) -> list[Claim]:
+    """P7 on the variants' runs; with ``sim.crosscheck`` on every variant, judged again on their second
+    runs too, so a P7 verdict that hangs on the integrator is fragile like a run's claim."""
+    claims = p7_superiority(claimed, {label: o.metrics for label, o in outcomes.items()})
+    checks = [o.crosscheck for o in outcomes.values()]
+    if not checks or any(c is None for c in checks):
+        return claims
+    second = p7_superiority(claimed, {label: o.crosscheck.second_metrics for label, o in outcomes.items()})
+    status = next((c.status for c in checks if c.status == "failed"), None) or \
+        next((c.status for c in checks if c.status != "ok"), "ok")
+    return recheck(claims, second, crosscheck_sim(next(iter(outcomes.values())).cfg.sim), status)
 
 
 def write(comparison: Comparison, folder: Path, overrides: Sequence[str] = ()) -> runfiles.ComparisonFolder:
@@ -219,5 +233,7 @@ def summary(comparison: Comparison) -> dict:
         "law_sizes": {label: [s.__dict__ for s in sizes] for label, sizes in comparison.sizes.items()},
         "robustness": comparison.robustness,
         "claims": [c.to_dict() for c in comparison.claims],
+        "crosscheck": {label: o.crosscheck.to_dict() for label, o in comparison.outcomes.items()
+                       if o.crosscheck is not None},
         "timings_s": comparison.timings,
     }

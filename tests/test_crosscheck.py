@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import types
 
 import pytest
 
@@ -101,6 +102,28 @@ def test_every_variant_of_a_comparison_is_cross_checked(tmp_path):
         assert "## Cross-check" in out.variant(label).report.read_text()
         assert runfiles.RunFolder(out.variant(label).root).crosscheck.exists()
     assert comparison.outcomes["eso"].crosscheck.metrics[3]["metric"] == "max_abs_ez1_final"
+    p7 = next(c for c in comparison.claims if c.id == "P7a")
+    assert p7.crosscheck["integrator"] == "bdf" and p7.crosscheck["verdict"] == p7.verdict.value and not p7.fragile
+    text = out.report.read_text()
+    assert "## Cross-check" in text and "P7 is judged again on the repeated runs: fragile none" in text
+    assert "| eso | ok | none | none | none |" in text
+    assert set(runfiles.read_json(out.summary)["crosscheck"]) == {"nn_dsc", "eso"}
+
+
+def test_a_p7_verdict_the_second_runs_reverse_is_fragile():
+    """P7 judged on each variant's cross-check run: the winner changes, so the verdict is fragile."""
+    def outcome(first, second):
+        metrics = {"status": "ok", "max_abs_s1_final": first, "rms_s1_final": first, "max_abs_u": 1.0,
+                   "control_energy": 1.0}
+        cc = types.SimpleNamespace(status="ok", second_metrics={**metrics, "max_abs_s1_final": second,
+                                                                "rms_s1_final": second})
+        return types.SimpleNamespace(metrics=metrics, crosscheck=cc, cfg=typed("sim.crosscheck=bdf"))
+
+    claims = compare.crosschecked_p7("ours", {"ours": outcome(0.010, 0.012), "theirs": outcome(0.011, 0.011)})
+    assert [c.id for c in claims] == ["P7a"]
+    assert claims[0].verdict.value == "holds" and claims[0].crosscheck["verdict"] == "fails" and claims[0].fragile
+    plain = compare.crosschecked_p7("ours", {"ours": outcome(0.010, 0.010), "theirs": outcome(0.011, 0.011)})
+    assert not plain[0].fragile and plain[0].crosscheck["verdict"] == "holds"
 
 
 def test_relative_difference_and_bad_values():
@@ -112,3 +135,22 @@ def test_relative_difference_and_bad_values():
         typed("sim.crosscheck=bdf", "sim.compile=never")
     with pytest.raises(ConfigError, match=r"sim.crosscheck = 'bdf' is invalid: must be null in a Monte Carlo job"):
         config.to_typed(config.compose(["+experiment=montecarlo", "sim.crosscheck=bdf"]))
+
+
+def test_a_sweep_lists_the_jobs_whose_verdicts_are_fragile(tmp_path):
+    """Two jobs, both cross-checked: one P4 tolerance far from max|s1|, one between the two integrators' values."""
+    from sweep_helpers import flexlab
+
+    from flexlab.sweep.aggregate import sweep_table
+
+    plain = pipeline.execute(typed())
+    tight = pipeline.execute(dataclasses.replace(plain.cfg, sim=crosscheck_sim(typed("sim.crosscheck=bdf").sim)))
+    middle = (plain.metrics["max_abs_s1_final"] + tight.metrics["max_abs_s1_final"]) / 2
+    sweep = tmp_path / "sweep"
+    flexlab("-m", *SHORT, "sim.crosscheck=bdf", f"claims.tracking_tol=0.5,{middle!r}", f"hydra.sweep.dir={sweep}",
+            cwd=tmp_path)
+    frame = sweep_table(sweep).frame.set_index("job")
+    assert list(frame["crosscheck_fragile"]) == ["", "P4"]
+    assert list(frame["crosscheck_unconfirmed"]) == ["", ""]
+    text = (sweep / runfiles.REPORT).read_text()
+    assert "## Cross-check" in text and "2 of 2 jobs were repeated" in text and "Fragile verdicts: job 1: P4." in text

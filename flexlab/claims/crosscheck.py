@@ -73,6 +73,7 @@ class CrossCheck:
     floor: float  # claims.crosscheck_atol
     metrics: list[dict]  # metric, value, crosscheck, rel_diff, agree
     claims: list[dict]  # id, verdict, crosscheck_verdict, value, crosscheck_value, fragile
+    second_metrics: dict = dataclasses.field(default_factory=dict)  # every metric of the second run
 
     @property
     def fragile(self) -> list[str]:
@@ -93,7 +94,7 @@ class CrossCheck:
     @classmethod
     def from_dict(cls, d: dict) -> "CrossCheck":
         """The record :meth:`to_dict` wrote (``crosscheck.json`` read back)."""
-        return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls)})
+        return cls(**{f.name: d[f.name] for f in dataclasses.fields(cls) if f.name in d})
 
 
 def compare(cfg: FlexlabConfig, layout, metrics: dict, second: dict, claims: Sequence[Claim],
@@ -118,4 +119,13 @@ def compare(cfg: FlexlabConfig, layout, metrics: dict, second: dict, claims: Seq
                          "fragile": checked.fragile, "unconfirmed": checked.unconfirmed})
     reference = f"{cfg.sim.integrator} rtol {cfg.sim.rtol:g}"
     return (CrossCheck(sim.integrator, sim.rtol, sim.atol, reference, second_status, threshold, floor, rows,
-                       verdicts), annotated)
+                       verdicts, dict(second)), annotated)
+
+
+def recheck(claims: Sequence[Claim], second_claims: Sequence[Claim], sim: SimConfig, status: str) -> list[Claim]:
+    """``claims`` with the verdict and value of the same claims judged on second runs (a comparison's P7 on
+    its variants' cross-check runs); ``status``: the worst of those runs' statuses."""
+    by_id = {c.id: c for c in second_claims}
+    return [dataclasses.replace(c, crosscheck={"integrator": sim.integrator, "rtol": sim.rtol, "atol": sim.atol,
+                                               "status": status, "verdict": by_id[c.id].verdict.value,
+                                               "value": by_id[c.id].value}) for c in claims]

@@ -101,8 +101,36 @@ def close(figs) -> None:
 
 
 def _claims_table(claims) -> str:
+    def verdict(c) -> str:
+        x = c.crosscheck
+        if c.fragile:
+            return f"**{c.verdict.value}**, **fragile**: {x['verdict']} with {x['integrator']} rtol {x['rtol']:g}"
+        if c.unconfirmed:
+            return f"**{c.verdict.value}**, *unconfirmed*: {x['integrator']} rtol {x['rtol']:g} failed"
+        return f"**{c.verdict.value}**"
+
     return table(["claim", "verdict", "threshold", "measured"],
-                 [(c.id, f"**{c.verdict.value}**", c.threshold, c.detail) for c in claims])
+                 [(c.id, verdict(c), c.threshold, c.detail) for c in claims])
+
+
+def crosscheck_section(comparison) -> list[str]:
+    """Each variant against its repetition by a second integrator, and P7 judged again on those runs."""
+    checks = {label: o.crosscheck for label, o in comparison.outcomes.items() if o.crosscheck is not None}
+    if not checks:
+        return []
+    cc = next(iter(checks.values()))
+    p7 = [c for c in comparison.claims if c.crosscheck is not None]
+    lines = ["", "## Cross-check", "",
+             f"Every variant repeated by `{cc.integrator}` at 100 x tighter tolerances (rtol {cc.rtol:g}, atol "
+             f"{cc.atol:g}) against {cc.reference}; a metric agrees within {cc.threshold:g} relative or "
+             f"{cc.floor:g} absolute. P7 is judged again on the repeated runs"
+             + (f": fragile {', '.join(c.id for c in p7 if c.fragile) or 'none'}, unconfirmed "
+                f"{', '.join(c.id for c in p7 if c.unconfirmed) or 'none'}." if p7 else ".")
+             + " The robustness grid (P8) is not repeated.", "",
+             table(["variant", "second run", "metrics that disagree", "fragile claims", "unconfirmed claims"],
+                   [(label, c.status, ", ".join(c.disagreeing) or "none", ", ".join(c.fragile) or "none",
+                     ", ".join(c.unconfirmed) or "none") for label, c in checks.items()])]
+    return lines
 
 
 def _sizes_table(comparison) -> str:
@@ -178,6 +206,7 @@ def markdown(comparison, figure_names: Iterable[str], overrides: Iterable[str] =
               "estimate the controller uses (Luenberger x̂, or the ESO's ẑ1, ẑ2; — for state feedback).", "",
               table(["variant"] + [h for _, h in _METRIC_COLUMNS], rows)]
     lines += ["", "## Claims", "", _claims_table(comparison.claims)]
+    lines += crosscheck_section(comparison)
     lines += ["", "## Reading the numbers", ""] + [f"- {note}" for note in notes(comparison, metrics)]
     lines += ["", "## P6: size of each step's law", "",
               "CasADi SX graph of each law as a function of (t, closed-loop state), every number folded in: "

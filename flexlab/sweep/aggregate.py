@@ -31,6 +31,8 @@ PLANNED_SWEEPER = "hydra_plugins.flexlab_launch.PlannedSweeper"  # the basic swe
 META_COLUMNS = ("job", "status", "message")
 NOT_PLOTTED = ("t_stop", "t_end")  # null / the horizon for every completed run, by definition
 PROVENANCE_COLUMNS = ("config_hash", "wall_time_s", "git_commit", "git_dirty", "job_dir")
+# With sim.crosscheck: the job's fragile and unconfirmed claims and disagreeing metrics (comma-separated; "" none).
+CROSSCHECK_COLUMNS = ("crosscheck_fragile", "crosscheck_unconfirmed", "crosscheck_disagreeing")
 
 
 @dataclass
@@ -132,6 +134,10 @@ def job_row(num: int, run: runfiles.RunFolder | None, overrides: list[str],
     row.update({k: v for k, v in metrics.items() if k not in row})
     row["status"] = metrics.get("status", record.get("status"))
     row.update({f"{CLAIM_PREFIX}{k}": v for k, v in read_claims(run.claims).items()})
+    checked = _read(run.crosscheck)
+    if checked is not None:
+        row.update({column: ", ".join(checked.get(key) or []) for column, key in
+                    zip(CROSSCHECK_COLUMNS, ("fragile_claims", "unconfirmed_claims", "disagreeing_metrics"))})
     git = record.get("git") or {}
     row.update(config_hash=record.get("config_hash"), wall_time_s=record.get("wall_time_s"),
                git_commit=git.get("commit"), git_dirty=git.get("dirty"))
@@ -189,8 +195,10 @@ def sweep_table(sweep_dir: Path, expected: dict[int, str | None] | None = None) 
     fixed = {k: frame[k].dropna().iloc[0] if frame[k].notna().any() else None
              for k in override_keys if k not in swept}
     claims = [c for c in frame.columns if c.startswith(CLAIM_PREFIX)]
-    metrics = [c for c in frame.columns if c not in (*META_COLUMNS, *PROVENANCE_COLUMNS, *override_keys, *claims)]
-    columns = ["job", *swept, "status", *metrics, *claims, "message", *fixed, *PROVENANCE_COLUMNS]
+    metrics = [c for c in frame.columns
+               if c not in (*META_COLUMNS, *PROVENANCE_COLUMNS, *CROSSCHECK_COLUMNS, *override_keys, *claims)]
+    columns = ["job", *swept, "status", *metrics, *claims, *CROSSCHECK_COLUMNS, "message", *fixed,
+               *PROVENANCE_COLUMNS]
     frame = frame.reindex(columns=list(dict.fromkeys(c for c in columns if c in frame.columns)))
     return SweepTable(frame=frame, swept=swept, fixed=fixed, metrics=metrics, claims=claims,
                       planned=None if plan is None else len(plan), notes=notes)

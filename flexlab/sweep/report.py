@@ -169,6 +169,7 @@ def sweep_report(table: SweepTable, primary: str, figures: list[str], title: str
     if table.claims:
         lines += ["", "## Claim verdicts", "",
                   md_table(["claim", *VERDICTS, "no verdict"], verdict_counts(table))]
+    lines += crosscheck_lines(frame)
     metric_cols = [c for c in table.metrics if c not in ("message",)]
     lines += ["", "## Every job", "",
               "The same table is in `summary.csv` and `summary.parquet` beside this report.", "",
@@ -185,6 +186,23 @@ def sweep_report(table: SweepTable, primary: str, figures: list[str], title: str
                   f"job wall time total {fmt(float(pd.to_numeric(frame['wall_time_s'], errors='coerce').sum()))} s. "
                   "Per job: config hash, package versions, seeds in `<job>/provenance.json`."]
     return "\n".join(lines) + "\n"
+
+
+def crosscheck_lines(frame: pd.DataFrame) -> list[str]:
+    """How the jobs' verdicts fared when each job was repeated by a second integrator (sim.crosscheck)."""
+    if "crosscheck_fragile" not in frame.columns:
+        return []
+    checked = frame[frame["crosscheck_fragile"].notna()]
+
+    def jobs_with(column: str) -> str:
+        hits = checked[checked[column].astype(str) != ""]
+        return "none" if hits.empty else "; ".join(f"job {j}: {v}" for j, v in zip(hits["job"], hits[column]))
+
+    return ["", "## Cross-check", "",
+            f"{len(checked)} of {len(frame)} jobs were repeated by a second integrator at 100 x tighter "
+            f"tolerances (`sim.crosscheck`). Fragile verdicts: {jobs_with('crosscheck_fragile')}. Unconfirmed "
+            f"verdicts: {jobs_with('crosscheck_unconfirmed')}. Metrics that disagree: "
+            f"{jobs_with('crosscheck_disagreeing')}."]
 
 
 def _unique(values: pd.Series) -> list:
