@@ -81,3 +81,12 @@ def test_a_gains_file_naming_no_variant_is_refused(tmp_path):
     done = flexlab("+experiment=scenarios", f"comparison.tuned_gains={gains}", f"hydra.run.dir={tmp_path / 'run'}",
                    timeout=120)
     assert done.returncode == 2 and "names ['pid'], which are not variants" in done.stderr
+
+
+def test_a_cross_checked_scenario_comparison_says_what_the_second_integrator_judged(tmp_path):
+    done = flexlab(*SMALL[:4], "comparison.scenarios=[nominal,sampled_200hz]", SMALL[5], "sim.crosscheck=bdf",
+                   f"hydra.run.dir={tmp_path / 'run'}")
+    assert done.returncode == 0, done.stderr
+    report = (tmp_path / "run" / "report.md").read_text()
+    assert "## Cross-check" in report
+    assert "| nominal | 2 of 2 | none | none |" in report and "| sampled_200hz | 2 of 2 | none | none |" in report

@@ -83,6 +83,33 @@ def _cell(metrics: dict, key: str) -> str:
     return fmt(metrics.get(key))
 
 
+def _verdict(c) -> str:
+    """A P7 verdict, marked when the cross-check runs judge it otherwise."""
+    return f"**{c.verdict.value}**" + (" (fragile)" if c.fragile else " (unconfirmed)" if c.unconfirmed else "")
+
+
+def crosscheck_section(sc) -> list[str]:
+    """Per scenario: the variants' claims and P7 that a second integrator judges otherwise (sim.crosscheck)."""
+    rows = []
+    for name, comp in sc.comparisons.items():
+        checks = {label: o.crosscheck for label, o in comp.outcomes.items() if o.crosscheck is not None}
+        if not checks:
+            continue
+
+        def listed(attr: str) -> str:
+            found = [f"{label}: {', '.join(getattr(c, attr))}" for label, c in checks.items() if getattr(c, attr)]
+            found += [c.id for c in comp.claims if getattr(c, attr)]  # P7 (the comparison's own claims)
+            return "; ".join(found) or "none"
+
+        rows.append((name, f"{len(checks)} of {len(comp.outcomes)}", listed("fragile"), listed("unconfirmed")))
+    if not rows:
+        return []
+    return ["## Cross-check", "",
+            "Each variant repeated by a second integrator at 100 x tighter tolerances (`sim.crosscheck`), its claims "
+            "and P7 judged again; the robustness grids are not repeated.", "",
+            table(["scenario", "variants cross-checked", "fragile verdicts", "unconfirmed verdicts"], rows), ""]
+
+
 def markdown(sc, overrides: Iterable[str] = ()) -> str:
     first = next(iter(sc.comparisons.values()))
     cfg = next(iter(first.outcomes.values())).cfg
@@ -106,7 +133,7 @@ def markdown(sc, overrides: Iterable[str] = ()) -> str:
               table(["scenario", *(f"best {h}" for h in WINNER_METRICS.values()),
                      *(f"{c.id} ({c.statement.rsplit(' vs ', 1)[-1]})" for c in p7_ids), "P8"],
                     [(s, *(won[s][k] or "none finished" for k in WINNER_METRICS),
-                      *(f"**{c.verdict.value}**" for c in comp.claims if c.id.startswith("P7")),
+                      *(_verdict(c) for c in comp.claims if c.id.startswith("P7")),
                       next(f"**{c.verdict.value}**" for c in comp.claims if c.id == "P8"))
                      for s, comp in sc.comparisons.items()]), ""]
     for key, title in (("max_abs_s1_final", "Final-window max |s1| [rad]"), ("rms_s1_final", "Final-window RMS s1 [rad]"),
@@ -117,6 +144,7 @@ def markdown(sc, overrides: Iterable[str] = ()) -> str:
             rows.append([s, *(("**" + _cell(metrics[label], key) + "**") if won[s][key] == label
                               else _cell(metrics[label], key) for label in labels)])
         lines += [f"## {title}", "", "Bold: the best in that scenario.", "", table(["scenario", *labels], rows), ""]
+    lines += crosscheck_section(sc)
     lines += ["## Figure", "", "![scenarios](figures/scenarios.png)", "",
               "## Timing", "", table(["stage", "seconds"], sc.timings.items()), "",
               configuration_section(cfg, overrides, title=f"Configuration of variant `{first.claimed}` in scenario "
