@@ -52,6 +52,9 @@ def register_sweep_plugins() -> None:
 
 load_plugins()  # user plants and controllers, here and in every sweep worker that imports this module
 register_sweep_plugins()
+# Every line out at once: a sweep worker (a loky process) may be ended without flushing a buffered stdout,
+# which lost the last job's "-> folder" line under load.
+sys.stdout.reconfigure(line_buffering=True)
 
 
 def verdicts(claims) -> str:
