@@ -53,6 +53,17 @@ def test_state_bound_decides_divergence():
     states = outcome.result.states
     assert np.abs(states[:-1]).max() <= 2.0 < np.abs(states[-1]).max()
     assert outcome.result.t[-1] == outcome.metrics["t_stop"]
+    # The message names the state it stopped on: the largest of the last sample, with its value.
+    k = int(np.argmax(np.abs(states[-1])))
+    name = outcome.result.state_names[k]
+    assert outcome.metrics["message"].endswith(f"; largest state there: {name} = {states[-1][k]:.4g}")
+
+
+def test_a_non_finite_state_is_named():
+    from flexlab.sim.integrator import largest_state
+
+    assert largest_state(np.array([1.0, np.nan, -np.inf]), ["a", "b", "c"]) == "non-finite: b, c"
+    assert largest_state(np.array([1.0, -3.0, 2.0]), ["a", "b", "c"]) == "largest state there: b = -3"
 
 
 def test_solver_failure_is_failed_with_message():

@@ -60,6 +60,21 @@ class Integrator(ABC):
 def sim_result(trajectory: Trajectory, loop, grid: np.ndarray) -> SimResult:
     """The SimResult of a trajectory of ``loop`` on ``grid``."""
     n = len(trajectory.states)
+    message = trajectory.message
+    if trajectory.status is Status.DIVERGED and n:
+        message = f"{message}; {largest_state(trajectory.states[-1], loop.state_names)}"
     return SimResult(t=grid[:n], states=trajectory.states, state_names=loop.state_names,
                      signals=dict(zip(loop.signal_names, trajectory.signals)), status=trajectory.status,
-                     message=trajectory.message, t_stop=trajectory.t_stop, wall_time_s=trajectory.wall_time_s)
+                     message=message, t_stop=trajectory.t_stop, wall_time_s=trajectory.wall_time_s)
+
+
+def largest_state(row: np.ndarray, names) -> str:
+    """Which state a diverged run stopped on: the non-finite ones, else the largest in absolute value.
+
+    Why: a bound on every closed-loop state stops a loop whose estimate of a large quantity (the ESO's
+    lumped term) crosses it as well as one whose plant runs away; the reader needs to know which."""
+    bad = [name for name, v in zip(names, row) if not np.isfinite(v)]
+    if bad:
+        return f"non-finite: {', '.join(bad[:4])}" + (f" and {len(bad) - 4} more" if len(bad) > 4 else "")
+    k = int(np.argmax(np.abs(row)))
+    return f"largest state there: {names[k]} = {row[k]:.4g}"
