@@ -8,6 +8,7 @@ import pytest
 from flexlab.config import compose, to_typed
 from flexlab.sim import build_closed_loop
 from flexlab.sim.integrate import Simulator
+from flexlab.sim.integrator import largest_state
 
 
 def simulator(*overrides: str) -> Simulator:
@@ -30,7 +31,7 @@ def test_bound_crossing_is_found_at_the_same_sample_by_both_routes():
     rows, status, message, t_stop = sim.solver.chunked(sim.loop.x0, sim.loop.p0)
     assert fast.status.value == status.value == "diverged"
     assert fast.t_stop == pytest.approx(t_stop) and len(fast.t) == len(rows)
-    assert fast.message == message
+    assert fast.message == f"{message}; {largest_state(rows[-1], sim.loop.state_names)}"  # the same sample
     assert np.abs(fast.states[:-1]).max() <= 2.0 < np.abs(fast.states[-1]).max()
 
 
