@@ -34,7 +34,9 @@ def test_publish_copies_a_finished_run_to_its_declared_folder(clone, head):
     assert out.stdout == f"flexlab.publish: {folder} -> reports/observer_check\n"
     published = clone / "reports" / "observer_check"
     changed = set(porcelain(clone).splitlines())  # claims.json too, if its numbers differ from the committed
-    assert {" M reports/observer_check/report.md", "?? reports/observer_check/provenance.json"} <= changed
+    # The report and the provenance change (the provenance is new where the committed folder has none).
+    assert " M reports/observer_check/report.md" in changed
+    assert changed & {" M reports/observer_check/provenance.json", "?? reports/observer_check/provenance.json"}
     assert all(line[3:].startswith("reports/observer_check/") for line in changed)
     report = (published / runfiles.REPORT).read_text().splitlines()
     assert report[2] == (f"> Made from commit `{head[:12]}` (no uncommitted changes). "
