@@ -36,7 +36,7 @@ def loop():
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 @pytest.mark.parametrize("name", DRIVERS)
 def test_every_driver_compiles_without_a_warning(name, loop, tmp_path):
-    """Each of our files of a driver's library, with the paper loop's generated headers, as the build compiles it."""
+    """Each of our files of a driver's library, with the paper loop's definitions, as the build compiles it."""
     integrator = INTEGRATORS[name]()
     sources = integrator.sources(model_functions(loop, integrator.JACOBIAN))
     for source in sources:
@@ -46,16 +46,18 @@ def test_every_driver_compiles_without_a_warning(name, loop, tmp_path):
     assert {"-Wall", "-Wextra", "-O3", "-ffp-contract=off"} <= set(flags(True))
     assert not any("fast-math" in flag for flag in flags(True) + flags(False))
     for file in ours:
-        proc = subprocess.run([find_compiler(), *flags(True), "-c", file, "-o", f"{file}.o"], cwd=tmp_path,
-                              capture_output=True, text=True)
+        source = next(s for s in sources if s.name == file)
+        assert any(name == "NATIVE_NX" for name, _ in source.defines)
+        proc = subprocess.run(source.command(find_compiler()), cwd=tmp_path, capture_output=True, text=True)
         assert proc.returncode == 0 and proc.stdout + proc.stderr == "", f"{file}:\n{proc.stderr}"
 
 
-def test_no_c_algorithm_is_kept_in_python():
-    """The drivers are .c files; Python generates only defines, index tables and the unrolled BDF couplings."""
-    for module in (ROOT / "flexlab" / "sim").glob("*.py"):
+def test_no_c_is_written_by_python():
+    """The C is .c/.h files; Python passes the loop's numbers as compiler definitions, never as C text."""
+    for module in (ROOT / "flexlab").rglob("*.py"):
         text = module.read_text()
-        assert "for (int" not in text and "#include" not in text, module.name
+        for c in ("#define", "#include", "for (int", "static const", "static void", "double *"):
+            assert c not in text, (module.relative_to(ROOT).as_posix(), c)
 
 
 def test_the_header_states_the_codes_and_the_signature():
@@ -99,7 +101,10 @@ def test_debug_build_keeps_its_sources_and_says_where(tmp_path, monkeypatch, cap
     sources = library.with_suffix(".src")
     assert library != release.compiled.library  # its own cache entry
     kept = {p.name for p in sources.iterdir()}
-    assert {"dopri5.c", "common.c", "native.h", "native_model.h", "flexlab_model.c"} <= kept
+    assert {"dopri5.c", "common.c", "native.h", "flexlab_model.c", "commands.txt"} <= kept
+    commands = (sources / "commands.txt").read_text().splitlines()
+    assert len(commands) == 3 and all(" -g " in c for c in commands)
+    assert sum("-DNATIVE_NX=" in c for c in commands) == 2  # our two files, not CasADi's
     assert b".debug_info" in library.read_bytes()
     assert f"{library}, sources in {sources}" in capfd.readouterr().err
     np.testing.assert_array_equal(debug.run().states, release.run().states)  # -O0: the same numbers

@@ -13,12 +13,14 @@ one-line warning; if that fails too, :class:`BuildError` says why in one line.  
 already loaded a path keeps its copy: the dynamic loader does not map the same path twice.)
 
 Flags: the CasADi-generated file is compiled with :data:`OPTIMISE` + :data:`COMMON_FLAGS`; flexlab's own
-C (``flexlab/sim/c`` and its small generated headers) with :data:`WARNINGS` as well (it compiles
-without a warning: tested); the objects are linked into one shared library.  No ``-ffast-math`` and no
+C (``flexlab/sim/c``) with :data:`WARNINGS` as well (it compiles without a warning: tested) and with the
+model's numbers as ``-D`` definitions (:attr:`Source.defines`: sizes, names, index tables); the
+objects are linked into one shared library.  No ``-ffast-math`` and no
 contraction of multiply-adds: compiled code gives the numbers of CasADi's evaluator.
 
 Debug builds: with ``FLEXLAB_DEBUG_BUILD=1`` the libraries are built with ``-g -O0`` (their own cache
-entries), their sources are kept in ``flexlab_<key>.src/`` beside them, and each load prints both
+entries), their sources and compiler commands (``commands.txt``) are kept in ``flexlab_<key>.src/``
+beside them, and each load prints both
 paths to stderr (``gdb`` finds the sources there).
 
 Pruning, after every build: libraries not loaded for ``FLEXLAB_CACHE_MAX_AGE_DAYS`` days (default 30)
@@ -67,6 +69,13 @@ class Source:
     name: str
     text: str
     ours: bool = True  # flexlab's C (compiled with WARNINGS), not CasADi's generated file
+    # Compiled with -D<name>=<value> for each: the loop's numbers a fixed C file is built for.
+    defines: tuple[tuple[str, str], ...] = ()
+
+    def command(self, compiler: str) -> list[str]:
+        """The compiler command that makes ``<name>.o`` in the build folder."""
+        return [compiler, *flags(self.ours), *(f"-D{k}={v}" for k, v in self.defines), "-c", self.name,
+                "-o", f"{self.name}.o"]
 
 
 def cache_dir() -> Path:
@@ -97,7 +106,7 @@ def library_key(sources: Sequence[Source], compiler: str) -> str:
     digest = hashlib.sha256()
     parts = [compiler, _compiler_version(compiler), " ".join(flags(True)), " ".join(flags(False)), ca.__version__]
     for source in sources:
-        parts += [source.name, str(source.ours), source.text]
+        parts += [source.name, str(source.ours), source.text, *(f"{k}={v}" for k, v in source.defines)]
     for part in parts:
         digest.update(part.encode())
         digest.update(b"\0")
@@ -177,7 +186,9 @@ def _build(sources: Sequence[Source], compiler: str, library: Path) -> None:
         for source in sources:
             (folder / source.name).write_text(source.text)
         compiled = [s for s in sources if s.name.endswith(".c")]
-        jobs = [(s.name, [compiler, *flags(s.ours), "-c", s.name, "-o", f"{s.name}.o"]) for s in compiled]
+        jobs = [(s.name, s.command(compiler)) for s in compiled]
+        if debug_build():  # how each object was made, definitions included, to rebuild it by hand
+            (folder / "commands.txt").write_text("".join(" ".join(command) + "\n" for _, command in jobs))
         _run_all(jobs, folder)
         _run_all([("link", [compiler, "-shared", *(f"{s.name}.o" for s in compiled), "-o", "library.so", "-lm"])],
                  folder)

@@ -6,7 +6,7 @@ a run an adaptive solver gives up on (too much work on a plant that has lost tra
 ``ok`` here.  So that a step outside RK4's stability region is not silently wrong, every run is
 first checked against it: the eigenvalues of the loop linearised at the run's start point, times h,
 must lie where |R(z)| <= 1 (the 0.01-s DSC filter of the paper's loop puts one near -100).
-``sim.rtol`` and ``sim.atol`` are not used; ``sim.max_num_steps`` bounds the steps of the whole run.
+``sim.rtol`` and ``sim.atol`` are not used; ``sim.max_num_steps`` bounds the steps per ``sim.chunk_s``.
 The config offers only integrators with error control, so ``rk4`` is chosen in code:
 ``Batch(loop, cfg, engine="rk4")`` or ``engine=RK4(substeps=4)``.
 """
@@ -42,8 +42,8 @@ class RK4(NativeIntegrator):
             raise ValueError(f"substeps = {substeps} is invalid: must be >= 1")
         self.substeps = substeps
 
-    def generated(self, functions: list[ca.Function]) -> dict[str, str]:
-        return {"rk4_steps.h": f"#define RK4_SUBSTEPS {self.substeps}\n"}
+    def defines(self, functions: list[ca.Function]) -> dict[str, str]:
+        return {"RK4_SUBSTEPS": str(self.substeps)}
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> RK4Solver:
         return RK4Solver(self, loop, sim_cfg, grid)

@@ -4,7 +4,16 @@
 #include <string.h>
 
 #include "native.h"
-#include "partition.h" /* generated: BDF's split of the states by the Jacobian's sparsity (NA, NC, A_IDX, ...) */
+
+/* BDF's split of the states by the Jacobian's sparsity, as compiler definitions (partition_defines() in
+   flexlab/sim/multistep.py): the sizes NA, NC, NCA, NAC and the index tables as comma lists. */
+#ifndef AC_START_LIST
+#error "compile with the loop's partition: -DNA=... -DAC_START_LIST=... (see flexlab.sim.multistep.partition_defines)"
+#endif
+static const int A_IDX[] = {A_IDX_LIST}, C_IDX[] = {C_IDX_LIST};
+static const int CA_ROW[] = {CA_ROW_LIST}, CA_APOS[] = {CA_APOS_LIST}; /* M_CA entry e: C row, A column */
+static const int AC_APOS[] = {AC_APOS_LIST}, AC_COL[] = {AC_COL_LIST}; /* M_AC entry e: A row, C column */
+static const int AC_START[] = {AC_START_LIST}; /* A's k-th state owns M_AC entries AC_START[k] .. AC_START[k+1] */
 
 #define QMAX 12
 #define MAX_ERR_FAILS 7
@@ -200,6 +209,41 @@ static void adjust_order(ms_state *s, int dq) {
       for (int i = 0; i < NX; ++i) s->zn[j][i] -= l[j] * s->zn[q][i];
   }
   s->q += dq;
+}
+
+/* The four coupling loops run over tables fixed when the library is built: fully unrolled (the trip
+   counts are constants), the table entries fold into the code as the indices of straight-line code. */
+#define UNROLLED _Pragma("GCC unroll 4096")
+
+/* The couplings M_CA = -gamma J_CA and M_AC = -gamma J_AC, entry by entry. */
+static void load_couplings(double *mca, double *mac, const double *J, double gamma) {
+  UNROLLED
+  for (int e = 0; e < NCA; ++e) mca[e] = -gamma * J[C_IDX[CA_ROW[e]] + A_IDX[CA_APOS[e]] * NX];
+  UNROLLED
+  for (int e = 0; e < NAC; ++e) mac[e] = -gamma * J[A_IDX[AC_APOS[e]] + C_IDX[AC_COL[e]] * NX];
+}
+
+/* S -= M_CA D^-1 M_AC, over the nonzero couplings only. */
+static void schur_update(double *S, const double *mca, const double *mac, const double *d) {
+  UNROLLED
+  for (int e = 0; e < NCA; ++e) {
+    const int k = CA_APOS[e];
+    const double f = mca[e] / d[k];
+    UNROLLED
+    for (int e2 = AC_START[k]; e2 < AC_START[k + 1]; ++e2) S[CA_ROW[e] + AC_COL[e2] * NC] -= f * mac[e2];
+  }
+}
+
+/* bc -= M_CA ya */
+static void couple_to_c(double *bc, const double *mca, const double *ya) {
+  UNROLLED
+  for (int e = 0; e < NCA; ++e) bc[CA_ROW[e]] -= mca[e] * ya[CA_APOS[e]];
+}
+
+/* xa -= M_AC bc */
+static void couple_to_a(double *xa, const double *mac, const double *bc) {
+  UNROLLED
+  for (int e = 0; e < NAC; ++e) xa[AC_APOS[e]] -= mac[e] * bc[AC_COL[e]];
 }
 
 /* Factor M = I - gamma J: D, the couplings, and the LU of S.  Returns 0 if M is singular or non-finite. */

@@ -3,12 +3,16 @@
    signature from this file: they are written here only.
 
    A library is one closed loop: the CasADi-generated functions of the loop (right-hand side, its
-   Jacobian if the driver asks for it, the logged signals) with the sizes and names in the generated
-   native_model.h, one driver (dopri5.c, multistep.c, rk4.c) and common.c. */
+   Jacobian if the driver asks for it, the logged signals), one driver (dopri5.c, multistep.c, rk4.c)
+   and common.c, compiled with the loop's sizes and names as definitions (-DNATIVE_NX=... : NATIVE_NX,
+   NATIVE_NSIG, NATIVE_SZ_ARG/RES/IW/W, NATIVE_RHS, NATIVE_SIGNALS [, NATIVE_JAC]; model_defines() in
+   flexlab/sim/native.py). */
 #ifndef FLEXLAB_NATIVE_H
 #define FLEXLAB_NATIVE_H
 
-#include "native_model.h" /* generated: NATIVE_NX, NATIVE_NSIG, NATIVE_SZ_*, NATIVE_RHS, NATIVE_SIGNALS [, NATIVE_JAC] */
+#if !defined(NATIVE_NX) || !defined(NATIVE_NSIG) || !defined(NATIVE_RHS) || !defined(NATIVE_SIGNALS)
+#error "compile with the loop's definitions: -DNATIVE_NX=... (see flexlab.sim.native.model_defines)"
+#endif
 
 #define NX NATIVE_NX
 

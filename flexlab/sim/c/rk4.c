@@ -1,9 +1,13 @@
-/* Classical Runge-Kutta 4 with a fixed step: RK4_SUBSTEPS steps per output interval (see flexlab/sim/rk4.py).
-   No error control: rtol and atol are not used; max_steps bounds the steps of the whole run. */
+/* Classical Runge-Kutta 4 with a fixed step: RK4_SUBSTEPS steps per output interval (a definition,
+   -DRK4_SUBSTEPS=2: see flexlab/sim/rk4.py).  No error control: rtol and atol are not used; max_steps
+   bounds the steps of the whole run (sim.max_num_steps per sim.chunk_s, flexlab.sim.native.step_budget). */
 #include <string.h>
 
 #include "native.h"
-#include "rk4_steps.h" /* generated: RK4_SUBSTEPS */
+
+#ifndef RK4_SUBSTEPS
+#error "compile with -DRK4_SUBSTEPS=<steps per output interval>"
+#endif
 
 int flexlab_rk4(const double *x0, const double *p, const double *grid, long long n_grid, double rtol, double atol,
                 double bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
