@@ -4,8 +4,8 @@
 
 #include "native.h"
 
-void flexlab_start(flexlab_run *r, const double *p, const double *grid, long long n_grid, double bound, double *out,
-                   double *signals, long long *n_out) {
+int flexlab_start(flexlab_run *r, const double *x0, const double *p, const double *grid, long long n_grid,
+                  double bound, double *out, double *signals, long long *n_out, double *t_end, long long *stats) {
   memset(r, 0, sizeof *r);
   r->p = p;
   r->grid = grid;
@@ -15,6 +15,17 @@ void flexlab_start(flexlab_run *r, const double *p, const double *grid, long lon
   r->signals = signals;
   r->n_out = n_out;
   *n_out = 0;
+  memcpy(out, x0, NX * sizeof *out);
+  *t_end = grid[0];
+  if (!flexlab_keep_row(r, 0)) {
+    flexlab_stats(r, stats, 0, 0);
+    return FLEXLAB_DIVERGED;
+  }
+  if (n_grid == 1) {
+    flexlab_stats(r, stats, 0, 0);
+    return FLEXLAB_OK;
+  }
+  return -1;
 }
 
 /* One CasADi-generated function at (t, x, p) into res. */

@@ -55,18 +55,9 @@ int flexlab_dopri5(const double *x0, const double *p, const double *grid, long l
   double t = grid[0], T = grid[n_grid - 1], hmax = T - grid[0], h, facold = 1e-4;
   long long k = 1, naccept = 0, nreject = 0, nstep = 0;
   int reject = 0, nonfinite = 0, status = FLEXLAB_OK; /* nonfinite: the last rejection was a non-finite estimate */
-  flexlab_start(&r, p, grid, n_grid, bound, out, signals, n_out);
+  const int ended = flexlab_start(&r, x0, p, grid, n_grid, bound, out, signals, n_out, t_end, stats);
+  if (ended >= 0) return ended;
   memcpy(y, x0, sizeof y);
-  memcpy(out, y, sizeof y);
-  *t_end = t;
-  if (!flexlab_keep_row(&r, 0)) {
-    flexlab_stats(&r, stats, 0, 0);
-    return FLEXLAB_DIVERGED;
-  }
-  if (n_grid == 1) {
-    flexlab_stats(&r, stats, 0, 0);
-    return FLEXLAB_OK;
-  }
   flexlab_rhs(&r, t, y, k1);
   h = initial_step(&r, t, y, k1, rtol, atol, hmax);
   for (;;) {

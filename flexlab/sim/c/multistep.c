@@ -344,15 +344,12 @@ static int multistep(int bdf, const double *x0, const double *p, const double *g
   int qprime, status = FLEXLAB_OK, last_failure = NO_FAILURE, last_nonfinite = 0; /* last failure non-finite */
   for (int q = 1; q <= QMAX; ++q) keep_below[q] = pow(1.0 / THRESH - ADDON, q + 1);
   memset(&s, 0, sizeof s);
-  flexlab_start(&r, p, grid, n_grid, bound, out, signals, n_out);
+  const int ended = flexlab_start(&r, x0, p, grid, n_grid, bound, out, signals, n_out, t_end, stats);
+  if (ended >= 0) return ended;
   nw.jcur = 0; nw.nst_lu = nw.nst_j = 0; nw.gamma = 0; nw.crate = 1.0;
   s.bdf = bdf;
   s.tn = grid[0];
-  *t_end = s.tn;
   memcpy(s.zn[0], x0, sizeof y);
-  memcpy(out, x0, sizeof y);
-  if (!flexlab_keep_row(&r, 0)) { flexlab_stats(&r, stats, 0, 0); return FLEXLAB_DIVERGED; }
-  if (n_grid == 1) { flexlab_stats(&r, stats, 0, 0); return FLEXLAB_OK; }
   set_weights(&s, x0, rtol, atol);
   flexlab_rhs(&r, s.tn, x0, fy);
   if (!flexlab_all_finite(fy)) { flexlab_stats(&r, stats, 0, 0); return FLEXLAB_NONFINITE; }

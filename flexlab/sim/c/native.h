@@ -61,8 +61,10 @@ typedef struct {
   double w[NATIVE_SZ_W + 1];
 } flexlab_run;
 
-void flexlab_start(flexlab_run *r, const double *p, const double *grid, long long n_grid, double bound, double *out,
-                   double *signals, long long *n_out);
+/* Start a run from x0 at grid[0]: row 0 of out, *t_end.  Returns -1 if the run goes on, else how it
+   ended there, its stats written: FLEXLAB_DIVERGED (x0 beyond the bound) or FLEXLAB_OK (one grid point). */
+int flexlab_start(flexlab_run *r, const double *x0, const double *p, const double *grid, long long n_grid,
+                  double bound, double *out, double *signals, long long *n_out, double *t_end, long long *stats);
 /* dx = f(t, x, p) */
 void flexlab_rhs(flexlab_run *r, double t, const double *x, double *dx);
 #ifdef NATIVE_JAC

@@ -17,14 +17,9 @@ int flexlab_rk4(const double *x0, const double *p, const double *grid, long long
   long long nstep = 0;
   (void)rtol;
   (void)atol;
-  flexlab_start(&r, p, grid, n_grid, bound, out, signals, n_out);
+  const int ended = flexlab_start(&r, x0, p, grid, n_grid, bound, out, signals, n_out, t_end, stats);
+  if (ended >= 0) return ended;
   memcpy(x, x0, sizeof x);
-  memcpy(out, x, sizeof x);
-  *t_end = grid[0];
-  if (!flexlab_keep_row(&r, 0)) {
-    flexlab_stats(&r, stats, 0, 0);
-    return FLEXLAB_DIVERGED;
-  }
   for (long long k = 1; k < n_grid; ++k) {
     const double t0 = grid[k - 1], h = (grid[k] - t0) / RK4_SUBSTEPS;
     for (int j = 0; j < RK4_SUBSTEPS; ++j) {
