@@ -134,8 +134,8 @@ def crosschecked_p7(claimed: str, outcomes: dict[str, pipeline.RunOutcome]) -> l
     if not checks or any(c is None for c in checks):
         return claims
     second = p7_superiority(claimed, {label: o.crosscheck.second_metrics for label, o in outcomes.items()})
-    status = next((c.status for c in checks if c.status == "failed"), None) or \
-        next((c.status for c in checks if c.status != "ok"), "ok")
+    statuses = {c.status for c in checks}
+    status = "failed" if "failed" in statuses else next(iter(sorted(statuses - {"ok"})), "ok")
     return recheck(claims, second, crosscheck_sim(next(iter(outcomes.values())).cfg.sim), status)
 
 

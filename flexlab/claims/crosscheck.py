@@ -50,7 +50,7 @@ def agree(a, b, rtol: float, atol: float) -> bool:
 
 def relative_difference(a, b) -> float | None:
     """|a - b| / max(|a|, |b|) (0 when both are 0); None when a run has no value (NaN or None)."""
-    if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in (a, b)):
+    if _missing(a) or _missing(b):
         return None
     scale = max(abs(a), abs(b))
     return 0.0 if scale == 0 else abs(a - b) / scale
@@ -106,25 +106,18 @@ def compare(cfg: FlexlabConfig, layout, metrics: dict, second: dict, claims: Seq
         a, b = metrics.get(name), second.get(name)
         rows.append({"metric": name, "value": a, "crosscheck": b, "rel_diff": relative_difference(a, b),
                      "agree": agree(a, b, threshold, floor)})
-    by_id = {c.id: c for c in second_claims}
-    annotated, verdicts = [], []
-    for claim in claims:
-        other = by_id[claim.id]
-        record = {"integrator": sim.integrator, "rtol": sim.rtol, "atol": sim.atol, "status": second_status,
-                  "verdict": other.verdict.value, "value": other.value}
-        checked = dataclasses.replace(claim, crosscheck=record)
-        annotated.append(checked)
-        verdicts.append({"id": claim.id, "verdict": claim.verdict.value, "crosscheck_verdict": other.verdict.value,
-                         "value": claim.value, "crosscheck_value": other.value,
-                         "fragile": checked.fragile, "unconfirmed": checked.unconfirmed})
+    annotated = recheck(claims, second_claims, sim, second_status)
+    verdicts = [{"id": c.id, "verdict": c.verdict.value, "crosscheck_verdict": c.crosscheck["verdict"],
+                 "value": c.value, "crosscheck_value": c.crosscheck["value"], "fragile": c.fragile,
+                 "unconfirmed": c.unconfirmed} for c in annotated]
     reference = f"{cfg.sim.integrator} rtol {cfg.sim.rtol:g}"
     return (CrossCheck(sim.integrator, sim.rtol, sim.atol, reference, second_status, threshold, floor, rows,
                        verdicts, dict(second)), annotated)
 
 
 def recheck(claims: Sequence[Claim], second_claims: Sequence[Claim], sim: SimConfig, status: str) -> list[Claim]:
-    """``claims`` with the verdict and value of the same claims judged on second runs (a comparison's P7 on
-    its variants' cross-check runs); ``status``: the worst of those runs' statuses."""
+    """``claims`` with the verdict and value of the same claims judged on the second run(s) (a run's claims,
+    or a comparison's P7 on its variants' cross-check runs); ``status``: the worst of those runs' statuses."""
     by_id = {c.id: c for c in second_claims}
     return [dataclasses.replace(c, crosscheck={"integrator": sim.integrator, "rtol": sim.rtol, "atol": sim.atol,
                                                "status": status, "verdict": by_id[c.id].verdict.value,

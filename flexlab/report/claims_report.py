@@ -19,20 +19,21 @@ VERDICT_MARK = {Verdict.HOLDS: "holds", Verdict.FAILS: "**fails**", Verdict.INCO
                 Verdict.NOT_APPLICABLE: "not applicable"}
 
 
-def _verdict(c: Claim) -> str:
-    """The verdict, and when it changes with the numerics (sim.crosscheck) what the second run says."""
-    x = c.crosscheck
+def verdict_cell(c: Claim, mark: str | None = None) -> str:
+    """The verdict (as ``mark`` writes it; VERDICT_MARK by default), and when it changes with the numerics
+    (sim.crosscheck) what the second run says."""
+    x, mark = c.crosscheck, VERDICT_MARK[c.verdict] if mark is None else mark
     if c.fragile:
-        return f"{VERDICT_MARK[c.verdict]}, **fragile**: {x['verdict']} with {x['integrator']} rtol {x['rtol']:g}"
+        return f"{mark}, **fragile**: {x['verdict']} with {x['integrator']} rtol {x['rtol']:g}"
     if c.unconfirmed:
-        return f"{VERDICT_MARK[c.verdict]}, *unconfirmed*: {x['integrator']} rtol {x['rtol']:g} failed"
-    return VERDICT_MARK[c.verdict]
+        return f"{mark}, *unconfirmed*: {x['integrator']} rtol {x['rtol']:g} failed"
+    return mark
 
 
 def verdict_table(claims: Sequence[Claim]) -> str:
     """One row per claim: id, verdict (marked fragile when a cross-check disagrees), value, threshold, detail."""
     return table(["claim", "verdict", "value", "threshold", "detail"],
-                 [(c.id, _verdict(c), c.value, c.threshold, c.detail) for c in claims])
+                 [(c.id, verdict_cell(c), c.value, c.threshold, c.detail) for c in claims])
 
 
 def crosscheck_section(cc) -> str:

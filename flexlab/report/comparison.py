@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from flexlab.report.claims_report import verdict_cell  # noqa: E402
 from flexlab.report.run_report import configuration_section, fmt, table  # noqa: E402
 
 _METRIC_COLUMNS = [
@@ -101,16 +102,8 @@ def close(figs) -> None:
 
 
 def _claims_table(claims) -> str:
-    def verdict(c) -> str:
-        x = c.crosscheck
-        if c.fragile:
-            return f"**{c.verdict.value}**, **fragile**: {x['verdict']} with {x['integrator']} rtol {x['rtol']:g}"
-        if c.unconfirmed:
-            return f"**{c.verdict.value}**, *unconfirmed*: {x['integrator']} rtol {x['rtol']:g} failed"
-        return f"**{c.verdict.value}**"
-
     return table(["claim", "verdict", "threshold", "measured"],
-                 [(c.id, verdict(c), c.threshold, c.detail) for c in claims])
+                 [(c.id, verdict_cell(c, f"**{c.verdict.value}**"), c.threshold, c.detail) for c in claims])
 
 
 def crosscheck_section(comparison) -> list[str]:
