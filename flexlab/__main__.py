@@ -18,6 +18,7 @@ asked, by :mod:`flexlab.sweep.callback`.
 from __future__ import annotations
 
 import functools
+import gc
 import os
 import sys
 import time
@@ -33,6 +34,7 @@ from flexlab import config as flexlab_config
 from flexlab.config.errors import one_line
 from flexlab.config.schema import FlexlabConfig
 from flexlab.registry import load_plugins
+from flexlab.report import figure_process
 from flexlab.system import resolve
 from flexlab.sweep import job
 
@@ -255,13 +257,33 @@ def entry() -> None:
     main()
 
 
+NOT_ONE_RUN = {"-m", "--multirun", "-h", "--help", "--hydra-help", "-c", "--cfg", "-i", "--info",
+               "-sc", "--shell-completion"}
+
+
 def cli() -> None:
     """``python -m flexlab``: Hydra's entry, with every configuration error as one line and exit status 2.
 
     Hydra prints composition errors over several lines; here Hydra re-raises them
     (``HYDRA_FULL_ERROR``) and they are said in one line that names the key and what
     is allowed.  A user who sets HYDRA_FULL_ERROR gets Hydra's full trace instead.
+
+    A command line that runs one job forks the process that will draw its figures first
+    (:func:`flexlab.report.figure_process.stand_by`): matplotlib is imported there while Hydra
+    composes here.  A job that draws no run figures lets it go at the end.
     """
+    if not NOT_ONE_RUN & set(sys.argv[1:]):
+        figure_process.stand_by()
+    try:
+        _entry_with_one_line_errors()
+    finally:
+        figure_process.release()
+        # The objects alive now live until the process ends: the collections of the interpreter's
+        # shutdown need not walk them (~0.2 s of cvxpy's, scipy's and matplotlib's objects).
+        gc.freeze()
+
+
+def _entry_with_one_line_errors() -> None:
     if "HYDRA_FULL_ERROR" in os.environ:
         entry()
         return

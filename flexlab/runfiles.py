@@ -350,7 +350,7 @@ def copy_file(source: Path, path: Path) -> Path:
 
 
 def write_figure(path: Path, fig) -> Path:
-    return _atomic(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight"))
+    return _atomic(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
 
 
 def check_writable(folder: Path) -> None:

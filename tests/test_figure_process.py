@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import signal
 
 import pytest
 
 from flexlab import config, pipeline
 from flexlab.report import figures as figs
+from flexlab.report import figure_process
 from flexlab.report.figure_process import FigureProcess
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -83,3 +85,33 @@ def test_log_error_axes_are_labelled_in_plain_text(outcome):
             assert float(text.replace("\u2212", "-")) == pytest.approx(tick, rel=1e-9)
     finally:
         figs.plt.close(fig)
+
+
+def test_a_child_standing_by_draws_the_next_runs_figures(outcome, tmp_path):
+    """stand_by() forks before the run exists; the next FigureProcess sends it the run and it draws every figure."""
+    figure_process.stand_by()
+    waiting = figure_process._standing_by.process
+    assert waiting.is_alive()
+    job = _draw(outcome, tmp_path)
+    assert job.child is waiting and figure_process._standing_by is None  # taken, not forked anew
+    names = job.finish()
+    assert len(names) == 7 and all((tmp_path / n).read_bytes()[:8] == PNG for n in names)
+    assert waiting.exitcode == 0
+
+
+def test_a_dead_child_standing_by_costs_no_figure(outcome, tmp_path):
+    figure_process.stand_by()
+    waiting = figure_process._standing_by.process
+    os.kill(waiting.pid, signal.SIGKILL)
+    waiting.join()
+    job = _draw(outcome, tmp_path)
+    names = job.finish()
+    assert job.child is waiting and waiting.exitcode == -signal.SIGKILL
+    assert len(names) == 7 and all((tmp_path / n).read_bytes()[:8] == PNG for n in names)
+
+
+def test_an_unused_child_standing_by_ends_when_released():
+    figure_process.stand_by()
+    waiting = figure_process._standing_by.process
+    figure_process.release()
+    assert not waiting.is_alive() and waiting.exitcode == 0 and figure_process._standing_by is None

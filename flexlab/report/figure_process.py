@@ -1,19 +1,23 @@
 """A run's figures drawn in a forked process while the run goes on (claims, its other files).
 
-Why: drawing a run's seven figures takes ~0.9 s on one core and judging its claims ~0.9 s (the
-observer LMI and the imports it needs); a single run has two cores.  A :class:`FigureProcess` forks right
-after the simulation; the child imports matplotlib itself (this module does not), draws every figure of
-:func:`flexlab.report.figures.run_figures` into the run folder, each file atomically, and sends back
-their names.  :meth:`FigureProcess.finish` waits for it; whatever the child did not write (it
-failed, was killed, or hung past the timeout) is drawn here, so the files never depend on the fork.
-The child dies with the run (:mod:`flexlab.lifeline`).  Without ``fork`` the figures are drawn at
-:meth:`~FigureProcess.finish`.
+Why: drawing a run's seven figures takes ~1 s on one core and judging its claims ~0.9 s (the
+observer LMI and the imports it needs); a single run has two cores.  A :class:`FigureProcess` is a
+forked child that draws every figure of :func:`flexlab.report.figures.run_figures` into the run
+folder, each file atomically, and sends back their names.  :meth:`FigureProcess.finish` waits for
+it; whatever the child did not write (it failed, was killed, or hung past the timeout) is drawn
+here, so the files never depend on the fork.  The child dies with the run (:mod:`flexlab.lifeline`).
+
+:func:`stand_by` forks that child before the config is even composed (``python -m flexlab`` does, for
+a single run): it imports matplotlib while the parent composes and simulates, and then waits for
+its run's data, which the next :class:`FigureProcess` sends it.  Where the OS cannot fork, the
+figures are drawn at :meth:`~FigureProcess.finish`.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -29,10 +33,65 @@ def _draw(result: SimResult, layout, final_window_s: float, T: float, folder: Pa
     return list(builders)
 
 
-def _child(parent: int, connection, args) -> None:
+def _receive(jobs, into: list) -> None:
+    try:
+        into.append(jobs.recv())
+    except EOFError:  # released: no run of this process drew figures
+        pass
+
+
+def _child(parent: int, jobs, names, parents_ends) -> None:
+    """Import matplotlib, wait for the run's figure arguments, draw, send the names back; without a job, end.
+
+    The job is read by a thread from the start, so that the parent's send never waits for the imports.
+    The parent's ends of both pipes are closed here first: a job pipe still open in this process
+    would never end, and a released child would wait forever.
+    """
     lifeline.die_with(parent)
-    connection.send(_draw(*args))
-    connection.close()
+    for end in parents_ends:
+        end.close()
+    job: list = []
+    reader = threading.Thread(target=_receive, args=(jobs, job), daemon=True)
+    reader.start()
+    from flexlab.report import figures  # noqa: F401 - the point: imported while the parent works
+
+    reader.join()
+    if job:
+        names.send(_draw(*job[0]))
+    names.close()
+
+
+class _Child:
+    """A forked :func:`_child`, its job pipe (parent's end) and its answer pipe (parent's end)."""
+
+    def __init__(self):
+        context = multiprocessing.get_context("fork")
+        jobs_out, self.jobs = context.Pipe(duplex=False)
+        self.names, names_in = context.Pipe(duplex=False)
+        self.process = context.Process(target=_child, args=(os.getpid(), jobs_out, names_in, (self.jobs, self.names)),
+                                       daemon=True)
+        self.process.start()
+        jobs_out.close()
+        names_in.close()
+
+
+_standing_by: _Child | None = None  # forked by stand_by(), taken by the next FigureProcess
+
+
+def stand_by() -> None:
+    """Fork the next :class:`FigureProcess`'s child now, so that its imports overlap the parent's work."""
+    global _standing_by
+    if _standing_by is None and "fork" in multiprocessing.get_all_start_methods():
+        _standing_by = _Child()
+
+
+def release() -> None:
+    """End a child :func:`stand_by` forked that no run took (a job that draws no run figures)."""
+    global _standing_by
+    if _standing_by is not None:
+        child, _standing_by = _standing_by, None
+        child.jobs.close()
+        child.process.join()
 
 
 class FigureProcess:
@@ -40,14 +99,19 @@ class FigureProcess:
 
     def __init__(self, result: SimResult, layout, final_window_s: float, T: float, folder: Path,
                  child_timeout_s: float = 120.0):
+        global _standing_by
         self.args, self.started = (result, layout, final_window_s, T, Path(folder)), time.perf_counter()
         self.timeout, self.child, self._names = child_timeout_s, None, None
-        if "fork" in multiprocessing.get_all_start_methods():
-            context = multiprocessing.get_context("fork")
-            self._receive, send = context.Pipe(duplex=False)
-            self.child = context.Process(target=_child, args=(os.getpid(), send, self.args), daemon=True)
-            self.child.start()
-            send.close()
+        if _standing_by is None:
+            stand_by()
+        if _standing_by is not None:
+            child, _standing_by = _standing_by, None
+            try:
+                child.jobs.send(self.args)
+            except OSError:  # the child standing by has died: finish() draws here
+                pass
+            child.jobs.close()
+            self.child, self._receive = child.process, child.names
 
     def finish(self) -> list[str]:
         """Wait for the child; draw here whatever it did not finish; the names of every figure (once)."""
@@ -72,4 +136,3 @@ class FigureProcess:
             names = _draw(*self.args)
         self._names = names
         return names
-

@@ -60,8 +60,16 @@ def table(header: Iterable[str], rows: Iterable[Iterable[Any]]) -> str:
     return "\n".join(lines)
 
 
+_YAML: dict[str, str] = {}  # the last config's YAML, by its repr (every value): a run writes it twice
+
+
 def config_yaml(cfg: FlexlabConfig) -> str:
-    return OmegaConf.to_yaml(OmegaConf.structured(cfg))
+    """Every value of ``cfg`` as YAML (``config.yaml``, and the reports' folded configuration)."""
+    key = repr(cfg)
+    if key not in _YAML:
+        _YAML.clear()
+        _YAML[key] = OmegaConf.to_yaml(OmegaConf.structured(cfg))
+    return _YAML[key]
 
 
 def system_section(system) -> str:
