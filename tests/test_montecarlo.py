@@ -89,6 +89,24 @@ def test_batch_rows_are_the_rows_of_one_simulator_run_per_sample(integrator, tmp
     pd.testing.assert_frame_equal(batch, direct)
 
 
+@pytest.mark.parametrize("overrides", [["+montecarlo.params.K=[36,50]", "+montecarlo.params.MgL=[4,6]",
+                                        "montecarlo.box=plant_and_observer"],
+                                       ["plant=twolink", "controller=eso_twolink", "reference=sine_twolink"],
+                                       ["controller=backstepping"]])
+def test_a_blocks_inputs_are_each_samples_own(overrides):
+    """P and X0 of a block, the start states from one mapped call, equal sample_inputs sample by sample."""
+    from flexlab.sim import build_closed_loop
+
+    cfg = typed([*TINY_MC, "montecarlo.samples=4", *overrides])
+    loop = build_closed_loop(cfg)
+    samples = draw_samples(cfg, *runner.starts(cfg))
+    P, X0 = runner.block_inputs(loop, samples)
+    one_by_one = [runner.sample_inputs(loop, s) for s in samples]
+    assert np.array_equal(P, np.array([p for p, _ in one_by_one]))
+    assert np.array_equal(X0, np.array([x0 for _, x0 in one_by_one]))
+    assert len({tuple(row) for row in X0}) == len(samples)  # the samples differ
+
+
 def test_blocks_cover_the_samples_in_order_with_work_for_every_worker():
     cut = runner.blocks(list(range(10)), size=4, workers=2)
     assert [list(b) for b in cut] == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9]]

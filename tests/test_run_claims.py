@@ -116,6 +116,29 @@ def test_a_solver_failure_refutes_boundedness_only_if_a_bound_was_crossed_before
     assert crossed.verdict is Verdict.FAILS and "CV_TOO_MUCH_WORK" in crossed.detail
 
 
+@pytest.mark.parametrize("overrides", [[], ["controller=eso"], ["controller=backstepping"], ["scenario=sampled_1khz"],
+                                       ["scenario=noise"], ["plant=twolink", "controller=eso_twolink", "reference=sine_twolink"]])
+def test_P3_measures_states_on_their_columns_which_are_the_signals_of_their_names(overrides):
+    """P3 reads a state's sup off the integrated states (one pass over all columns); a logged signal
+    with a state's name is that very column, so the measurement is the one the signal gives."""
+    from flexlab.claims.run_claims import finite_sup, sups_over_bounds
+
+    cfg = typed("sim.T=3", "metrics.final_window_s=1", "claims.growth_window_s=1", *overrides)
+    outcome = pipeline.execute(cfg)
+    result, layout = outcome.result, layout_of(outcome)
+    shared = set(result.signals) & set(result.state_names)
+    assert shared  # the loop logs some of its states
+    for name in shared:
+        assert np.array_equal(result.signals[name], result.states[:, result.state_names.index(name)])
+    _, sups, ratios = sups_over_bounds(result, layout, cfg.claims.signal_bounds)
+    assert set(sups) == {s.name for s in layout.states} | set(layout.inputs)
+    for s in layout.states:  # column by column, one state at a time
+        assert sups[s.name] == finite_sup(result.states[:, result.state_names.index(s.name)])
+        assert ratios[s.name] == sups[s.name] / cfg.claims.signal_bounds[s.group]
+    for name in layout.inputs:
+        assert sups[name] == finite_sup(result.signals[name])
+
+
 def test_growth_of_a_periodic_and_of_a_growing_signal():
     t = np.linspace(0, 30, 3001)
     window = 2 * np.pi

@@ -33,9 +33,10 @@ def grouped_signals(result: SimResult, layout) -> dict[str, list[str]]:
 
 
 def _values(result: SimResult, name: str) -> np.ndarray:
-    if name in result.signals:
-        return result.signals[name]
-    return result.states[:, result.state_names.index(name)]
+    """A state's column of the integrated states, else the logged signal (an input)."""
+    if name in result.state_names:
+        return result.states[:, result.state_names.index(name)]
+    return result.signals[name]
 
 
 def finite_sup(values: np.ndarray) -> float:
@@ -56,20 +57,16 @@ def sups_over_bounds(result: SimResult, layout, bounds: dict[str, float]):
 
     Returns (groups, sups, ratios); a ratio is NaN for a group without a bound (the
     validation refuses such a config).  The one measurement behind P3, on a single run
-    and in a Monte Carlo job alike.
+    and in a Monte Carlo job alike.  A state is measured on its column of the integrated
+    states (every column in one pass), an input on its logged signal.
     """
     groups = grouped_signals(result, layout)
     names = [name for members in groups.values() for name in members]
-    logged = [n for n in names if n in result.signals]  # read as _values reads them: the signal, else the state
-    columns = [result.state_names.index(n) for n in names if n not in result.signals]
-    found = {**dict(zip(logged, _finite_sups(np.array([result.signals[n] for n in logged])))),
-             **dict(zip((n for n in names if n not in result.signals), _finite_sups(result.states[:, columns].T)))}
-    sups, ratios = {}, {}
-    for group, members in groups.items():
-        for name in members:
-            sups[name] = float(found[name])
-            ratios[name] = sups[name] / bounds[group] if group in bounds else math.nan
-    return groups, sups, ratios
+    group_bounds = np.array([bounds.get(group, math.nan) for group, members in groups.items() for _ in members])
+    column = {name: k for k, name in enumerate(result.state_names)}
+    state_sups = _finite_sups(result.states.T)
+    values = np.array([state_sups[column[n]] if n in column else finite_sup(result.signals[n]) for n in names])
+    return groups, dict(zip(names, values.tolist())), dict(zip(names, (values / group_bounds).tolist()))
 
 
 def _finite_sups(rows: np.ndarray) -> np.ndarray:

@@ -490,11 +490,14 @@ class MonteCarloConfig:
     # Uniform ranges of the true plant parameters, e.g. {K: [30, 50]}; the
     # observer and controller keep the nominal model. Empty: the config's plant.
     params: Dict[str, List[float]] = field(default_factory=dict)
-    workers: int = 0  # processes (local) or Ray tasks at once; 0 = every core (of the Ray cluster with ray)
+    # Processes (local) or Ray tasks at once; 0 = one per `threads` cores (of the Ray cluster with ray).
+    # A single local worker is the job's own process.
+    workers: int = 0
     # Each worker runs blocks of up to `block` samples (one task each) through the batch engine of
-    # sim.integrator, on `threads` threads (the compiled drivers release the GIL).
+    # sim.integrator, on `threads` threads: the compiled drivers release the GIL, so a sample's C call
+    # overlaps another's Python (its row); on 2 cores one process of 2 threads beat 2 processes.
     block: int = 250
-    threads: int = 1
+    threads: int = 2
     # "local": joblib processes on this machine; "ray": the same blocks as Ray tasks (pip install 'flexlab[ray]').
     backend: str = "local"
     # With backend ray: null = start a local Ray instance; "auto" = the cluster this machine is part of;

@@ -26,7 +26,7 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from flexlab import lifeline, runfiles
-from flexlab.claims.run_claims import finite_sup, sups_over_bounds, within_bounds, worst_signal
+from flexlab.claims.run_claims import sups_over_bounds, within_bounds, worst_signal
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.model.observer import per_block
@@ -48,30 +48,51 @@ def sample_inputs(loop: ClosedLoop, sample: Sample) -> tuple[np.ndarray, np.ndar
     return p, loop.start_state(sample.x0, sample.xhat0, p)
 
 
+def block_inputs(loop: ClosedLoop, samples: Sequence[Sample]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sample_inputs` of every sample of a block, as rows of P and X0: the start states in one
+    mapped call of the loop's start function (a call per sample cost as much as a sample's row)."""
+    P = np.tile(loop.p0, (len(samples), 1))
+    for name in samples[0].params:  # every sample of a job draws the same parameters
+        P[:, loop.param(f"plant.{name}")] = np.array([s.params[name] for s in samples])[:, None]
+    x0 = np.array([s.x0 for s in samples], float).reshape(len(samples), -1)
+    xhat0 = np.array([s.xhat0 for s in samples], float).reshape(len(samples), -1)
+    X0 = np.asarray(loop.start.map(len(samples))(x0.T, xhat0.T, P.T)).reshape(-1, len(samples)).T
+    return P, np.ascontiguousarray(X0)
+
+
 def sample_row(loop: ClosedLoop, cfg: FlexlabConfig, sample: Sample, result: SimResult) -> dict:
-    """One simulation -> one row: the sample, its status, sup-norms and tracking metrics."""
+    """One simulation -> one row: the sample, its status, sup-norms and tracking metrics.
+
+    The four ``sup_*`` columns come from P3's measurement of every state and input
+    (:func:`~flexlab.claims.run_claims.sups_over_bounds`): the largest finite sup of their members.
+    """
     layout = loop.layout
     metrics = compute_metrics(result, cfg, layout)
-    n_plant = len(layout.plant_states)
-    estimates = [i for i, s in enumerate(layout.states) if s.group == "estimates"]
-    true = loop.system.plant.true_values()
+    bounds = cfg.claims.signal_bounds
+    measured = sups_over_bounds(result, layout, bounds)  # P3's one measurement, for every use below
+    sups = measured[1]
+    estimates = [s.name for s in layout.states if s.group == "estimates"]
     row = {"sample": sample.index, "radius": np.nan if sample.radius is None else float(sample.radius),
-           **{n: float(sample.params.get(n, v)) for n, v in true.items()},
+           **{n: float(sample.params.get(n, v)) for n, v in loop.system.plant.true_values().items()},
            **{f"x0_{i + 1}": float(v) for i, v in enumerate(sample.x0)},
            **{f"xhat0_{i + 1}": float(v) for i, v in enumerate(sample.xhat0)},
            "status": result.status.value,
            "t_stop": np.nan if result.t_stop is None else float(result.t_stop),
-           "sup_x": finite_sup(result.states[:, :n_plant]),
-           "sup_xhat": finite_sup(result.states[:, estimates]) if estimates else np.nan,
-           "sup_state": finite_sup(result.states),
-           "sup_u": finite_sup(np.column_stack([result.signals[name] for name in layout.inputs]))}
-    bounds = cfg.claims.signal_bounds
-    measured = sups_over_bounds(result, layout, bounds)  # P3's one measurement, for both uses below
+           "sup_x": _largest(sups, (s.name for s in layout.plant_states)),
+           "sup_xhat": _largest(sups, estimates) if estimates else np.nan,
+           "sup_state": _largest(sups, (s.name for s in layout.states)),
+           "sup_u": _largest(sups, layout.inputs)}
     row["bounded"] = result.status is Status.OK and within_bounds(result, layout, bounds, measured)
     row.update(worst_signal(result, layout, bounds, measured))  # which bound an unbounded run left
     row.update({k: np.nan if metrics[k] is None else float(metrics[k]) for k in ROW_METRICS})
     row["message"] = result.message
     return row
+
+
+def _largest(sups: dict[str, float], names) -> float:
+    """The largest of the members' sups that is a number (NaN if none is): the finite sup over them all."""
+    values = [sups[n] for n in names if not math.isnan(sups[n])]
+    return max(values) if values else math.nan
 
 
 _LOCAL = threading.local()  # per worker (process or thread): the batch engine built for the job's config
@@ -93,8 +114,7 @@ def simulate_block(cfg: FlexlabConfig, samples: Sequence[Sample]) -> list[dict]:
     """The rows of a block of samples, in order, from one batch of the worker's engine."""
     batch = _batch(cfg)
     loop = batch.loop
-    inputs = [sample_inputs(loop, s) for s in samples]
-    P, X0 = np.array([p for p, _ in inputs]), np.array([x0 for _, x0 in inputs])
+    P, X0 = block_inputs(loop, samples)
     return [sample_row(loop, cfg, s, result) for s, result in zip(samples, batch.metrics(P, X0))]
 
 
@@ -105,7 +125,12 @@ def _local_block(cfg: FlexlabConfig, samples: Sequence[Sample], job_pid: int) ->
 
 
 def worker_count(cfg: FlexlabConfig, n_samples: int) -> int:
-    wanted = cfg.montecarlo.workers or os.cpu_count() or 1
+    """``montecarlo.workers`` processes, or (0) one per ``montecarlo.threads`` cores; at most one per sample.
+
+    One worker is this process itself (joblib runs a single job in place): no process to start.
+    """
+    mc = cfg.montecarlo
+    wanted = mc.workers or max(1, (os.cpu_count() or 1) // mc.threads)
     return max(1, min(wanted, n_samples))
 
 

@@ -17,6 +17,9 @@ C (``flexlab/sim/c``) with :data:`WARNINGS` as well (it compiles without a warni
 model's numbers as ``-D`` definitions (:attr:`Source.defines`: sizes, names, index tables); the
 objects are linked into one shared library.  No ``-ffast-math`` and no
 contraction of multiply-adds: compiled code gives the numbers of CasADi's evaluator.
+``-fno-semantic-interposition`` lets the compiler call (and inline) a function of the same library
+directly instead of through the PLT (CasADi's helpers such as ``sq`` are not static); it changes no
+number (the trajectories are bit-identical with and without it), and saved ~5 % of a BDF run.
 
 Debug builds: with ``FLEXLAB_DEBUG_BUILD=1`` the libraries are built with ``-g -O0`` (their own cache
 entries), their sources and compiler commands (``commands.txt``) are kept in ``flexlab_<key>.src/``
@@ -51,7 +54,7 @@ import casadi as ca
 CACHE_ENV, DEBUG_ENV = "FLEXLAB_CACHE_DIR", "FLEXLAB_DEBUG_BUILD"
 MAX_MB_ENV, MAX_AGE_ENV = "FLEXLAB_CACHE_MAX_MB", "FLEXLAB_CACHE_MAX_AGE_DAYS"
 DEFAULT_MAX_MB, DEFAULT_MAX_AGE_DAYS = 256.0, 30.0
-COMMON_FLAGS = ("-fPIC", "-ffp-contract=off")
+COMMON_FLAGS = ("-fPIC", "-ffp-contract=off", "-fno-semantic-interposition")
 OPTIMISE, DEBUG = ("-O3",), ("-g", "-O0")
 WARNINGS = ("-Wall", "-Wextra")
 STALE_BUILD_S = 86400.0  # a temporary build folder older than this is left from a crashed build
