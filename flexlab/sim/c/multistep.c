@@ -291,13 +291,20 @@ static void solve(const newton *n, double *b) {
     int p = n->piv[k];
     if (p != k) { double t = bc[k]; bc[k] = bc[p]; bc[p] = t; }
   }
+  /* The triangular solves unrolled (NC is a constant): bc stays in registers.  As loops, each pass
+     reloaded what the pass before had just stored as a vector, a store-forwarding stall that was a
+     fifth of a BDF run.  The same operations in the same order: the same numbers. */
+  UNROLLED
   for (int k = 0; k < NC; ++k) {
     const double *col = S + k * NC;
+    UNROLLED
     for (int i = k + 1; i < NC; ++i) bc[i] -= col[i] * bc[k];
   }
+  UNROLLED
   for (int k = NC - 1; k >= 0; --k) {
     const double *col = S + k * NC;
     bc[k] /= col[k];
+    UNROLLED
     for (int i = 0; i < k; ++i) bc[i] -= col[i] * bc[k];
   }
   for (int a = 0; a < NA; ++a) ya[a] = b[A_IDX[a]];
