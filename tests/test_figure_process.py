@@ -115,3 +115,18 @@ def test_an_unused_child_standing_by_ends_when_released():
     waiting = figure_process._standing_by.process
     figure_process.release()
     assert not waiting.is_alive() and waiting.exitcode == 0 and figure_process._standing_by is None
+
+
+@pytest.mark.parametrize("overrides, sweeping, forks", [
+    (["+experiment=paper"], False, True),
+    (["+experiment=paper"], True, False),  # a sweep's job draws its figures itself
+    (["+experiment=paper", "run.figures=false"], False, False),
+    (["+experiment=observer_check"], False, False),
+    (["+experiment=montecarlo"], False, False),
+    (["+experiment=baselines"], False, False),
+])
+def test_only_a_single_run_with_figures_keeps_the_child_standing_by(overrides, sweeping, forks):
+    """python -m flexlab forks the figure child before composing; a job that draws no run figures lets it go."""
+    from flexlab.__main__ import forks_run_figures
+
+    assert forks_run_figures(config.to_typed(config.compose(overrides)), sweeping) is forks
