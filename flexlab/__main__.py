@@ -189,9 +189,10 @@ def job_kind(typed: FlexlabConfig, sweeping: bool = False):
     return functools.partial(run_simulation, fork_figures=not sweeping)
 
 
-def forks_run_figures(typed: FlexlabConfig, sweeping: bool) -> bool:
-    """Does this job draw one run's figures in a forked process (the one cli() forked ahead)?"""
-    return getattr(job_kind(typed, sweeping), "func", None) is run_simulation and not sweeping and typed.run.figures
+def forks_run_figures(typed: FlexlabConfig, kind) -> bool:
+    """Does this job (``kind``, from :func:`job_kind`) draw one run's figures in a forked process (the one
+    cli() forked ahead)?"""
+    return typed.run.figures and getattr(kind, "keywords", {}).get("fork_figures", False)
 
 
 # An absolute folder: conf/ of the source tree, or flexlab.conf of an installed wheel (flexlab.config.location).
@@ -226,10 +227,11 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         return
     job.begin(folder)
     seeds = {"montecarlo.seed": typed.montecarlo.seed} if typed.montecarlo is not None else {}
-    if not forks_run_figures(typed, sweeping):
+    kind = job_kind(typed, sweeping)
+    if not forks_run_figures(typed, kind):
         figure_process.release()  # forked by cli() in case this job drew a run's figures: it draws none
     try:
-        status = job_kind(typed, sweeping)(typed, overrides, folder)
+        status = kind(typed, overrides, folder)
     except flexlab_config.ConfigError as err:  # a comparison variant that does not validate
         print(f"flexlab: invalid configuration: {err}", file=sys.stderr)
         if not sweeping:

@@ -127,6 +127,7 @@ def test_an_unused_child_standing_by_ends_when_released():
 ])
 def test_only_a_single_run_with_figures_keeps_the_child_standing_by(overrides, sweeping, forks):
     """python -m flexlab forks the figure child before composing; a job that draws no run figures lets it go."""
-    from flexlab.__main__ import forks_run_figures
+    from flexlab.__main__ import forks_run_figures, job_kind
 
-    assert forks_run_figures(config.to_typed(config.compose(overrides)), sweeping) is forks
+    typed = config.to_typed(config.compose(overrides))
+    assert forks_run_figures(typed, job_kind(typed, sweeping)) is forks

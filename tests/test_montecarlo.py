@@ -29,6 +29,13 @@ def typed(overrides):
     return config.to_typed(config.compose(overrides))
 
 
+def one_sample_inputs(loop, sample):
+    """A sample's runtime parameters and start state by the loop's own one-sample calls (the route
+    runner.block_inputs must agree with)."""
+    p = loop.with_params({f"plant.{name}": value for name, value in sample.params.items()})
+    return p, loop.start_state(sample.x0, sample.xhat0, p)
+
+
 @pytest.fixture(scope="module")
 def mc_job(tmp_path_factory):
     cfg = typed([*TINY_MC, "montecarlo.workers=2"])
@@ -82,7 +89,7 @@ def test_batch_rows_are_the_rows_of_one_simulator_run_per_sample(integrator, tmp
     loop = build_closed_loop(cfg)
     simulator = Simulator(loop, cfg.sim)
     samples = draw_samples(cfg, *runner.starts(cfg))
-    direct = pd.DataFrame([runner.sample_row(loop, cfg, s, simulator.run(*runner.sample_inputs(loop, s)))
+    direct = pd.DataFrame([runner.sample_row(loop, cfg, s, simulator.run(*one_sample_inputs(loop, s)))
                            for s in samples])
     batch = pd.read_parquet(tmp_path / "batch.parquet")
     assert set(batch["status"]) == {"ok", "diverged"}  # both kinds of run
@@ -94,14 +101,14 @@ def test_batch_rows_are_the_rows_of_one_simulator_run_per_sample(integrator, tmp
                                        ["plant=twolink", "controller=eso_twolink", "reference=sine_twolink"],
                                        ["controller=backstepping"]])
 def test_a_blocks_inputs_are_each_samples_own(overrides):
-    """P and X0 of a block, the start states from one mapped call, equal sample_inputs sample by sample."""
+    """P and X0 of a block, the start states from one mapped call, equal each sample's own, one call each."""
     from flexlab.sim import build_closed_loop
 
     cfg = typed([*TINY_MC, "montecarlo.samples=4", *overrides])
     loop = build_closed_loop(cfg)
     samples = draw_samples(cfg, *runner.starts(cfg))
     P, X0 = runner.block_inputs(loop, samples)
-    one_by_one = [runner.sample_inputs(loop, s) for s in samples]
+    one_by_one = [one_sample_inputs(loop, s) for s in samples]
     assert np.array_equal(P, np.array([p for p, _ in one_by_one]))
     assert np.array_equal(X0, np.array([x0 for _, x0 in one_by_one]))
     assert len({tuple(row) for row in X0}) == len(samples)  # the samples differ

@@ -42,15 +42,10 @@ from flexlab.system import resolve
 ROW_METRICS = ("max_abs_s1", "max_abs_s1_final", "rms_s1_final", "max_abs_u")
 
 
-def sample_inputs(loop: ClosedLoop, sample: Sample) -> tuple[np.ndarray, np.ndarray]:
-    """The sample's runtime parameters (its true plant parameters, the rest as configured) and start state."""
-    p = loop.with_params({f"plant.{name}": value for name, value in sample.params.items()})
-    return p, loop.start_state(sample.x0, sample.xhat0, p)
-
-
 def block_inputs(loop: ClosedLoop, samples: Sequence[Sample]) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`sample_inputs` of every sample of a block, as rows of P and X0: the start states in one
-    mapped call of the loop's start function (a call per sample cost as much as a sample's row)."""
+    """Each sample's runtime parameters (its true plant parameters, the rest as configured) and start
+    state, as rows of P and X0: the start states in one mapped call of the loop's start function (a
+    call per sample cost as much as a sample's row)."""
     P = np.tile(loop.p0, (len(samples), 1))
     for name in samples[0].params:  # every sample of a job draws the same parameters
         P[:, loop.param(f"plant.{name}")] = np.array([s.params[name] for s in samples])[:, None]
