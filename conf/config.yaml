@@ -13,7 +13,7 @@ defaults:
   - _self_
 
 hydra:
-  # <pid>-<4 hex digits> (flexlab.runguard): runs started in the same second never share a folder.
+  # <pid>-<4 hex digits> (flexlab.runs.runguard): runs started in the same second never share a folder.
   run:
     dir: experiments/runs/${now:%Y-%m-%d_%H-%M-%S}_${run.name}_${flexlab.unique:}
   sweep:
@@ -33,7 +33,7 @@ hydra:
       validate_first: true   # compose and validate every job before any starts
     # Every run and sweep: a writable folder held by one process, checked before anything is written.
     run_guard:
-      _target_: flexlab.runguard.RunGuard
+      _target_: flexlab.runs.runguard.RunGuard
     # Every sweep job, when it ends: "flexlab: sweep progress: k/N done (...)", with the time left.
     sweep_progress:
       _target_: flexlab.sweep.progress.SweepProgress

@@ -8,9 +8,9 @@ Monte Carlo study (``montecarlo`` set) or one simulation.  In a multirun (``-m``
 already holds a complete result for the same config hash is skipped (resume),
 and a job that is invalid or raises writes its status and message instead of
 stopping the sweep.  A job writes only into its own folder, which it holds
-alone (:mod:`flexlab.runguard` for a run, :func:`flexlab.sweep.job.claimed` for
+alone (:mod:`flexlab.runs.runguard` for a run, :func:`flexlab.runs.jobstate.claimed` for
 a sweep's job); with ``run.publish=true`` a single run then publishes its
-result (:mod:`flexlab.publish`).  Jobs of a multirun never publish (they would
+result (:mod:`flexlab.runs.publish`).  Jobs of a multirun never publish (they would
 overwrite each other); the sweep's report is written, and published when
 asked, by :mod:`flexlab.sweep.callback`.
 """
@@ -29,14 +29,15 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from flexlab import compare, pipeline, publish, runfiles, runguard, usage
+from flexlab import compare, pipeline, usage
+from flexlab.runs import publish, runfiles, runguard
 from flexlab import config as flexlab_config
 from flexlab.config.errors import one_line
 from flexlab.config.schema import FlexlabConfig
 from flexlab.registry import load_plugins
 from flexlab.report import figure_process
 from flexlab.system import resolve
-from flexlab.sweep import job
+from flexlab.runs import jobstate
 
 
 def register_sweep_plugins() -> None:
@@ -204,7 +205,7 @@ def main(cfg: DictConfig) -> None:
     if hydra_cfg.mode != RunMode.MULTIRUN:  # the run guard callback already holds the run folder
         run_job(cfg, folder, overrides, sweeping=False)
         return
-    with job.claimed(folder) as ours:  # a concurrent resume of the same sweep may be writing it
+    with jobstate.claimed(folder) as ours:  # a concurrent resume of the same sweep may be writing it
         if ours:
             run_job(cfg, folder, overrides, sweeping=True)
 
@@ -220,12 +221,12 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         print(f"flexlab: invalid configuration: {err}", file=sys.stderr)
         if not sweeping:
             sys.exit(2)
-        job.record_failure(folder, job.INVALID, str(err), overrides=overrides)
+        jobstate.record_failure(folder, jobstate.INVALID, str(err), overrides=overrides)
         return
-    if sweeping and typed.run.resume and job.already_done(folder, typed):
+    if sweeping and typed.run.resume and jobstate.already_done(folder, typed):
         print(f"flexlab: {typed.run.name}: complete result for this config already in {folder}, skipped")
         return
-    job.begin(folder)
+    jobstate.begin(folder)
     seeds = {"montecarlo.seed": typed.montecarlo.seed} if typed.montecarlo is not None else {}
     kind = job_kind(typed, sweeping)
     if not forks_run_figures(typed, kind):
@@ -236,17 +237,17 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         print(f"flexlab: invalid configuration: {err}", file=sys.stderr)
         if not sweeping:
             sys.exit(2)
-        job.record_failure(folder, job.INVALID, str(err), overrides=overrides)
+        jobstate.record_failure(folder, jobstate.INVALID, str(err), overrides=overrides)
         return
     except Exception as err:  # noqa: BLE001 - a sweep records the failure and goes on
         if not sweeping:
             raise
-        message = job.exception_message(err)
+        message = jobstate.exception_message(err)
         print(f"flexlab: {typed.run.name}: job raised {message}", file=sys.stderr)
-        job.record_failure(folder, job.ERROR, message, cfg=typed, wall_time_s=time.perf_counter() - start,
+        jobstate.record_failure(folder, jobstate.ERROR, message, cfg=typed, wall_time_s=time.perf_counter() - start,
                            overrides=overrides)
         return
-    job.record_provenance(folder, typed, complete=True, status=status, seeds=seeds,
+    jobstate.record_provenance(folder, typed, complete=True, status=status, seeds=seeds,
                           wall_time_s=time.perf_counter() - start, overrides=overrides)
     print(f"flexlab: {typed.run.name} -> {folder}")
     if typed.run.publish and not sweeping:

@@ -25,7 +25,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from flexlab import runfiles
+from flexlab.runs import runfiles
 from flexlab.pipeline import RunOutcome
 
 KIND_WORDS = {runfiles.SWEEP: "a sweep folder (its jobs are run folders: load one of them, 0/, 1/, ...)",
@@ -70,7 +70,7 @@ def load(run_dir: Path | str) -> RunOutcome:
     from flexlab.claims.crosscheck import CrossCheck
     from flexlab.config import ConfigError
     from flexlab.config.readback import read_config
-    from flexlab.provenance import config_hash
+    from flexlab.runs.provenance import config_hash
     from flexlab.registry import load_plugins
     from flexlab.sim import build_closed_loop
 
@@ -126,7 +126,7 @@ def _result(frame: pd.DataFrame, loop, metrics: dict):
 def _check_metrics(files: runfiles.RunFolder, result, cfg, loop, metrics: dict) -> None:
     """``metrics.json`` must be what the time series gives (a table and metrics of the same run)."""
     from flexlab.metrics import compute_metrics
-    from flexlab.provenance import comparable
+    from flexlab.runs.provenance import comparable
 
     again = runfiles.jsonable(comparable(compute_metrics(result, cfg, loop.layout)))
     for key, value in comparable(metrics).items():

@@ -19,7 +19,8 @@ from typing import Sequence
 
 import numpy as np
 
-from flexlab import pipeline, runfiles
+from flexlab import pipeline
+from flexlab.runs import runfiles
 from flexlab.claims.claim import Claim
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
 from flexlab.claims.crosscheck import crosscheck_sim, recheck

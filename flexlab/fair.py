@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from flexlab import compare, runfiles, tune
+from flexlab import compare, tune
+from flexlab.runs import runfiles
 from flexlab.claims.claim import Claim, Verdict
 from flexlab.claims.comparison import p7_superiority
 from flexlab.config.schema import ComparisonVariant, FairCase, FairConfig, FlexlabConfig, TuneConfig

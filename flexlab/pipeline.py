@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from flexlab import runfiles, runlock
+from flexlab.runs import jobstate, runfiles, runlock
 from flexlab.claims import Claim, judge_design, judge_run
 from flexlab.claims.crosscheck import CrossCheck, compare, crosscheck_sim
 from flexlab.config.schema import FlexlabConfig
@@ -166,16 +166,15 @@ def render(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (), for
 def write_complete(outcome: RunOutcome, folder: Path) -> runfiles.RunFolder:
     """:func:`write`, then ``provenance.json`` (written last: the folder is complete), holding the folder's lock.
 
-    Raises :class:`flexlab.runlock.FolderBusy` if another process is writing the folder.
+    Raises :class:`flexlab.runs.runlock.FolderBusy` if another process is writing the folder.
     """
-    from flexlab.sweep import job
 
     folder = Path(folder)
     with runlock.FolderLock(folder):
         runfiles.remove_stale_tmp(folder)
-        job.begin(folder)
+        jobstate.begin(folder)
         run = write(outcome, folder, overrides=outcome.overrides)
-        job.record_provenance(folder, outcome.cfg, complete=True, status=outcome.metrics["status"],
+        jobstate.record_provenance(folder, outcome.cfg, complete=True, status=outcome.metrics["status"],
                               wall_time_s=sum(outcome.timings.values()), overrides=outcome.overrides)
     return run
 

@@ -31,11 +31,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from flexlab import runfiles
+from flexlab.runs import runfiles
 from flexlab.config.schema import FlexlabConfig, SearchRange, TuneConfig
 from flexlab.config.validate import ConfigError
 from flexlab.metrics import compute_metrics
-from flexlab.provenance import config_hash
+from flexlab.runs.provenance import config_hash
 from flexlab.sim import ClosedLoop, build_closed_loop
 from flexlab.sim.integrate import Simulator
 

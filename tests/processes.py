@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from flexlab import testhook
+from flexlab.runs import testhook
 
 
 def start_paused(args: list[str], cwd: Path, stage: str, announce: Path, **popen) -> subprocess.Popen:

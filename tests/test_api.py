@@ -13,7 +13,8 @@ import pandas as pd
 import pytest
 
 import flexlab
-from flexlab import api, provenance, runfiles
+from flexlab import api
+from flexlab.runs import provenance, runfiles
 from flexlab.config import ConfigError
 from flexlab.report.__main__ import RERENDERED, main as report_main
 

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from flexlab import compare, config, runfiles
+from flexlab import compare, config
+from flexlab.runs import runfiles
 from flexlab.claims.claim import Verdict
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
 from flexlab.complexity import StepSize, law_sizes

@@ -7,7 +7,8 @@ import types
 
 import pytest
 
-from flexlab import compare, config, pipeline, runfiles
+from flexlab import compare, config, pipeline
+from flexlab.runs import runfiles
 from flexlab.claims.crosscheck import agree, crosscheck_sim, relative_difference
 from flexlab.config.schema import ComparisonConfig, ComparisonVariant
 from flexlab.config.validate import ConfigError

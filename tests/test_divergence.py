@@ -6,8 +6,9 @@ import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
 
-from flexlab import pipeline, runfiles
-from flexlab.runfiles import RunFolder
+from flexlab import pipeline
+from flexlab.runs import runfiles
+from flexlab.runs.runfiles import RunFolder
 
 from cli import run_flexlab
 from conftest import paper_config

@@ -11,7 +11,8 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from flexlab import config, pipeline, runfiles
+from flexlab import config, pipeline
+from flexlab.runs import runfiles
 from flexlab.claims.claim import Verdict
 from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval
 from flexlab.montecarlo import runner

@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 
 from clone import snapshot_clone
-from flexlab import provenance, runfiles
+from flexlab.runs import provenance, runfiles
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1"]

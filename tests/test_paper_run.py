@@ -6,7 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flexlab import pipeline, runfiles
+from flexlab import pipeline
+from flexlab.runs import runfiles
 
 # Independent implementation of the spec (LSODA, rtol 1e-9), t in [15, 20] s.
 REFERENCE_MAX_ABS_S1 = 0.1076

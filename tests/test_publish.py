@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from clone import git, porcelain, run, snapshot_clone
-from flexlab import runfiles
+from flexlab.runs import runfiles
 
 SHORT = ["sim.T=2", "metrics.final_window_s=1"]
 

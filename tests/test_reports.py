@@ -9,7 +9,8 @@ import pandas as pd
 import pytest
 
 import flexlab
-from flexlab import config, pipeline, runfiles
+from flexlab import config, pipeline
+from flexlab.runs import runfiles
 from flexlab.montecarlo import runner
 from flexlab.montecarlo import summary as mc_summary
 from flexlab.report.run_report import table

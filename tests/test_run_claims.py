@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from flexlab import config as C
-from flexlab import pipeline, runfiles
+from flexlab import pipeline
+from flexlab.runs import runfiles
 from flexlab.claims import Verdict
 from flexlab.claims.observer import analyse_observer, judge_decay
 from flexlab.claims.run_claims import growth, judge_boundedness, judge_estimation, judge_tracking, settling_time

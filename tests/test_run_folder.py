@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from flexlab import runfiles
+from flexlab.runs import runfiles
 from processes import descendants, kill_group, start_paused, wait_dead, wait_paused
 
 SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1"]

@@ -10,7 +10,8 @@ from datetime import datetime, timezone
 
 import pandas as pd
 
-from flexlab import config, pipeline, provenance, runfiles
+from flexlab import config, pipeline
+from flexlab.runs import provenance, runfiles
 from processes import kill_group, start_paused, wait_paused
 from sweep_helpers import REPO, TINY, flexlab
 

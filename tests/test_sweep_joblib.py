@@ -6,7 +6,8 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from flexlab import config, provenance, runfiles
+from flexlab import config
+from flexlab.runs import provenance, runfiles
 from flexlab.sweep import aggregate
 from flexlab.report.__main__ import main as report_main
 from flexlab.sweep.report import ranked, write_sweep_report

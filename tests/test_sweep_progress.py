@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from flexlab import runfiles
+from flexlab.runs import runfiles
 from flexlab.sweep.aggregate import BASIC_SWEEPER
 from flexlab.sweep.progress import duration, progress_line
 

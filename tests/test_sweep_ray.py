@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from flexlab import runfiles
+from flexlab.runs import runfiles
 from sweep_helpers import TINY, flexlab
 
 

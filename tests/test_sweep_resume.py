@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from omegaconf import OmegaConf
 
-from flexlab import provenance, runfiles
+from flexlab.runs import provenance, runfiles
 from flexlab.sweep import callback, plan
 from sweep_helpers import TINY, flexlab
 

@@ -1,6 +1,6 @@
 """A result folder counts only if its marker matches it: stale folders, concurrent resumes, a failed report.
 
-Each kill happens at a named stage (flexlab.testhook), never after a guessed delay.
+Each kill happens at a named stage (flexlab.runs.testhook), never after a guessed delay.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import sys
 
 import pandas as pd
 
-from flexlab import provenance, runfiles
+from flexlab.runs import provenance, runfiles
 from flexlab.report.__main__ import main as report_main
 from processes import kill_group, start_paused, wait_paused
 from sweep_helpers import TINY, flexlab

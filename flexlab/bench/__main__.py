@@ -2,7 +2,7 @@
 
 The numbers go to a folder of their own (default ``experiments/bench/<date>_<time>_<pid>/``).
 Only a full run asked with ``--publish`` also replaces the committed ``reports/bench/``, and
-only from a clean commit, as every published report (:mod:`flexlab.publish`); a ``--quick``
+only from a clean commit, as every published report (:mod:`flexlab.runs.publish`); a ``--quick``
 run is a smoke test, says so, and is never published.
 """
 
@@ -14,7 +14,7 @@ import os
 import sys
 from pathlib import Path
 
-from flexlab import provenance, publish, runfiles
+from flexlab.runs import provenance, publish, runfiles
 from flexlab.bench.report import markdown
 from flexlab.bench.run import SECTIONS, benchmark
 

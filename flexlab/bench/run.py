@@ -24,7 +24,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from flexlab import provenance
+from flexlab.runs import provenance
 from flexlab.config import compose, to_typed
 from flexlab.config.schema import COMPILED_INTEGRATORS, FlexlabConfig
 from flexlab.metrics import compute_metrics

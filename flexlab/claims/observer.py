@@ -29,7 +29,7 @@ from flexlab.config.schema import FlexlabConfig
 from flexlab.model.observer import error_matrix, gain_matrix, in_configured_convention
 from flexlab.model.observer_design import linearisation, observer_gain
 from flexlab.model.plant import CanonicalForm, PlantParams
-from flexlab.runfiles import jsonable
+from flexlab.runs.runfiles import jsonable
 from flexlab.sim.result import SimResult
 from flexlab.system import operating_box, plant_model
 

@@ -25,12 +25,12 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
-from flexlab import lifeline, runfiles
+from flexlab.runs import lifeline, runfiles
 from flexlab.claims.run_claims import sups_over_bounds, within_bounds, worst_signal
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.model.observer import per_block
-from flexlab.provenance import config_hash
+from flexlab.runs.provenance import config_hash
 from flexlab.montecarlo import summary
 from flexlab.montecarlo.samples import Sample, draw_samples
 from flexlab.sim import build_closed_loop

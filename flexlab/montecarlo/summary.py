@@ -11,7 +11,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from flexlab import runfiles
+from flexlab.runs import runfiles
 from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval
 from flexlab.config.schema import FlexlabConfig
 from flexlab.report.run_report import config_yaml, configuration_section, fmt, table as md_table

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from flexlab import publish, runfiles, runlock
+from flexlab.runs import publish, runfiles, runlock
 
 RERENDERED = ("Re-rendered from this folder's files by `python -m flexlab.report`; the timing table holds what "
               "the files record (the simulation's and the whole job's wall time).")

@@ -5,7 +5,7 @@ observer LMI and the imports it needs); a single run has two cores.  A :class:`F
 forked child that draws every figure of :func:`flexlab.report.figures.run_figures` into the run
 folder, each file atomically, and sends back their names.  :meth:`FigureProcess.finish` waits for
 it; whatever the child did not write (it failed, was killed, or hung past the timeout) is drawn
-here, so the files never depend on the fork.  The child dies with the run (:mod:`flexlab.lifeline`).
+here, so the files never depend on the fork.  The child dies with the run (:mod:`flexlab.runs.lifeline`).
 
 :func:`stand_by` forks that child before the config is even composed (``python -m flexlab`` does, for
 a single run): it imports matplotlib while the parent composes and simulates, and then waits for
@@ -21,7 +21,7 @@ import threading
 import time
 from pathlib import Path
 
-from flexlab import lifeline
+from flexlab.runs import lifeline
 from flexlab.sim.result import SimResult
 
 

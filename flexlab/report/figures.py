@@ -23,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from flexlab import lifeline, runfiles  # noqa: E402
+from flexlab.runs import lifeline, runfiles  # noqa: E402
 from flexlab.sim.result import SimResult  # noqa: E402
 
 TINY = 1e-300  # |error| floor on a log axis (an exact zero has no logarithm)
@@ -157,7 +157,7 @@ def write_figures(builders: dict[str, Callable[[], "plt.Figure"]], folder: Path,
     second of ``python -m flexlab +experiment=paper``, and the machine has a second core.  The
     result never depends on the fork: where the OS cannot fork, the figures are all drawn here,
     and whatever the child did not finish (it failed, or hung past ``child_timeout_s``) is
-    drawn again here.  The child dies with this process (:mod:`flexlab.lifeline`): a killed
+    drawn again here.  The child dies with this process (:mod:`flexlab.runs.lifeline`): a killed
     run leaves no process behind.
     """
     names = list(builders)

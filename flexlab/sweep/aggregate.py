@@ -1,6 +1,6 @@
 """A sweep folder -> one table, a row per job: overridden values, metrics, claim verdicts, status.
 
-Everything is read from the job folders (through :mod:`flexlab.runfiles`),
+Everything is read from the job folders (through :mod:`flexlab.runs.runfiles`),
 never from memory, so the same table comes out after the sweep (the Hydra
 callback), on demand (``python -m flexlab.report``) and after a resume.  No
 job is dropped: a job that was killed has status ``incomplete``, a planned job
@@ -21,9 +21,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from flexlab import runfiles, runlock
-from flexlab.provenance import TIMING_KEYS
-from flexlab.sweep import job as job_states
+from flexlab.runs import runfiles, runlock
+from flexlab.runs.provenance import TIMING_KEYS
+from flexlab.runs import jobstate
 
 CLAIM_PREFIX = "claim:"
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
@@ -116,17 +116,17 @@ def job_row(num: int, run: runfiles.RunFolder | None, overrides: list[str],
     row: dict[str, Any] = {"job": num}
     row.update({override_key(o): override_value(o) for o in overrides})
     if run is None:
-        return {**row, "status": job_states.MISSING, "message": "planned but never started"}
+        return {**row, "status": jobstate.MISSING, "message": "planned but never started"}
     row["job_dir"] = str(run.root)
     record = _read(run.provenance)
     if record is None:
         pid = runlock.holder(run.root)
         message = (f"being written by another process (pid {pid})" if pid else
                    "no provenance.json: the job did not finish")
-        return {**row, "status": job_states.INCOMPLETE, "message": message}
+        return {**row, "status": jobstate.INCOMPLETE, "message": message}
     if is_stale(record, expected):
         recorded = " ".join(record.get("overrides") or [])
-        return {**row, "status": job_states.STALE,
+        return {**row, "status": jobstate.STALE,
                 "message": f"the folder holds the result of another configuration (config hash "
                            f"{record.get('config_hash')}, not {expected}; run with: {recorded}); "
                            "rerunning the sweep recomputes it"}

@@ -14,7 +14,7 @@ Registered in ``conf/config.yaml`` under ``hydra.callbacks.sweep_report``.
   ``python -m flexlab.report <sweep_dir>`` would, each job folder checked
   against the config hash the sweep defines for it.  A report that fails
   ends the sweep with exit status 1 and says why; with ``run.publish=true``
-  the report is then published to ``publish_dir`` (:mod:`flexlab.publish`).  A resume that
+  the report is then published to ``publish_dir`` (:mod:`flexlab.runs.publish`).  A resume that
   finds the report made from exactly its inputs (every job complete for the config hash the
   sweep defines, the same ranking options, the same clean commit: ``.report_inputs.json``) does
   not make it again.
@@ -30,7 +30,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from flexlab import provenance, publish, runfiles, runguard
+from flexlab.runs import provenance, publish, runfiles, runguard
 from flexlab.sweep import plan
 
 SHOWN = 10  # invalid jobs listed in the error

@@ -20,9 +20,9 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 from flexlab import config as flexlab_config
-from flexlab import runfiles
+from flexlab.runs import runfiles
 from flexlab.config.errors import one_line
-from flexlab.provenance import config_hash
+from flexlab.runs.provenance import config_hash
 from flexlab.system import resolve
 
 

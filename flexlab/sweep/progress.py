@@ -21,7 +21,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
-from flexlab import runfiles
+from flexlab.runs import runfiles
 
 
 def duration(seconds: float) -> str:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from flexlab import runfiles, runlock
+from flexlab.runs import runfiles, runlock
 from flexlab.report.run_report import fmt, table as md_table
 from flexlab.report.figures import write_figures
 from flexlab.sweep import figures as sweep_figs

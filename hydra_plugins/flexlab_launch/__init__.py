@@ -14,7 +14,7 @@ defaults; Hydra takes sweepers and launchers only from the ``hydra_plugins`` nam
   hash, and sends the others as Hydra's launcher does (same job numbers, folders and ``run_job``).
   The workers are loky's reusable executor: started once and kept warm for every job of the sweep.
 
-A job still checks for its own result when it starts (:func:`flexlab.sweep.job.already_done`), as
+A job still checks for its own result when it starts (:func:`flexlab.runs.jobstate.already_done`), as
 under the other launchers: the launcher's skip is a shortcut, never the only guard.
 
 Hydra finds plugins by listing the ``hydra_plugins`` folders on ``sys.path``; an editable install
@@ -32,7 +32,7 @@ from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.utils import JobReturn, JobStatus, filter_overrides
 from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
 
-from flexlab import runfiles
+from flexlab.runs import runfiles
 from flexlab.sweep import plan
 
 log = logging.getLogger(__name__)

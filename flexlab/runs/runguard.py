@@ -8,12 +8,12 @@ callback that comes before all that (``hydra.callbacks.run_guard`` in
 ``conf/config.yaml``); each failure is one line naming the folder, exit status 2:
 
 - ``on_run_start``: the run folder is writable and no other process holds it;
-  it is then locked for the whole run (:mod:`flexlab.runlock`) and the
+  it is then locked for the whole run (:mod:`flexlab.runs.runlock`) and the
   temporary files a killed run left there are removed.  With
   ``run.publish=true`` the publish folder must be writable and the source one
-  clean commit (:mod:`flexlab.publish`).
+  clean commit (:mod:`flexlab.runs.publish`).
 - ``on_multirun_start``: the sweep folder is writable (each job locks its own
-  folder, :func:`flexlab.sweep.job.claimed`).
+  folder, :func:`flexlab.runs.jobstate.claimed`).
 
 The ``${flexlab.unique:}`` resolver gives default folder names a suffix (pid
 and four random hex digits, fixed for the process): two runs started in the
@@ -31,7 +31,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from flexlab import publish, runfiles, runlock
+from flexlab.runs import publish, runfiles, runlock
 
 UNIQUE = "flexlab.unique"
 

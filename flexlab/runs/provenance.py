@@ -26,13 +26,13 @@ from pathlib import Path
 from typing import Any
 
 from flexlab.config.schema import FlexlabConfig
-from flexlab.runfiles import jsonable
+from flexlab.runs.runfiles import jsonable
 
 PACKAGES = ("flexlab", "casadi", "numpy", "scipy", "pandas", "pyarrow", "control", "hydra-core", "omegaconf")
-SOURCE_ROOT = Path(__file__).resolve().parents[1]
+SOURCE_ROOT = Path(__file__).resolve().parents[2]  # the checkout: flexlab/runs/provenance.py -> ../../
 # Metrics that measure the machine, not the system: kept out of every comparison of results.
 TIMING_KEYS = frozenset({"sim_wall_time_s"})
-PUBLISHED_ROOT = "reports"  # committed outputs of flexlab.publish: not part of the source
+PUBLISHED_ROOT = "reports"  # committed outputs of flexlab.runs.publish: not part of the source
 
 
 def config_hash(cfg: FlexlabConfig) -> str:

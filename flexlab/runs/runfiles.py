@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
-from flexlab import runlock, testhook
+from flexlab.runs import runlock, testhook
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -232,7 +232,7 @@ def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
 def remove_stale_tmp(folder: Path) -> list[Path]:
     """Remove the temporary files killed writers left in ``folder`` and below; return them.
 
-    Call it holding the folder's lock (:mod:`flexlab.runlock`): then no live
+    Call it holding the folder's lock (:mod:`flexlab.runs.runlock`): then no live
     writer owns any of them.  Sub-folders with a lock of their own (the job
     folders of a sweep) are left to their own writers.
     """

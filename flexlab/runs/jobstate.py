@@ -29,7 +29,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
-from flexlab import provenance, runfiles, runlock
+from flexlab.runs import provenance, runfiles, runlock
 from flexlab.config.schema import FlexlabConfig
 
 INVALID = "invalid"
