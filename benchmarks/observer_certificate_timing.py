@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from flexlab import config as C
-from flexlab import pipeline
+from flexlab.jobs.run import simulate as pipeline
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -26,7 +26,7 @@ hydra:
     # Every multirun: all jobs validated before any starts; afterwards summary.{parquet,csv},
     # report.md and figures/ in the sweep folder.
     sweep_report:
-      _target_: flexlab.sweep.callback.SweepReportCallback
+      _target_: flexlab.jobs.sweep.callback.SweepReportCallback
       primary_metric: max_abs_s1_final
       maximize: false     # true when larger is better (e.g. fraction_bounded of Monte Carlo jobs)
       publish_dir: null   # the sweep's publish folder (ablations: reports/ablations/<name>); used with run.publish=true
@@ -36,4 +36,4 @@ hydra:
       _target_: flexlab.runs.runguard.RunGuard
     # Every sweep job, when it ends: "flexlab: sweep progress: k/N done (...)", with the time left.
     sweep_progress:
-      _target_: flexlab.sweep.progress.SweepProgress
+      _target_: flexlab.jobs.sweep.progress.SweepProgress

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from flexlab import pipeline
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.config import compose, to_typed
 from flexlab.config.schema import SingleLinkConfig
 from flexlab.model.flexible_joint import SingleLink

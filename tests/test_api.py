@@ -1,5 +1,5 @@
 """The Python API: flexlab.run and flexlab.load give the same outcome; a folder is read only if it is what it
-says; docs/api.md's examples run as written (on a 2-s horizon); python -m flexlab.report re-renders a run."""
+says; docs/api.md's examples run as written (on a 2-s horizon); python -m flexlab.rerender re-renders a run."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import flexlab
 from flexlab import api
 from flexlab.runs import provenance, runfiles
 from flexlab.config import ConfigError
-from flexlab.report.__main__ import RERENDERED, main as report_main
+from flexlab.jobs.rerender import RERENDERED, main as report_main
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["sim.T=2", "metrics.final_window_s=1"]

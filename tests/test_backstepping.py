@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from flexlab import config, pipeline
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.config.validate import ConfigError
 from flexlab.sim import build_closed_loop
 

@@ -8,11 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from flexlab import compare, config
+from flexlab.jobs.compare import comparison as compare
+from flexlab.jobs.compare import report as compare_report
+from flexlab import config
 from flexlab.runs import runfiles
 from flexlab.claims.claim import Verdict
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
-from flexlab.complexity import StepSize, law_sizes
+from flexlab.analysis.complexity import StepSize, law_sizes
 from flexlab.config.schema import ComparisonConfig, ComparisonVariant
 from flexlab.config.validate import ConfigError
 from flexlab.system import resolve
@@ -102,7 +104,7 @@ def test_comparison_job_end_to_end(tmp_path):
     assert shifted["max_abs_s1_final"] != pytest.approx(nominal["max_abs_s1_final"], rel=1e-6)
     assert [c.id for c in comparison.claims] == ["P6", "P7a", "P7b", "P8"]
 
-    out = compare.write(comparison, tmp_path / "job")
+    out = compare_report.write(comparison, tmp_path / "job")
     summary = runfiles.read_json(out.summary)
     assert summary["metrics"]["backstepping_state"]["est_e1_final"] is None
     assert summary["metrics"]["eso"]["est_e1_final"] < 1e-3

@@ -7,7 +7,10 @@ import types
 
 import pytest
 
-from flexlab import compare, config, pipeline
+from flexlab.jobs.compare import comparison as compare
+from flexlab.jobs.compare import report as compare_report
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.runs import runfiles
 from flexlab.claims.crosscheck import agree, crosscheck_sim, relative_difference
 from flexlab.config.schema import ComparisonConfig, ComparisonVariant
@@ -97,7 +100,7 @@ def test_every_variant_of_a_comparison_is_cross_checked(tmp_path):
     settings = ComparisonConfig(variants=[ComparisonVariant(label=label) for label in labels], mismatch=[0.1],
                                 mismatch_params=["K"])
     comparison = compare.run(settings, configs)
-    out = compare.write(comparison, tmp_path / "job")
+    out = compare_report.write(comparison, tmp_path / "job")
     for label, outcome in comparison.outcomes.items():
         assert outcome.crosscheck is not None and not outcome.crosscheck.disagreeing
         assert "## Cross-check" in out.variant(label).report.read_text()
@@ -142,7 +145,7 @@ def test_a_sweep_lists_the_jobs_whose_verdicts_are_fragile(tmp_path):
     """Two jobs, both cross-checked: one P4 tolerance far from max|s1|, one between the two integrators' values."""
     from sweep_helpers import flexlab
 
-    from flexlab.sweep.aggregate import sweep_table
+    from flexlab.jobs.sweep.aggregate import sweep_table
 
     plain = pipeline.execute(typed())
     tight = pipeline.execute(dataclasses.replace(plain.cfg, sim=crosscheck_sim(typed("sim.crosscheck=bdf").sim)))

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
 
-from flexlab import pipeline
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.runs import runfiles
 from flexlab.runs.runfiles import RunFolder
 

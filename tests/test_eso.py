@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from flexlab import config, pipeline
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.config.schema import ESOConfig
 from flexlab.config.validate import ConfigError
 from flexlab.control.eso import controller_gains, observer_gains

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from flexlab import pipeline
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.claims import Verdict
 
 from conftest import paper_config

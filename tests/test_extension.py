@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 import extension_plugin  # noqa: F401  (registers rigid_link and pd_gravity)
-from flexlab import config, pipeline
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.claims import Verdict
 from flexlab.config import ConfigError
 from flexlab.system import resolve

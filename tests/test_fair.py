@@ -8,7 +8,9 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from flexlab import config, fair
+from flexlab import config
+from flexlab.jobs.fair import equal_effort as fair
+from flexlab.jobs.fair import report as fair_report
 from flexlab.claims.claim import Verdict
 from flexlab.claims.comparison import p7_superiority
 from flexlab.config import ConfigError
@@ -28,7 +30,7 @@ def small(tmp_path_factory):
     overrides = ["+experiment=fair_comparison", *SMALL]
     typed = compose(overrides)
     result = fair.run(typed.fair, compose, folder, overrides)
-    fair.write(result, folder, overrides)
+    fair_report.write(result, folder, overrides)
     return result, folder
 
 

@@ -7,7 +7,8 @@ import signal
 
 import pytest
 
-from flexlab import config, pipeline
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.report import figures as figs
 from flexlab.report import figure_process
 from flexlab.report.figure_process import FigureProcess
@@ -127,7 +128,7 @@ def test_an_unused_child_standing_by_ends_when_released():
 ])
 def test_only_a_single_run_with_figures_keeps_the_child_standing_by(overrides, sweeping, forks):
     """python -m flexlab forks the figure child before composing; a job that draws no run figures lets it go."""
-    from flexlab.__main__ import forks_run_figures, job_kind
+    from flexlab.jobs.kinds import kind_of
 
     typed = config.to_typed(config.compose(overrides))
-    assert forks_run_figures(typed, job_kind(typed, sweeping)) is forks
+    assert kind_of(typed).draws_forked_figures(typed, sweeping) is forks

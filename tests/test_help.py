@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from flexlab import usage
+from flexlab.jobs import usage
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from flexlab import pipeline
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.model.observer import gain_matrix, observer_rhs
 from flexlab.sim import build_closed_loop
 from flexlab.sim.integrate import output_grid

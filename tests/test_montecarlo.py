@@ -11,13 +11,14 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from flexlab import config, pipeline
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.runs import runfiles
 from flexlab.claims.claim import Verdict
 from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval
-from flexlab.montecarlo import runner
-from flexlab.montecarlo import summary as mc_summary
-from flexlab.montecarlo.samples import draw_samples
+from flexlab.jobs.montecarlo import runner
+from flexlab.jobs.montecarlo import summary as mc_summary
+from flexlab.jobs.montecarlo.samples import draw_samples
 from flexlab.system import resolve
 
 # A bound of 50 makes the 10-rad box leave it within 2 s (with the dense-LU solver nothing diverges

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flexlab import pipeline
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.runs import runfiles
 
 # Independent implementation of the spec (LSODA, rtol 1e-9), t in [15, 20] s.

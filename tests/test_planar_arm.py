@@ -14,7 +14,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from flexlab import config, pipeline
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.config import ConfigError
 from flexlab.system import plant_model, resolve
 

@@ -4,7 +4,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from flexlab import config, pipeline
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.config.validate import ConfigError
 from flexlab.model.sensor import noise_samples
 from flexlab.sim import build_closed_loop

@@ -9,12 +9,13 @@ import pandas as pd
 import pytest
 
 import flexlab
-from flexlab import config, pipeline
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.runs import runfiles
-from flexlab.montecarlo import runner
-from flexlab.montecarlo import summary as mc_summary
-from flexlab.report.run_report import table
-from flexlab.sweep.report import write_sweep_report
+from flexlab.jobs.montecarlo import runner
+from flexlab.jobs.montecarlo import summary as mc_summary
+from flexlab.report.markdown import table
+from flexlab.jobs.sweep.report import write_sweep_report
 
 SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1", "run.figures=false"]
 JOBS = [["controller.c1=4.5", "claims.signal_bounds.states=50"],     # complete, bounded

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from flexlab import config as C
-from flexlab import pipeline
+from flexlab.jobs.run import certify
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.runs import runfiles
 from flexlab.claims import Verdict
 from flexlab.claims.observer import analyse_observer, judge_decay
@@ -185,9 +186,9 @@ def test_run_folder_has_claims_json_and_report_opens_with_verdicts(paper, tmp_pa
 def test_certify_mode_judges_the_design_only(tmp_path):
     cfg = C.to_typed(C.compose(["+experiment=observer_check", "observer.gain=placed"]))
     assert cfg.run.mode == "certify"
-    out = pipeline.certify(cfg)
+    out = certify.certify(cfg)
     assert [c.id for c in out.claims] == ["P1", "P2a", "P2b"]
-    run = pipeline.write_certificate(out, tmp_path)
+    run = certify.write_certificate(out, tmp_path)
     assert json.loads(run.claims.read_text())[0]["verdict"] == "holds"
     assert "| claim | verdict | value | threshold | detail |" in run.report.read_text(encoding="utf-8")
     assert not run.timeseries.exists()

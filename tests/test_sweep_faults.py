@@ -10,7 +10,8 @@ from datetime import datetime, timezone
 
 import pandas as pd
 
-from flexlab import config, pipeline
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
 from flexlab.runs import provenance, runfiles
 from processes import kill_group, start_paused, wait_paused
 from sweep_helpers import REPO, TINY, flexlab
@@ -27,7 +28,7 @@ def test_a_job_that_raises_is_a_row_and_the_sweep_goes_on(tmp_path, monkeypatch)
             raise RuntimeError("injected failure")
         return real(cfg, **options)
 
-    monkeypatch.setattr(entry.pipeline, "execute", execute)
+    monkeypatch.setattr(pipeline, "execute", execute)  # the module the simulation kind calls
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sys, "argv", ["flexlab", "-m", *TINY, "controller.c1=4,5,6", "hydra/launcher=basic",
                                       f"hydra.sweep.dir={tmp_path / 'sweep'}", f"--config-path={REPO / 'conf'}"])

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 
 import flexlab
-from flexlab.sweep import figures, labels
-from flexlab.sweep.aggregate import SweepTable
+from flexlab.jobs.sweep import figures, labels
+from flexlab.jobs.sweep.aggregate import SweepTable
 
 TAU3 = [1.0, 2.0, 3.0, 5.0, 10.0]
 

@@ -8,9 +8,10 @@ import pytest
 
 from flexlab import config
 from flexlab.runs import provenance, runfiles
-from flexlab.sweep import aggregate
-from flexlab.report.__main__ import main as report_main
-from flexlab.sweep.report import ranked, write_sweep_report
+from flexlab.jobs.sweep import aggregate
+from flexlab.jobs.sweep import plan as sweep_plan
+from flexlab.jobs.rerender import main as report_main
+from flexlab.jobs.sweep.report import ranked, write_sweep_report
 from sweep_helpers import TINY, flexlab
 
 # c1=20 with tau3=0.01 diverges before t = 2 s (at 1.16 s; c1=4 does not); tau3=-1 is rejected by validation
@@ -128,7 +129,7 @@ def test_claim_verdicts_are_columns_and_counted(sweep, tmp_path):
 
 def test_planned_jobs_follow_hydras_order(sweep):
     folder, _ = sweep
-    plan = aggregate.planned_jobs(folder / runfiles.MULTIRUN)
+    plan = sweep_plan.planned_overrides(folder / runfiles.MULTIRUN)
     assert len(plan) == 6
     for num, run in runfiles.SweepFolder(folder).jobs().items():
         assert plan[num] == runfiles.read_yaml(run.hydra_overrides)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import os
 
 from flexlab.runs import runfiles
-from flexlab.sweep.aggregate import BASIC_SWEEPER
-from flexlab.sweep.progress import duration, progress_line
+from flexlab.jobs.sweep.plan import BASIC_SWEEPER
+from flexlab.jobs.sweep.progress import duration, progress_line
 
 
 def make_sweep(root, finished_before: int, finished_now: int, started: int, start: float) -> None:

@@ -8,7 +8,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from flexlab.runs import provenance, runfiles
-from flexlab.sweep import callback, plan
+from flexlab.jobs.sweep import callback, plan
 from sweep_helpers import TINY, flexlab
 
 

@@ -11,7 +11,7 @@ import sys
 import pandas as pd
 
 from flexlab.runs import provenance, runfiles
-from flexlab.report.__main__ import main as report_main
+from flexlab.jobs.rerender import main as report_main
 from processes import kill_group, start_paused, wait_paused
 from sweep_helpers import TINY, flexlab
 
@@ -83,5 +83,5 @@ def test_a_sweep_whose_report_fails_exits_nonzero_and_says_why(tmp_path):
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=180)
     assert out.returncode == 1
     assert f"flexlab: the sweep report failed (IsADirectoryError" in out.stderr
-    assert f"Regenerate it with `python -m flexlab.report {sweep}`" in out.stderr
+    assert f"Regenerate it with `python -m flexlab.rerender {sweep}`" in out.stderr
     assert runfiles.RunFolder(sweep / "0").complete_hash()  # the job's result is kept

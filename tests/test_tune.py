@@ -14,7 +14,9 @@ import pandas as pd
 import pytest
 import yaml
 
-from flexlab import config, pipeline, tune
+from flexlab import config
+from flexlab.jobs.run import simulate as pipeline
+from flexlab.jobs.tune import search as tune
 from flexlab.config import ConfigError
 from flexlab.config.errors import one_line
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from flexlab.bench.run import BATCH_ENGINES, TWOLINK
 from flexlab.config.schema import COMPILED_INTEGRATORS
-from flexlab.report.run_report import fmt, table
+from flexlab.report.markdown import fmt, table
 
 NATIVE_LABELS = {"dopri5": "dopri5 (Dormand–Prince 5(4))", "adams": "adams (CVODE's Adams, functional iteration)",
                  "bdf": "bdf (CVODE's BDF, Newton)"}

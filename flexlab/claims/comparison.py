@@ -15,7 +15,7 @@ import math
 from typing import Sequence
 
 from flexlab.claims.claim import Claim, Verdict
-from flexlab.complexity import StepSize
+from flexlab.analysis.complexity import StepSize
 
 # Metrics P7 compares (lower is better), and whether they decide the verdict.
 TRACKING_METRICS = ("max_abs_s1_final", "rms_s1_final")

@@ -13,7 +13,8 @@ import numpy as np
 
 from flexlab.claims.claim import Claim, Verdict
 from flexlab.config.schema import FlexlabConfig
-from flexlab.report.run_report import configuration_section, fmt, table
+from flexlab.report.markdown import fmt, table
+from flexlab.report.run_report import configuration_section
 
 VERDICT_MARK = {Verdict.HOLDS: "holds", Verdict.FAILS: "**fails**", Verdict.INCONCLUSIVE: "*inconclusive*",
                 Verdict.NOT_APPLICABLE: "not applicable"}

@@ -26,7 +26,7 @@ from flexlab.sim.result import SimResult
 
 
 def _draw(result: SimResult, layout, final_window_s: float, T: float, folder: Path, names=None) -> list[str]:
-    from flexlab.report import figures as figs
+    from flexlab.report import figures as figs  # matplotlib: imported in the child, while the parent works
 
     builders = figs.run_figures(result, layout, final_window_s, T)
     figs._write(builders, list(builders) if names is None else names, folder)

@@ -21,6 +21,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import LogFormatter  # noqa: E402
 import numpy as np  # noqa: E402
 
 from flexlab.runs import lifeline, runfiles  # noqa: E402
@@ -35,8 +36,6 @@ def plain_log_ticks(axis) -> None:
     Why: parsing mathtext tick labels took ~0.8 s of the ~2 s a run's seven figures cost.
     matplotlib's own LogFormatter decides which ticks get a label, as on any log axis.
     """
-    from matplotlib.ticker import LogFormatter
-
     axis.set_major_formatter(LogFormatter())
     axis.set_minor_formatter(LogFormatter())
 

@@ -7,12 +7,12 @@ The report is self-contained: it prints the configuration actually used
 
 from __future__ import annotations
 
-import math
-from typing import Any, Iterable
+from typing import Iterable
 
 from omegaconf import OmegaConf
 
 from flexlab.config.schema import FlexlabConfig
+from flexlab.report.markdown import table
 
 METRIC_DESCRIPTIONS = {
     "status": "how the run ended",
@@ -36,28 +36,6 @@ def describe_metric(key: str) -> str | None:
     if key.startswith("rms_") and key.endswith("_final"):
         return f"RMS of {key[len('rms_'):-len('_final')]} over the final window"
     return None
-
-
-def fmt(value: Any) -> str:
-    """Numbers for a reader: 4 significant digits, None/NaN as '—'."""
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "—"
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
-
-
-def cell(value: Any) -> str:
-    """A value as one markdown table cell: formatted, its ``|`` escaped (once: give plain text)."""
-    return fmt(value).replace("|", "\\|")
-
-
-def table(header: Iterable[str], rows: Iterable[Iterable[Any]]) -> str:
-    """A markdown table; header and cells are plain text (every ``|`` is escaped here)."""
-    header = list(header)
-    lines = ["| " + " | ".join(cell(h) for h in header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in rows]
-    return "\n".join(lines)
 
 
 _YAML: dict[str, str] = {}  # the last config's YAML, by its repr (every value): a run writes it twice

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from flexlab.config.schema import FlexlabConfig
+from flexlab.registry import CONTROLLERS, PLANTS
 from flexlab.runs.runfiles import jsonable
 
 PACKAGES = ("flexlab", "casadi", "numpy", "scipy", "pandas", "pyarrow", "control", "hydra-core", "omegaconf")
@@ -101,8 +102,6 @@ def provenance(cfg: FlexlabConfig | None, *, complete: bool, wall_time_s: float,
 def implementation(cfg: FlexlabConfig) -> dict[str, str]:
     """The module of the plant and of the controller class the config selects: a plugin's module is
     needed to run (or read back) the job again, and the command line alone does not name it."""
-    from flexlab.registry import CONTROLLERS, PLANTS
-
     return {"plant": PLANTS.for_schema(cfg.plant).__module__,
             "controller": CONTROLLERS.for_schema(cfg.controller).__module__}
 

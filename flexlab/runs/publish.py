@@ -65,7 +65,7 @@ def git_records(folder: Path) -> tuple[list[dict], dict | None]:
     sweep = runfiles.SweepFolder(folder)
     if sweep.multirun.exists() or sweep.jobs():
         if not sweep.report.exists():
-            raise PublishError(f"{folder} has no sweep report yet: run `python -m flexlab.report {folder}` first")
+            raise PublishError(f"{folder} has no sweep report yet: run `python -m flexlab.rerender {folder}` first")
         records = [runfiles.read_json(job.provenance) for job in sweep.jobs().values() if job.provenance.exists()]
         if not records:
             raise PublishError(f"{folder}: no job of this sweep has finished")

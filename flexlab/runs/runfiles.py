@@ -20,13 +20,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
+from omegaconf import OmegaConf
+
 from flexlab.runs import runlock, testhook
 
 if TYPE_CHECKING:
     import pandas as pd
 
 TIMESERIES = "timeseries.parquet"
-TIMESERIES_CSV = "timeseries.csv"  # the same table as CSV, on request (python -m flexlab.report RUN_DIR --csv)
+TIMESERIES_CSV = "timeseries.csv"  # the same table as CSV, on request (python -m flexlab.rerender RUN_DIR --csv)
 METRICS = "metrics.json"
 REPORT = "report.md"
 CONFIG = "config.yaml"
@@ -288,7 +290,7 @@ class TableStream:
     """
 
     def __init__(self, path: Path, flush_every: int = 50):
-        import pyarrow.parquet as pq
+        import pyarrow.parquet as pq  # slow to import: only a streamed table (Monte Carlo) needs it
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -304,7 +306,7 @@ class TableStream:
         testhook.reached(f"row:{self.path.name}")
 
     def _flush(self) -> None:
-        import pyarrow as pa
+        import pyarrow as pa  # slow to import: only a streamed table (Monte Carlo) needs it
 
         if not self._rows:
             return
@@ -339,8 +341,7 @@ class TableStream:
 
 
 def read_yaml(path: Path) -> Any:
-    from omegaconf import OmegaConf
-
+    """A YAML file as plain containers, interpolations left unresolved (a run's recorded config)."""
     return OmegaConf.to_container(OmegaConf.load(Path(path)), resolve=False)
 
 

@@ -7,7 +7,7 @@ running it.  Here (``conf/hydra/sweeper/planned.yaml``, ``conf/hydra/launcher/lo
 defaults; Hydra takes sweepers and launchers only from the ``hydra_plugins`` namespace package):
 
 - :class:`PlannedSweeper` is Hydra's basic sweeper (same jobs, same order, same batches) whose check
-  of a batch composes the jobs with :class:`flexlab.sweep.plan.JobComposer` (the defaults once, then
+  of a batch composes the jobs with :class:`flexlab.jobs.sweep.plan.JobComposer` (the defaults once, then
   each job's values) and keeps their config hashes for the launcher;
 - :class:`LocalLauncher` is Hydra's joblib launcher (loky processes, its options) that returns at
   once, without a worker, every job whose folder already holds a complete result for its config
@@ -33,7 +33,7 @@ from hydra.core.utils import JobReturn, JobStatus, filter_overrides
 from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
 
 from flexlab.runs import runfiles
-from flexlab.sweep import plan
+from flexlab.jobs.sweep import plan
 
 log = logging.getLogger(__name__)
 JOB_SUBDIR = "${hydra.job.num}"  # the sweep folder layout the skip relies on (conf/config.yaml)

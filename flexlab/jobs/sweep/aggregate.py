@@ -2,7 +2,7 @@
 
 Everything is read from the job folders (through :mod:`flexlab.runs.runfiles`),
 never from memory, so the same table comes out after the sweep (the Hydra
-callback), on demand (``python -m flexlab.report``) and after a resume.  No
+callback), on demand (``python -m flexlab.rerender``) and after a resume.  No
 job is dropped: a job that was killed has status ``incomplete``, a planned job
 with no folder ``missing``, and a folder whose recorded config hash is not the
 one the sweep now defines for that job ``stale`` (its numbers answer another
@@ -21,13 +21,11 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from flexlab.runs import runfiles, runlock
+from flexlab.jobs.sweep.plan import planned_overrides
+from flexlab.runs import jobstate, runfiles, runlock
 from flexlab.runs.provenance import TIMING_KEYS
-from flexlab.runs import jobstate
 
 CLAIM_PREFIX = "claim:"
-BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
-PLANNED_SWEEPER = "hydra_plugins.flexlab_launch.PlannedSweeper"  # the basic sweeper's jobs, composed once (the default)
 META_COLUMNS = ("job", "status", "message")
 NOT_PLOTTED = ("t_stop", "t_end")  # null / the horizon for every completed run, by definition
 PROVENANCE_COLUMNS = ("config_hash", "wall_time_s", "git_commit", "git_dirty", "job_dir")
@@ -61,28 +59,6 @@ def override_value(override: str) -> Any:
     except yaml.YAMLError:
         return text
     return value if isinstance(value, (int, float, bool, str)) or value is None else text
-
-
-def planned_jobs(multirun_yaml: Path) -> list[list[str]] | None:
-    """The job list of the sweep whose ``multirun.yaml`` this is (None: no file, or another sweeper)."""
-    if not Path(multirun_yaml).exists():
-        return None
-    return sweep_plan(runfiles.read_yaml(multirun_yaml))
-
-
-def sweep_plan(cfg: dict) -> list[list[str]] | None:
-    """The jobs (override lists) Hydra's basic sweeper makes of a sweep config, in its order."""
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    hydra_cfg = cfg.get("hydra", {})
-    sweeper = hydra_cfg.get("sweeper", {}) or {}
-    if sweeper.get("_target_") not in (BASIC_SWEEPER, PLANNED_SWEEPER):
-        return None
-    params = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]
-    arguments = params + list(hydra_cfg.get("overrides", {}).get("task", []))
-    overrides = OverridesParser.create().parse_overrides(arguments)
-    return BasicSweeper.split_arguments(overrides, None)[0]
 
 
 def read_claims(path: Path) -> dict[str, str]:
@@ -166,13 +142,13 @@ def sweep_table(sweep_dir: Path, expected: dict[int, str | None] | None = None) 
     """Read every job of the sweep in ``sweep_dir`` into one table.
 
     ``expected``: job number -> the config hash the sweep defines for it now
-    (:func:`flexlab.sweep.plan.expected_hashes`); a job folder recording
+    (:func:`flexlab.jobs.sweep.plan.expected_hashes`); a job folder recording
     another hash is ``stale``.  None: not checked.
     """
     folder = runfiles.SweepFolder(Path(sweep_dir))
     if not folder.root.is_dir():
         raise FileNotFoundError(f"no sweep folder at {folder.root}")
-    plan = planned_jobs(folder.multirun)
+    plan = planned_overrides(folder.multirun)
     found = folder.jobs()
     numbers = sorted(set(found) | set(range(len(plan or []))))
     if not numbers:

@@ -15,7 +15,9 @@ import re
 from pathlib import Path
 from typing import Iterable
 
+from flexlab.config.readback import read_config
 from flexlab.report.run_report import describe_metric
+from flexlab.sim import build_closed_loop
 
 # Swept keys whose unit does not depend on the plant.
 KEY_UNITS = {"sim.T": "s", "sim.dt": "s", "sim.chunk_s": "s", "metrics.final_window_s": "s",
@@ -31,9 +33,6 @@ _SIGNAL = re.compile(r"^(?:max_abs|rms)_(?P<name>.+?)_final$")
 
 def loop_units(job_dirs: Iterable[Path]) -> dict[str, str]:
     """Signal and plant-parameter name -> unit, from the first job folder whose config builds a loop ({} if none)."""
-    from flexlab.config.readback import read_config
-    from flexlab.sim import build_closed_loop
-
     for folder in job_dirs:
         config = Path(folder) / "config.yaml"
         if not config.exists():

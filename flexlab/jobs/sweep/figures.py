@@ -4,7 +4,7 @@ Numeric parameters give lines (one per combination of the other swept
 parameters), categorical ones points side by side.  Jobs without a value
 (diverged, failed, error, incomplete, missing) are drawn as red crosses on the
 axis, so a hole in a curve is never mistaken for a value.  Every axis says
-what it measures and in which unit (:mod:`flexlab.sweep.labels`); values
+what it measures and in which unit (:mod:`flexlab.jobs.sweep.labels`); values
 spanning decades get a log axis; a far outlier does not flatten the rest: the
 axis covers the other values and the outlier is a marker at the edge with its
 value written beside it (:func:`value_axis`).  Legends sit below the panels.
@@ -26,8 +26,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from flexlab.report.figures import plain_log_ticks  # noqa: E402
-from flexlab.sweep.aggregate import SweepTable, is_number  # noqa: E402
-from flexlab.sweep.labels import key_label, metric_label  # noqa: E402
+from flexlab.jobs.sweep.aggregate import SweepTable, is_number  # noqa: E402
+from flexlab.jobs.sweep.labels import key_label, metric_label  # noqa: E402
 
 MAX_LINES = 8
 LOG_SPAN = 30.0  # values (outliers aside) spanning this factor or more get a log axis
@@ -153,7 +153,7 @@ def _draw_panel(ax, series, numeric: bool, many: bool) -> None:
 
 def metric_figure(table: SweepTable, param: str, metrics: list[str], units: dict[str, str] | None = None):
     """One panel per metric, against ``param``; ``units``: signal name -> unit
-    (:func:`flexlab.sweep.labels.loop_units`)."""
+    (:func:`flexlab.jobs.sweep.labels.loop_units`)."""
     units = {} if units is None else units
     frame, others = table.frame, [p for p in table.swept if p != param]
     numeric = _is_numeric_param(frame[param])
@@ -237,7 +237,7 @@ def sweep_figures(table: SweepTable, metrics: list[str], primary: str,
                   units: dict[str, str] | None = None) -> dict[str, Callable[[], "plt.Figure"]]:
     """Every figure of the sweep report, by file name, each built when its entry is called (so that two
     processes can draw them, :func:`flexlab.report.figures.write_figures`); ``units``: signal name -> unit
-    (:func:`flexlab.sweep.labels.loop_units`)."""
+    (:func:`flexlab.jobs.sweep.labels.loop_units`)."""
     builders = {f"metrics_vs_{_slug(p)}.png": functools.partial(metric_figure, table, p, metrics, units)
                 for p in table.swept} if metrics else {}
     if len(table.swept) == 2 and primary in table.frame.columns:

@@ -1,11 +1,11 @@
 """A comparison job: several controllers on one plant and reference, same metrics (P6–P8).
 
 Each variant is a complete, validated config (the caller composes them; no
-Hydra here).  The job runs every variant with :func:`flexlab.pipeline.execute`,
+Hydra here).  The job runs every variant with :func:`flexlab.jobs.run.simulate.execute`,
 measures the size of each controller's step laws, runs the robustness grid
 (a true plant parameter = nominal * (1 + m), the design model unchanged: one
 built loop per controller, re-run with other runtime parameters), judges P6–P8
-and writes one comparison folder (``runfiles.ComparisonFolder``).  Which
+and :mod:`flexlab.jobs.compare.report` writes one comparison folder (``runfiles.ComparisonFolder``).  Which
 variant is the DSC and which the backstepping design (P6) and what estimator
 each uses is what their controllers declare.
 """
@@ -15,16 +15,15 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
+import yaml
 
-from flexlab import pipeline
-from flexlab.runs import runfiles
+from flexlab.jobs.run import simulate
 from flexlab.claims.claim import Claim
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
 from flexlab.claims.crosscheck import crosscheck_sim, recheck
-from flexlab.complexity import StepSize, law_sizes
+from flexlab.analysis.complexity import StepSize, law_sizes
 from flexlab.config.schema import ComparisonConfig, FlexlabConfig
 from flexlab.config.validate import ConfigError
 from flexlab.metrics import compute_metrics
@@ -37,7 +36,7 @@ class Comparison:
     """Everything a comparison measured and judged."""
 
     settings: ComparisonConfig
-    outcomes: dict[str, pipeline.RunOutcome]
+    outcomes: dict[str, simulate.RunOutcome]
     sizes: dict[str, list[StepSize]]
     robustness: list[dict]
     claims: list[Claim]
@@ -62,7 +61,7 @@ def check_variants(configs: dict[str, FlexlabConfig]) -> None:
             raise ConfigError(f"comparison variant '{label}': {err.key}", err.value, err.allowed) from None
 
 
-def estimator_errors(outcome: pipeline.RunOutcome) -> dict[str, float | None]:
+def estimator_errors(outcome: simulate.RunOutcome) -> dict[str, float | None]:
     """Final-window max error of the first two quantities the loop's estimator estimates (position,
     velocity: the Luenberger x̂1, x̂2 or the ESO's ẑ1, ẑ2); None for state feedback."""
     pairs = outcome.loop.layout.estimates
@@ -70,7 +69,7 @@ def estimator_errors(outcome: pipeline.RunOutcome) -> dict[str, float | None]:
             for i in range(2)}
 
 
-def robustness_grid(label: str, outcome: pipeline.RunOutcome, settings: ComparisonConfig) -> list[dict]:
+def robustness_grid(label: str, outcome: simulate.RunOutcome, settings: ComparisonConfig) -> list[dict]:
     """Final-window tracking with the true parameter = nominal * (1 + m), one parameter at a time.
 
     The nominal run (m = 0) is included once per parameter, so every curve
@@ -97,7 +96,7 @@ def robustness_grid(label: str, outcome: pipeline.RunOutcome, settings: Comparis
     return rows
 
 
-def _first(outcomes: dict[str, pipeline.RunOutcome], role: str, sizes: dict[str, list[StepSize]]):
+def _first(outcomes: dict[str, simulate.RunOutcome], role: str, sizes: dict[str, list[StepSize]]):
     """The step sizes of the first variant whose controller declares ``role`` for P6."""
     return next((sizes[label] for label, o in outcomes.items()
                  if o.loop.system.controller.complexity_role == role), None)
@@ -111,7 +110,7 @@ def run(settings: ComparisonConfig, configs: dict[str, FlexlabConfig]) -> Compar
     check_variants(configs)
     timings: dict[str, float] = {}
     start = time.perf_counter()
-    outcomes = {label: pipeline.execute(cfg) for label, cfg in configs.items()}
+    outcomes = {label: simulate.execute(cfg) for label, cfg in configs.items()}
     timings["variants"] = time.perf_counter() - start
     start = time.perf_counter()
     sizes = {label: law_sizes(o.cfg) for label, o in outcomes.items()}
@@ -127,7 +126,7 @@ def run(settings: ComparisonConfig, configs: dict[str, FlexlabConfig]) -> Compar
     return Comparison(settings, outcomes, sizes, grid, claims, timings)
 
 
-def crosschecked_p7(claimed: str, outcomes: dict[str, pipeline.RunOutcome]) -> list[Claim]:
+def crosschecked_p7(claimed: str, outcomes: dict[str, simulate.RunOutcome]) -> list[Claim]:
     """P7 on the variants' runs; with ``sim.crosscheck`` on every variant, judged again on their second
     runs too, so a P7 verdict that hangs on the integrator is fragile like a run's claim."""
     claims = p7_superiority(claimed, {label: o.metrics for label, o in outcomes.items()})
@@ -140,38 +139,10 @@ def crosschecked_p7(claimed: str, outcomes: dict[str, pipeline.RunOutcome]) -> l
     return recheck(claims, second, crosscheck_sim(next(iter(outcomes.values())).cfg.sim), status)
 
 
-def write(comparison: Comparison, folder: Path, overrides: Sequence[str] = ()) -> runfiles.ComparisonFolder:
-    """Variant run folders, the summary JSON, the figures and the comparison report."""
-    from flexlab.report import comparison as report  # matplotlib: imported by the job that draws
-
-    out = runfiles.ComparisonFolder(Path(folder))
-    for label, outcome in comparison.outcomes.items():
-        pipeline.write(outcome, out.variant(label).root)
-    runfiles.write_json(out.summary, summary(comparison))
-    figures = report.figures(comparison)
-    for name, fig in figures.items():
-        runfiles.write_figure(out.figures / name, fig)
-    report.close(figures)
-    runfiles.write_text(out.report, report.markdown(comparison, list(figures), overrides))
-    return out
-
-
-@dataclass
-class ScenarioComparison:
-    """The same comparison in several scenarios: one :class:`Comparison` per scenario option."""
-
-    settings: ComparisonConfig
-    comparisons: dict[str, Comparison]
-    gains: dict[str, dict[str, float]]  # tuned gains each variant ran with (empty: its option's)
-    timings: dict[str, float] = field(default_factory=dict)
-
-
 def read_tuned_gains(settings: ComparisonConfig) -> dict[str, dict[str, float]]:
     """``comparison.tuned_gains``: {variant label: {config key: value}}; every label must be a variant's."""
     if settings.tuned_gains is None:
         return {}
-    import yaml
-
     path = Path(settings.tuned_gains)
     try:
         data = yaml.safe_load(path.read_text()) or {}
@@ -191,39 +162,6 @@ def read_tuned_gains(settings: ComparisonConfig) -> dict[str, dict[str, float]]:
 def gain_overrides(gains: dict[str, float]) -> list[str]:
     """Tuned gains as overrides, every digit kept (``controller.c1=12.477...``)."""
     return [f"{key}={value!r}" for key, value in gains.items()]
-
-
-def run_scenarios(settings: ComparisonConfig, configs: dict[str, dict[str, FlexlabConfig]],
-                  gains: dict[str, dict[str, float]] | None = None) -> ScenarioComparison:
-    """The comparison once per scenario (``configs``: scenario -> variant label -> config); every config is
-    checked before the first simulation."""
-    for scenario, variants in configs.items():
-        try:
-            check_variants(variants)
-        except ConfigError as err:
-            raise ConfigError(f"scenario '{scenario}', {err.key}", err.value, err.allowed) from None
-    timings, comparisons = {}, {}
-    for scenario, variants in configs.items():
-        start = time.perf_counter()
-        comparisons[scenario] = run(settings, variants)
-        timings[f"scenario {scenario}"] = time.perf_counter() - start
-    return ScenarioComparison(settings, comparisons, dict(gains or {}), timings)
-
-
-def write_scenarios(sc: ScenarioComparison, folder: Path, overrides: Sequence[str] = ()) -> Path:
-    """One comparison folder per scenario (``scenarios/<name>/``), the summary JSON, the figure, report.md."""
-    from flexlab.report import scenarios as scenario_report
-
-    folder = Path(folder)
-    for scenario, comparison in sc.comparisons.items():
-        write(comparison, folder / "scenarios" / scenario, overrides)
-    runfiles.write_json(folder / runfiles.COMPARISON, {
-        "scenarios": {s: summary(c) for s, c in sc.comparisons.items()}, "tuned_gains": sc.gains,
-        "winners": scenario_report.winners(sc), "timings_s": sc.timings})
-    figure = scenario_report.figure(sc)
-    runfiles.write_figure(folder / "figures" / "scenarios.png", figure)
-    scenario_report.close(figure)
-    return runfiles.write_text(folder / runfiles.REPORT, scenario_report.markdown(sc, overrides))
 
 
 def summary(comparison: Comparison) -> dict:

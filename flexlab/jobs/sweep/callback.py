@@ -10,8 +10,8 @@ Registered in ``conf/config.yaml`` under ``hydra.callbacks.sweep_report``.
   turns exceptions raised by a callback into warnings, so this exits instead
   of raising.
 - ``on_multirun_end`` receives no job results, so the report is built from the
-  sweep folder's files (:mod:`flexlab.sweep.report`), exactly as
-  ``python -m flexlab.report <sweep_dir>`` would, each job folder checked
+  sweep folder's files (:mod:`flexlab.jobs.sweep.report`), exactly as
+  ``python -m flexlab.rerender <sweep_dir>`` would, each job folder checked
   against the config hash the sweep defines for it.  A report that fails
   ends the sweep with exit status 1 and says why; with ``run.publish=true``
   the report is then published to ``publish_dir`` (:mod:`flexlab.runs.publish`).  A resume that
@@ -31,7 +31,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from flexlab.runs import provenance, publish, runfiles, runguard
-from flexlab.sweep import plan
+from flexlab.jobs.sweep import plan
 
 SHOWN = 10  # invalid jobs listed in the error
 REPORT_INPUTS = ".report_inputs.json"  # what the sweep report in the folder was made from
@@ -68,7 +68,7 @@ class SweepReportCallback(Callback):
                       f"{runfiles.SweepFolder(sweep_dir).report}")
                 folder = None
             else:
-                from flexlab.sweep.report import write_sweep_report  # pandas, matplotlib: here, not in every job
+                from flexlab.jobs.sweep.report import write_sweep_report  # pandas, matplotlib: here, not in every job
 
                 stamp.unlink(missing_ok=True)
                 folder = write_sweep_report(sweep_dir, self.primary_metric, maximize=self.maximize,
@@ -77,7 +77,7 @@ class SweepReportCallback(Callback):
                     runfiles.write_json(stamp, {**inputs, "report_sha256": _sha256(folder.report)})
         except Exception as err:  # noqa: BLE001 - Hydra would print a warning and exit 0
             print(f"flexlab: the sweep report failed ({type(err).__name__}: {err}); the jobs' results are in "
-                  f"{sweep_dir}. Regenerate it with `python -m flexlab.report {sweep_dir}`", file=sys.stderr)
+                  f"{sweep_dir}. Regenerate it with `python -m flexlab.rerender {sweep_dir}`", file=sys.stderr)
             sys.exit(1)
         if folder is not None:
             print(f"flexlab: sweep report -> {folder.report}")

@@ -2,7 +2,7 @@
 
 The samples are cut into blocks of at most ``montecarlo.block``; a block is one task of a worker
 (``montecarlo.backend``: a joblib process on this machine, or a Ray task on a local Ray instance or a
-cluster, :mod:`flexlab.montecarlo.ray_backend`).  A worker builds the closed loop and the batch engine
+cluster, :mod:`flexlab.jobs.montecarlo.ray_backend`).  A worker builds the closed loop and the batch engine
 of ``sim.integrator`` once (:class:`flexlab.sim.batch.Batch`: one C call per sample for the compiled
 drivers, the mapped CVODES integrator otherwise) and runs each block through it on
 ``montecarlo.threads`` threads.  Every sample becomes one row of numbers at once (:func:`sample_row`;
@@ -31,8 +31,9 @@ from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.model.observer import per_block
 from flexlab.runs.provenance import config_hash
-from flexlab.montecarlo import summary
-from flexlab.montecarlo.samples import Sample, draw_samples
+from flexlab.jobs.montecarlo import summary
+from flexlab.jobs.montecarlo.ray_backend import RayCluster
+from flexlab.jobs.montecarlo.samples import Sample, draw_samples
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
 from flexlab.sim.closed_loop import ClosedLoop
@@ -160,8 +161,6 @@ def run(cfg: FlexlabConfig, table: Path, progress: bool = True) -> int:
     mc = cfg.montecarlo
     cluster = None
     if mc.backend == "ray":
-        from flexlab.montecarlo.ray_backend import RayCluster
-
         cluster = RayCluster.connect(mc.ray_address, mc.workers or None)
     try:
         samples = draw_samples(cfg, *starts(cfg))

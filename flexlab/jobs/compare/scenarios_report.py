@@ -1,10 +1,12 @@
-"""Figure and markdown of a comparison across scenarios (``comparison.scenarios``): who wins where."""
+"""A comparison across scenarios (``comparison.scenarios``) written out: each scenario's comparison folder,
+the summary, the figure and the report of who wins where."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Iterable
+from pathlib import Path
+from typing import Iterable, Sequence
 
 import matplotlib
 
@@ -12,7 +14,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from flexlab.report.run_report import configuration_section, fmt, table  # noqa: E402
+from flexlab.jobs.compare import report  # noqa: E402
+from flexlab.jobs.compare.comparison import summary  # noqa: E402
+from flexlab.jobs.compare.scenarios import ScenarioComparison  # noqa: E402
+from flexlab.report.markdown import fmt, table  # noqa: E402
+from flexlab.report.run_report import configuration_section  # noqa: E402
+from flexlab.runs import runfiles  # noqa: E402
 
 WINNER_METRICS = {"max_abs_s1_final": "final max |s1|", "rms_s1_final": "final RMS s1", "max_abs_u": "max |u|"}
 
@@ -152,4 +159,18 @@ def markdown(sc, overrides: Iterable[str] = ()) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["close", "describe", "figure", "markdown", "winners"]
+def write(sc: ScenarioComparison, folder: Path, overrides: Sequence[str] = ()) -> Path:
+    """One comparison folder per scenario (``scenarios/<name>/``), the summary JSON, the figure, report.md."""
+    folder = Path(folder)
+    for scenario, comparison in sc.comparisons.items():
+        report.write(comparison, folder / "scenarios" / scenario, overrides)
+    runfiles.write_json(folder / runfiles.COMPARISON, {
+        "scenarios": {s: summary(c) for s, c in sc.comparisons.items()}, "tuned_gains": sc.gains,
+        "winners": winners(sc), "timings_s": sc.timings})
+    drawn = figure(sc)
+    runfiles.write_figure(folder / "figures" / "scenarios.png", drawn)
+    close(drawn)
+    return runfiles.write_text(folder / runfiles.REPORT, markdown(sc, overrides))
+
+
+__all__ = ["close", "describe", "figure", "markdown", "winners", "write"]

@@ -1,16 +1,24 @@
-"""Figures and markdown of a fair comparison (``flexlab.fair``): budgets, searches, tuned gains, P7 at equal effort."""
+"""A fair comparison's folder: each comparison and search, the tuned gains files, the figures and the report
+(budgets, searches, tuned gains, P7 at equal effort)."""
 
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from pathlib import Path
+from typing import Iterable, Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import yaml  # noqa: E402
 
-from flexlab.report.run_report import fmt, table  # noqa: E402
+from flexlab.jobs.compare import report as compare_report  # noqa: E402
+from flexlab.jobs.fair.equal_effort import FairComparison, budget_label, gains_file, summary  # noqa: E402
+from flexlab.jobs.tune import report as tune_report  # noqa: E402
+from flexlab.jobs.tune.search import search_space  # noqa: E402
+from flexlab.report.markdown import fmt, table  # noqa: E402
+from flexlab.runs import runfiles  # noqa: E402
 
 OBJECTIVE, EFFORT = "max_abs_s1_final", "max_abs_u"
 
@@ -100,8 +108,6 @@ def _options_rows(case) -> list[list[str]]:
 
 
 def _search_rows(case) -> list[list[str]]:
-    from flexlab.tune import search_space
-
     rows = []
     for label, cfg in case.case.variants.items():
         space = search_space(cfg)
@@ -171,4 +177,27 @@ def markdown(fair, figure_names: Iterable[str], overrides: Iterable[str] = ()) -
     return "\n".join(lines)
 
 
-__all__ = ["close", "figures", "markdown"]
+def write(fair: FairComparison, folder: Path, overrides: Sequence[str] = ()) -> Path:
+    """Each comparison folder, each search's folder, the gains files, the figures and report.md."""
+    folder = Path(folder)
+    for case in fair.cases:
+        compare_report.write(case.options, folder / case.case.spec.label / "options")
+        for outcome in case.budgets:
+            where = folder / case.case.spec.label / budget_label(outcome.budget)
+            for label, tuning in outcome.tunings.items():
+                tune_report.write(tuning, where / "tuning" / label)
+            if outcome.comparison is not None:
+                compare_report.write(outcome.comparison, where / "comparison")
+            runfiles.write_text(folder / "gains" / f"{case.case.spec.label}_{budget_label(outcome.budget)}.yaml",
+                                f"# Tuned gains by variant label ({case.case.spec.experiment}, max |u| <= "
+                                f"{outcome.budget:g}); use with comparison.tuned_gains=<this file>\n"
+                                + yaml.safe_dump(gains_file(case, outcome), sort_keys=False))
+    drawn = figures(fair)
+    for name, fig in drawn.items():
+        runfiles.write_figure(folder / "figures" / name, fig)
+    close(drawn)
+    runfiles.write_json(folder / "fair.json", summary(fair))
+    return runfiles.write_text(folder / "report.md", markdown(fair, list(drawn), overrides))
+
+
+__all__ = ["close", "figures", "markdown", "write"]

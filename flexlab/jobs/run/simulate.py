@@ -1,13 +1,11 @@
-"""One run, end to end, with plain values: config -> loop -> result -> metrics -> claims -> files.
+"""One simulation, end to end, with plain values: config -> loop -> result -> metrics -> claims -> files.
 
 Nothing here knows about Hydra; ``__main__`` composes the config and hands
 it over, tests call :func:`execute` and :func:`write` directly, and
-:mod:`flexlab.api` (``flexlab.run``, ``flexlab.load``) hands a
-:class:`RunOutcome` to notebooks and scripts.  :func:`render` draws the
-figures and the report from an outcome alone, so a run read back from its
-folder is re-rendered by the same code.  A config with ``run.mode: certify``
-goes through :func:`certify` and :func:`write_certificate` instead: the
-observer claims alone, no simulation.
+:mod:`flexlab.api` (``flexlab.run``) hands a :class:`RunOutcome` to notebooks
+and scripts.  :func:`render` draws the figures and the report from an outcome
+alone, so a run read back from its folder (:mod:`flexlab.jobs.run.readback`)
+is re-rendered by the same code.
 """
 
 from __future__ import annotations
@@ -19,11 +17,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 from flexlab.runs import jobstate, runfiles, runlock
-from flexlab.claims import Claim, judge_design, judge_run
+from flexlab.claims import Claim, judge_run
 from flexlab.claims.crosscheck import CrossCheck, compare, crosscheck_sim
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
-from flexlab.report.claims_report import certificate_report, crosscheck_section, observer_section, verdict_table
+from flexlab.report.claims_report import crosscheck_section, observer_section, verdict_table
 from flexlab.report.figure_process import FigureProcess
 from flexlab.report.run_report import config_yaml, run_report
 from flexlab.sim import ClosedLoop, SimResult, build_closed_loop
@@ -56,14 +54,6 @@ class RunOutcome:
         """Write a complete run folder, as ``python -m flexlab`` leaves it (see :func:`write_complete`)."""
         return write_complete(self, Path(folder))
 
-
-@dataclass
-class CertifyOutcome:
-    """A ``run.mode: certify`` run: the observer design claims and their timing."""
-
-    cfg: FlexlabConfig
-    claims: list[Claim]
-    timings: dict[str, float] = field(default_factory=dict)
 
 
 def execute(cfg: FlexlabConfig, figures_to: Path | None = None) -> RunOutcome:
@@ -103,15 +93,6 @@ def cross_check(cfg: FlexlabConfig, loop: ClosedLoop, metrics: dict,
                    result.status.value)
 
 
-def certify(cfg: FlexlabConfig) -> CertifyOutcome:
-    """P1, P2a, P2b from the model alone (no closed loop is built, nothing is simulated)."""
-    start = time.perf_counter()
-    claims = judge_design(cfg)
-    return CertifyOutcome(cfg, claims, {"claims": time.perf_counter() - start})
-
-
-def _claims_json(claims: Sequence[Claim]) -> list[dict]:
-    return [c.to_dict() for c in claims]
 
 
 def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
@@ -123,7 +104,7 @@ def write(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (),
     run = runfiles.RunFolder(Path(folder))
     runfiles.write_parquet(run.timeseries, outcome.result.frame())
     runfiles.write_json(run.metrics, outcome.metrics)
-    runfiles.write_json(run.claims, _claims_json(outcome.claims))
+    runfiles.write_json(run.claims, [c.to_dict() for c in outcome.claims])
     if outcome.crosscheck is not None:
         runfiles.write_json(run.crosscheck, outcome.crosscheck.to_dict())
     runfiles.write_text(run.config, config_yaml(outcome.cfg))
@@ -176,13 +157,4 @@ def write_complete(outcome: RunOutcome, folder: Path) -> runfiles.RunFolder:
         run = write(outcome, folder, overrides=outcome.overrides)
         jobstate.record_provenance(folder, outcome.cfg, complete=True, status=outcome.metrics["status"],
                               wall_time_s=sum(outcome.timings.values()), overrides=outcome.overrides)
-    return run
-
-
-def write_certificate(outcome: CertifyOutcome, folder: Path, overrides: Sequence[str] = ()) -> runfiles.RunFolder:
-    """Write claims.json, the certificate report and the config into ``folder``."""
-    run = runfiles.RunFolder(Path(folder))
-    runfiles.write_json(run.claims, _claims_json(outcome.claims))
-    runfiles.write_text(run.config, config_yaml(outcome.cfg))
-    runfiles.write_text(run.report, certificate_report(outcome.cfg, outcome.claims, outcome.timings, overrides))
     return run

@@ -3,7 +3,7 @@
 ``montecarlo.backend: ray`` with ``montecarlo.ray_address``: ``null`` starts a local instance for the
 job (loopback only, ``montecarlo.workers`` CPUs, every core when 0) and stops it afterwards;
 ``"auto"`` joins the cluster this machine is part of; ``"HOST:PORT"`` that cluster's head.  Every
-task runs :func:`flexlab.montecarlo.runner.simulate_block` on one block, so the rows are the local
+task runs :func:`flexlab.jobs.montecarlo.runner.simulate_block` on one block, so the rows are the local
 backend's, row by row.  On a cluster every node needs flexlab installed in the same version.
 
 :meth:`RayCluster.connect` fails fast, with a :class:`~flexlab.config.validate.ConfigError` (one
@@ -43,7 +43,7 @@ class RayCluster:
     @classmethod
     def connect(cls, address: str | None, local_cpus: int | None) -> "RayCluster":
         try:
-            import ray
+            import ray  # optional (flexlab[ray]) and slow to import: only a job on Ray needs it
         except ImportError:
             raise ConfigError("montecarlo.backend", "ray", f"needs Ray, which is not installed: {INSTALL}") from None
         if address not in (None, "auto") and (why := _reachable(address)) is not None:

@@ -16,6 +16,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+from hydra import compose, initialize_config_dir
+from hydra.core.config_store import ConfigStore
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.object_type import ObjectType
+
+from flexlab.config import CONF_DIR
 from flexlab.config.errors import SCHEMA_SUFFIX
 
 FIRST_GROUPS = ("plant", "observer", "controller", "reference", "sim")  # the parts of one run, in loop order
@@ -80,8 +86,6 @@ def _text(sources: list[dict], group: str, name: str) -> str | None:
 
 def _defined_in_python(group: str, name: str) -> str:
     """An option with no YAML file: stored in Hydra's ConfigStore, by flexlab, a plugin or Hydra itself."""
-    from hydra.core.config_store import ConfigStore
-
     try:
         provider = ConfigStore.instance().load(f"{group}/{name}.yaml").provider
     except Exception:  # noqa: BLE001 - only the wording depends on it
@@ -95,12 +99,6 @@ def catalogue(overrides: Sequence[str] = ()) -> tuple[dict[str, list[Option]], l
 
     Only ``hydra.searchpath`` of ``overrides`` is used: it adds the user's config folders.
     """
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.object_type import ObjectType
-
-    from flexlab.config import CONF_DIR
-
     searchpath = [o for o in overrides if o.split("=", 1)[0] == "hydra.searchpath"]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         loader = GlobalHydra.instance().config_loader()
@@ -160,7 +158,7 @@ def text(overrides: Sequence[str] = ()) -> str:
               "See the composed configuration without running:  python -m flexlab +experiment=paper --cfg job",
               "Your own options and experiments: a folder of GROUP/NAME.yaml files, added with",
               "  hydra.searchpath=[file://my_conf] (relative to where you run); --help then lists them too.",
-              "Re-render a run's report and figures:  python -m flexlab.report RUN_DIR",
+              "Re-render a run's report and figures:  python -m flexlab.rerender RUN_DIR",
               "Hydra's own flags (--multirun, --cfg, --info, ...):  python -m flexlab --hydra-help",
               "Read more in docs/ of the flexlab repository: model.md (the equations), claims.md (what is",
               "checked), configs.md (config folders), api.md (flexlab.run and flexlab.load from Python)."]

@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from flexlab.runs import runfiles
 from flexlab.config.schema import FlexlabConfig, SearchRange, TuneConfig
-from flexlab.config.validate import ConfigError
+from flexlab.config.validate import ConfigError, validate
 from flexlab.metrics import compute_metrics
+from flexlab.runs import runfiles
 from flexlab.runs.provenance import config_hash
 from flexlab.sim import ClosedLoop, build_closed_loop
 from flexlab.sim.integrate import Simulator
@@ -145,7 +145,7 @@ class Evaluator:
 
 def run(cfg: FlexlabConfig, folder: Path, evaluator: Evaluator | None = None) -> Tuning:
     """Search (or resume searching) ``cfg.tune.trials`` trials; the study is kept in ``folder/study.db``."""
-    import optuna
+    import optuna  # slow to import: only a tuning job pays for it
 
     settings = cfg.tune
     evaluator = evaluator or Evaluator(cfg)
@@ -233,8 +233,6 @@ def tuned_option(tuning: Tuning) -> dict:
 
 def with_gains(cfg: FlexlabConfig, gains: dict[str, float]) -> FlexlabConfig:
     """``cfg`` with the controller's gains set (one number serves every joint), validated again."""
-    from flexlab.config.validate import validate
-
     def put(node, dotted: str, value: float):
         head, _, rest = dotted.partition(".")
         inner = float(value) if not rest else put(getattr(node, head), rest, value)
@@ -255,37 +253,6 @@ def option_name(cfg: FlexlabConfig) -> str:
     return f"tuned_{cfg.controller.name}"
 
 
-def write(tuning: Tuning, folder: Path, overrides=()) -> dict[str, Path]:
-    """trials.parquet/csv, the tuned option (if any trial was feasible), the figure and report.md."""
-    from flexlab.report import tuning as report
-
-    folder = Path(folder)
-    frame = tuning.frame
-    written = {"trials": runfiles.write_parquet(folder / TRIALS_PARQUET, frame)}
-    runfiles.write_csv(folder / TRIALS_CSV, frame)
-    if tuning.best is not None:
-        written["option"] = write_option(folder / "conf" / "controller" / f"{option_name(tuning.cfg)}.yaml",
-                                         tuned_option(tuning), tuning)
-    figure = report.tradeoff_figure(tuning)
-    runfiles.write_figure(folder / "figures" / "tradeoff.png", figure)
-    report.close(figure)
-    written["report"] = runfiles.write_text(folder / "report.md", report.markdown(tuning, overrides))
-    return written
-
-
-def write_option(path: Path, option: dict, tuning: Tuning) -> Path:
-    import yaml
-
-    best = tuning.best
-    header = (f"# Tuned by flexlab's tune job: {tuning.settings.trials} trials (seed {tuning.settings.seed}), budget "
-              f"max|u| <= {tuning.settings.budget:g}, on plant '{tuning.cfg.plant.name}', reference "
-              f"'{tuning.cfg.reference.kind}', scenario '{tuning.cfg.scenario.name}', sim.integrator "
-              f"{tuning.cfg.sim.integrator} rtol {tuning.cfg.sim.rtol:g}.\n"
-              f"# Best trial {best['trial']}: final-window max|s1| = {best[OBJECTIVE]:.6g} rad, max|u| = "
-              f"{best[EFFORT]:.6g}.\n")
-    return runfiles.write_text(path, header + yaml.safe_dump(runfiles.jsonable(option), sort_keys=False))
-
-
 def summary_line(tuning: Tuning) -> str:
     counts = pd.Series([r["status"] for r in tuning.rows]).value_counts().to_dict()
     feasible = sum(r["feasible"] for r in tuning.rows)
@@ -298,4 +265,4 @@ def summary_line(tuning: Tuning) -> str:
 
 
 __all__ = ["Evaluator", "Tuning", "check", "choose", "pareto_front", "run", "search_space", "summary_line",
-           "trial_row", "tuned_option", "write"]
+           "trial_row", "tuned_option"]

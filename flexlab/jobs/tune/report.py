@@ -1,8 +1,9 @@
-"""Figure and markdown of a tuning job (``flexlab.tune``): the tracking-vs-effort trade-off and the trials."""
+"""A tuning job's folder: the trials table, the tuned option, the tracking-vs-effort figure and the report."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Iterable
 
 import matplotlib
@@ -10,16 +11,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
-from flexlab.report.run_report import configuration_section, fmt, table  # noqa: E402
-
-OBJECTIVE, EFFORT = "max_abs_s1_final", "max_abs_u"
+from flexlab.jobs.tune.search import (  # noqa: E402
+    EFFORT, OBJECTIVE, TRIALS_CSV, TRIALS_PARQUET, Tuning, option_name, pareto_front, summary_line, tuned_option)
+from flexlab.report.markdown import fmt, table  # noqa: E402
+from flexlab.report.run_report import configuration_section  # noqa: E402
+from flexlab.runs import runfiles  # noqa: E402
 
 
 def tradeoff_figure(tuning, ax=None, label: str | None = None):
     """Every finished trial at (max |u|, final-window max |s1|), the budget, the Pareto front and the choice."""
-    from flexlab.tune import pareto_front
-
     own = ax is None
     if own:
         fig, ax = plt.subplots(figsize=(8.6, 4.6))
@@ -75,8 +77,6 @@ def trials_table(tuning, limit: int = 10) -> str:
 
 
 def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/tradeoff.png") -> str:
-    from flexlab.tune import option_name, summary_line
-
     cfg, s = tuning.cfg, tuning.settings
     statuses = {}
     for r in tuning.rows:
@@ -105,4 +105,32 @@ def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/trade
     return "\n".join(lines)
 
 
-__all__ = ["close", "markdown", "tradeoff_figure"]
+def write(tuning: Tuning, folder: Path, overrides=()) -> dict[str, Path]:
+    """trials.parquet/csv, the tuned option (if any trial was feasible), the figure and report.md."""
+    folder = Path(folder)
+    frame = tuning.frame
+    written = {"trials": runfiles.write_parquet(folder / TRIALS_PARQUET, frame)}
+    runfiles.write_csv(folder / TRIALS_CSV, frame)
+    if tuning.best is not None:
+        written["option"] = write_option(folder / "conf" / "controller" / f"{option_name(tuning.cfg)}.yaml",
+                                         tuned_option(tuning), tuning)
+    figure = tradeoff_figure(tuning)
+    runfiles.write_figure(folder / "figures" / "tradeoff.png", figure)
+    close(figure)
+    written["report"] = runfiles.write_text(folder / "report.md", markdown(tuning, overrides))
+    return written
+
+
+def write_option(path: Path, option: dict, tuning: Tuning) -> Path:
+    """The tuned gains as a controller option YAML, its header saying how they were found."""
+    best = tuning.best
+    header = (f"# Tuned by flexlab's tune job: {tuning.settings.trials} trials (seed {tuning.settings.seed}), budget "
+              f"max|u| <= {tuning.settings.budget:g}, on plant '{tuning.cfg.plant.name}', reference "
+              f"'{tuning.cfg.reference.kind}', scenario '{tuning.cfg.scenario.name}', sim.integrator "
+              f"{tuning.cfg.sim.integrator} rtol {tuning.cfg.sim.rtol:g}.\n"
+              f"# Best trial {best['trial']}: final-window max|s1| = {best[OBJECTIVE]:.6g} rad, max|u| = "
+              f"{best[EFFORT]:.6g}.\n")
+    return runfiles.write_text(path, header + yaml.safe_dump(runfiles.jsonable(option), sort_keys=False))
+
+
+__all__ = ["close", "markdown", "tradeoff_figure", "write"]

@@ -1,4 +1,4 @@
-"""``python -m flexlab.report DIR``: (re)write the report of a run or a sweep from its folder's files.
+"""``python -m flexlab.rerender DIR``: (re)write the report of a run or a sweep from its folder's files.
 
 A run folder (``config.yaml``, ``timeseries.parquet``, ...): its figures and
 ``report.md`` are drawn again from the files (read back and checked by
@@ -17,9 +17,13 @@ from pathlib import Path
 
 import pandas as pd
 
+from flexlab.jobs.run import simulate
+from flexlab.jobs.run.readback import KIND_WORDS, LoadError, load, write_csv
+from flexlab.jobs.sweep.aggregate import sweep_table
+from flexlab.jobs.sweep.report import PRIMARY_METRIC, write_sweep_report
 from flexlab.runs import publish, runfiles, runlock
 
-RERENDERED = ("Re-rendered from this folder's files by `python -m flexlab.report`; the timing table holds what "
+RERENDERED = ("Re-rendered from this folder's files by `python -m flexlab.rerender`; the timing table holds what "
               "the files record (the simulation's and the whole job's wall time).")
 
 
@@ -29,19 +33,17 @@ class Refused(Exception):
 
 def rerender_run(folder: Path, csv: bool) -> list[Path]:
     """Draw a run's figures and report again from its files; the files written."""
-    from flexlab import api, pipeline
-
     try:
-        outcome = api.load(folder)
-    except api.LoadError as err:
+        outcome = load(folder)
+    except LoadError as err:
         raise Refused(str(err)) from None
     try:
         with runlock.FolderLock(folder):
             runfiles.remove_stale_tmp(folder)
-            names = pipeline.render(outcome, folder, outcome.overrides, figures=True, note=RERENDERED)
+            names = simulate.render(outcome, folder, outcome.overrides, figures=True, note=RERENDERED)
             written = [runfiles.RunFolder(folder).report, *(runfiles.RunFolder(folder).figures / n for n in names)]
             if csv:
-                written.append(api.write_csv(outcome, folder))
+                written.append(write_csv(outcome, folder))
     except runlock.FolderBusy as busy:
         raise Refused(f"{busy}; try again when it is done") from None
     return written
@@ -49,8 +51,6 @@ def rerender_run(folder: Path, csv: bool) -> list[Path]:
 
 def check_primary(sweep_dir: Path, primary: str) -> None:
     """Refuse a ranking metric that no job of the sweep reports as a number."""
-    from flexlab.sweep.aggregate import sweep_table
-
     table = sweep_table(sweep_dir)
     numeric = [m for m in table.metrics if pd.to_numeric(table.frame[m], errors="coerce").notna().any()]
     if primary not in numeric:
@@ -59,9 +59,8 @@ def check_primary(sweep_dir: Path, primary: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from flexlab.sweep.report import PRIMARY_METRIC, write_sweep_report
-
-    parser = argparse.ArgumentParser(prog="python -m flexlab.report", description=__doc__.split("\n\n")[0])
+    """``python -m flexlab.rerender``: re-render the folder the command line names; the exit status (2: refused)."""
+    parser = argparse.ArgumentParser(prog="python -m flexlab.rerender", description=__doc__.split("\n\n")[0])
     parser.add_argument("folder", type=Path, help="a run folder, or a multirun folder (multirun.yaml, 0/, 1/, ...)")
     parser.add_argument("--primary", default=None,
                         help=f"sweeps: the metric to rank jobs by, smaller is better (default {PRIMARY_METRIC})")
@@ -77,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.primary is not None or args.maximize:
                 raise Refused(f"{folder} is a run folder: --primary and --maximize rank the jobs of a sweep")
             for path in rerender_run(folder, args.csv):
-                print(f"flexlab.report: {path}")
+                print(f"flexlab.rerender: {path}")
         elif kind == runfiles.SWEEP:
             if args.csv:
                 raise Refused(f"{folder} is a sweep folder: --csv writes a run's time series "
@@ -85,26 +84,21 @@ def main(argv: list[str] | None = None) -> int:
             if args.primary is not None:
                 check_primary(folder, args.primary)
             written = write_sweep_report(folder, args.primary or PRIMARY_METRIC, maximize=args.maximize)
-            print(f"flexlab.report: {written.report}")
+            print(f"flexlab.rerender: {written.report}")
         else:
-            from flexlab.api import KIND_WORDS
-
             if not folder.is_dir():
                 raise Refused(f"no such folder: {folder}")
             what = KIND_WORDS.get(kind) or ("neither a run folder (config.yaml, timeseries.parquet) nor a sweep "
                                             "folder (multirun.yaml, 0/, 1/, ...)")
-            raise Refused(f"{folder} is {what}; python -m flexlab.report re-renders runs and sweeps")
+            raise Refused(f"{folder} is {what}; python -m flexlab.rerender re-renders runs and sweeps")
     except (Refused, FileNotFoundError) as err:
-        print(f"flexlab.report: {err}", file=sys.stderr)
+        print(f"flexlab.rerender: {err}", file=sys.stderr)
         return 2
     if args.publish is not None:
         try:
-            print(f"flexlab.report: published -> {publish.publish(folder, args.publish)}")
+            print(f"flexlab.rerender: published -> {publish.publish(folder, args.publish)}")
         except publish.PublishError as err:
-            print(f"flexlab.report: not published: {err}", file=sys.stderr)
+            print(f"flexlab.rerender: not published: {err}", file=sys.stderr)
             return 2
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,4 +1,4 @@
-"""Figures and markdown of a comparison job (``flexlab.compare``).
+"""A comparison's folder: each variant's run folder, the summary, the figures and the report.
 
 Overlays of the tracking error and of u for every variant, the robustness
 plot (final-window max |s1| against the mismatch, per parameter), and one
@@ -7,7 +7,8 @@ report: metrics table, claims P6–P8 with their numbers, law sizes, grid.
 
 from __future__ import annotations
 
-from typing import Iterable
+from pathlib import Path
+from typing import Iterable, Sequence
 
 import matplotlib
 
@@ -15,8 +16,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from flexlab.jobs.compare.comparison import Comparison, summary  # noqa: E402
+from flexlab.jobs.run import simulate  # noqa: E402
 from flexlab.report.claims_report import verdict_cell  # noqa: E402
-from flexlab.report.run_report import configuration_section, fmt, table  # noqa: E402
+from flexlab.report.markdown import fmt, table  # noqa: E402
+from flexlab.report.run_report import configuration_section  # noqa: E402
+from flexlab.runs import runfiles  # noqa: E402
 
 _METRIC_COLUMNS = [
     ("status", "status"),
@@ -217,4 +222,18 @@ def markdown(comparison, figure_names: Iterable[str], overrides: Iterable[str] =
     return "\n".join(lines)
 
 
-__all__ = ["close", "figures", "markdown"]
+def write(comparison: Comparison, folder: Path, overrides: Sequence[str] = ()) -> runfiles.ComparisonFolder:
+    """Variant run folders, the summary JSON, the figures and the comparison report."""
+    out = runfiles.ComparisonFolder(Path(folder))
+    for label, outcome in comparison.outcomes.items():
+        simulate.write(outcome, out.variant(label).root)
+    runfiles.write_json(out.summary, summary(comparison))
+    drawn = figures(comparison)
+    for name, fig in drawn.items():
+        runfiles.write_figure(out.figures / name, fig)
+    close(drawn)
+    runfiles.write_text(out.report, markdown(comparison, list(drawn), overrides))
+    return out
+
+
+__all__ = ["close", "figures", "markdown", "write"]

@@ -14,7 +14,8 @@ import pandas as pd
 from flexlab.runs import runfiles
 from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval
 from flexlab.config.schema import FlexlabConfig
-from flexlab.report.run_report import config_yaml, configuration_section, fmt, table as md_table
+from flexlab.report.markdown import fmt, table as md_table
+from flexlab.report.run_report import config_yaml, configuration_section
 
 FIGURE = "fraction_bounded.png"
 
@@ -68,16 +69,17 @@ def per_radius(samples: pd.DataFrame) -> pd.DataFrame:
 
 def _pyplot():
     """matplotlib's pyplot on the Agg backend, imported only by a job that draws (one with radii)."""
-    import matplotlib
+    import matplotlib  # slow to import: not in the workers, which import this module
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # (as above)
 
     return plt
 
 
 def fraction_figure(table: pd.DataFrame):
-    from flexlab.report.figures import plain_log_ticks
+    """The fraction of bounded runs against the radius, with its 95% intervals."""
+    from flexlab.report.figures import plain_log_ticks  # matplotlib: not in the workers, which import this module
 
     fig, ax = _pyplot().subplots(figsize=(6.5, 3.6))
     # Error bar lengths; clipped at 0 so an interval end an ulp inside the fraction cannot break the plot.

@@ -1,7 +1,7 @@
 """The comparison report of a sweep: summary table (parquet + CSV), figures, ``report.md``.
 
 Generated from the sweep folder alone, after every multirun (the Hydra
-callback) and on demand (``python -m flexlab.report <sweep_dir>``).  Best and
+callback) and on demand (``python -m flexlab.rerender <sweep_dir>``).  Best and
 worst configurations are ranked by the primary metric among the completed
 jobs (smaller is better, or larger with ``maximize``); every other job is
 counted and listed with its status and message.
@@ -15,12 +15,12 @@ from pathlib import Path
 import pandas as pd
 
 from flexlab.runs import runfiles, runlock
-from flexlab.report.run_report import fmt, table as md_table
+from flexlab.report.markdown import fmt, table as md_table
 from flexlab.report.figures import write_figures
-from flexlab.sweep import figures as sweep_figs
-from flexlab.sweep import labels
-from flexlab.sweep import plan
-from flexlab.sweep.aggregate import CLAIM_PREFIX, SweepTable, claim_detail, numeric_metrics, sweep_table
+from flexlab.jobs.sweep import figures as sweep_figs
+from flexlab.jobs.sweep import labels
+from flexlab.jobs.sweep import plan
+from flexlab.jobs.sweep.aggregate import CLAIM_PREFIX, SweepTable, claim_detail, numeric_metrics, sweep_table
 
 PRIMARY_METRIC = "max_abs_s1_final"
 RANKED = 3  # best and worst configurations shown

@@ -18,9 +18,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
+from flexlab.jobs.sweep.plan import planned_overrides
 from flexlab.runs import runfiles
 
 
@@ -36,12 +39,10 @@ def duration(seconds: float) -> str:
 
 def progress_line(sweep_dir: Path, now: float | None = None) -> str:
     """The progress of the sweep in ``sweep_dir``, in one line, read from its files."""
-    from flexlab.sweep.aggregate import planned_jobs
-
     folder = runfiles.SweepFolder(Path(sweep_dir))
     now = time.time() if now is None else now
     start = folder.multirun.stat().st_mtime if folder.multirun.exists() else None
-    plan = planned_jobs(folder.multirun)
+    plan = planned_overrides(folder.multirun)
     stamps = [job.provenance.stat().st_mtime for job in folder.jobs().values() if job.provenance.exists()]
     done = len(stamps)
     total = f"/{len(plan)}" if plan is not None else ""
@@ -59,9 +60,6 @@ class SweepProgress(Callback):
     """Registered in ``conf/config.yaml`` under ``hydra.callbacks.sweep_progress``: a line after each sweep job."""
 
     def on_job_end(self, config: DictConfig, job_return: Any = None, **kwargs: Any) -> None:
-        from hydra.core.hydra_config import HydraConfig
-        from hydra.types import RunMode
-
         try:
             if HydraConfig.get().mode != RunMode.MULTIRUN:
                 return

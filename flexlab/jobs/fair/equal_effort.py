@@ -2,9 +2,9 @@
 
 ``+experiment=fair_comparison``.  For each case (a plant with its comparison experiment, e.g.
 ``baselines`` and ``baselines_quanser``) and each of its budgets, every variant of that comparison is tuned
-by :mod:`flexlab.tune` with the same ``fair.trials`` and ``fair.seed`` (its own declared search space; one
+by :mod:`flexlab.jobs.tune.search` with the same ``fair.trials`` and ``fair.seed`` (its own declared search space; one
 built loop per variant serves all its trials and budgets), and the variants are then compared at their
-tuned gains by :func:`flexlab.compare.run` — the same metrics, P6–P8 as ``+experiment=baselines``.  The
+tuned gains by :func:`flexlab.jobs.compare.comparison.run` — the same metrics, P6–P8 as ``+experiment=baselines``.  The
 comparison at the options' gains is run too, so the report judges **P7 at equal effort** beside the P7 of
 the options.  A variant with no trial within the budget has no tuned gains: it is left out of that budget's
 comparison, and P7 against it is ``inconclusive`` (no gains within the budget were found in the trials).
@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from flexlab import compare, tune
-from flexlab.runs import runfiles
 from flexlab.claims.claim import Claim, Verdict
 from flexlab.claims.comparison import p7_superiority
 from flexlab.config.schema import ComparisonVariant, FairCase, FairConfig, FlexlabConfig, TuneConfig
-from flexlab.config.validate import ConfigError
+from flexlab.config.validate import ConfigError, validate
+from flexlab.jobs.compare import comparison as compare
+from flexlab.jobs.tune import search as tune
 
 Compose = Callable[[Sequence[str]], FlexlabConfig]
 DROPPED = ("+experiment=", "fair.")  # the fair job's own overrides: not passed to a case's configs
@@ -108,8 +108,6 @@ def plan(settings: FairConfig, compose: Compose, overrides: Sequence[str] = ()) 
 
 def tuning_config(cfg: FlexlabConfig, settings: FairConfig, budget: float) -> FlexlabConfig:
     """A variant's config as a tuning job under ``budget``, with the fair job's trials and seed."""
-    from flexlab.config.validate import validate
-
     return validate(dataclasses.replace(cfg, tune=TuneConfig(budget=float(budget), trials=settings.trials,
                                                             seed=settings.seed,
                                                             startup_trials=settings.startup_trials)))
@@ -192,33 +190,6 @@ def gains_file(case: CaseOutcome, outcome: BudgetOutcome) -> dict:
     """The tuned gains of one case and budget, by variant label: what ``comparison.tuned_gains`` reads."""
     return {label: {tune.gain_column(k): float(v) for k, v in gains.items()}
             for label, gains in outcome.gains().items()}
-
-
-def write(fair: FairComparison, folder: Path, overrides: Sequence[str] = ()) -> Path:
-    """Each comparison folder, each search's folder, the gains files, the figures and report.md."""
-    import yaml
-
-    from flexlab.report import fair as report
-
-    folder = Path(folder)
-    for case in fair.cases:
-        compare.write(case.options, folder / case.case.spec.label / "options")
-        for outcome in case.budgets:
-            where = folder / case.case.spec.label / budget_label(outcome.budget)
-            for label, tuning in outcome.tunings.items():
-                tune.write(tuning, where / "tuning" / label)
-            if outcome.comparison is not None:
-                compare.write(outcome.comparison, where / "comparison")
-            runfiles.write_text(folder / "gains" / f"{case.case.spec.label}_{budget_label(outcome.budget)}.yaml",
-                                f"# Tuned gains by variant label ({case.case.spec.experiment}, max |u| <= "
-                                f"{outcome.budget:g}); use with comparison.tuned_gains=<this file>\n"
-                                + yaml.safe_dump(gains_file(case, outcome), sort_keys=False))
-    figures = report.figures(fair)
-    for name, fig in figures.items():
-        runfiles.write_figure(folder / "figures" / name, fig)
-    report.close(figures)
-    runfiles.write_json(folder / "fair.json", summary(fair))
-    return runfiles.write_text(folder / "report.md", report.markdown(fair, list(figures), overrides))
 
 
 def summary(fair: FairComparison) -> dict:

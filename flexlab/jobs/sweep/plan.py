@@ -16,14 +16,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
+from hydra import initialize_config_dir
+from hydra._internal.config_loader_impl import ConfigLoaderImpl
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra._internal.defaults_list import Overrides, create_defaults_list
 from hydra.core.global_hydra import GlobalHydra
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
-from flexlab import config as flexlab_config
-from flexlab.runs import runfiles
+import flexlab.config as flexlab_config
 from flexlab.config.errors import one_line
+from flexlab.runs import runfiles
 from flexlab.runs.provenance import config_hash
 from flexlab.system import resolve
+
+BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+PLANNED_SWEEPER = "hydra_plugins.flexlab_launch.PlannedSweeper"  # the basic sweeper's jobs, composed once (the default)
 
 
 @dataclass(frozen=True)
@@ -39,8 +47,6 @@ def config_loader() -> Iterator:
     if GlobalHydra.instance().is_initialized():
         yield GlobalHydra.instance().config_loader()
         return
-    from hydra import initialize_config_dir
-
     with initialize_config_dir(config_dir=str(flexlab_config.CONF_DIR), version_base="1.3"):
         yield GlobalHydra.instance().config_loader()
 
@@ -74,9 +80,6 @@ class JobComposer:
         return _without_hydra(self.loader.load_sweep_config(self.sweep_cfg, list(overrides)))
 
     def compose(self, overrides: list[str]) -> DictConfig:
-        from hydra._internal.defaults_list import Overrides
-        from hydra.core.override_parser.overrides_parser import OverridesParser
-
         if self._repo is None:
             parsed, self._repo = self.loader._parse_overrides_and_create_caching_repo(
                 self.name, self.hydra_overrides + list(overrides))
@@ -94,8 +97,6 @@ class JobComposer:
         return self.full(overrides) if base is None else self._apply(base, values, container=False)
 
     def _base(self, parsed, repo) -> DictConfig:
-        from hydra._internal.defaults_list import create_defaults_list
-
         defaults = create_defaults_list(repo=repo, config_name=self.name, overrides_list=parsed,
                                         prepend_hydra=True, skip_missing=False)
         base = self.loader._compose_config_from_defaults_list(defaults=defaults.defaults, repo=repo)
@@ -104,16 +105,32 @@ class JobComposer:
 
     @staticmethod
     def _apply(base: DictConfig, values, container: bool = True):
-        from hydra._internal.config_loader_impl import ConfigLoaderImpl
-
         cfg = copy.deepcopy(base)
         ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
         return OmegaConf.to_container(cfg, resolve=False) if container else cfg
 
 
+def planned_overrides(multirun_yaml: Path) -> list[list[str]] | None:
+    """The job list of the sweep whose ``multirun.yaml`` this is (None: no file, or another sweeper)."""
+    if not Path(multirun_yaml).exists():
+        return None
+    return sweep_plan(runfiles.read_yaml(multirun_yaml))
+
+
+def sweep_plan(cfg: dict) -> list[list[str]] | None:
+    """The jobs (override lists) Hydra's basic sweeper makes of a sweep config, in its order."""
+    hydra_cfg = cfg.get("hydra", {})
+    sweeper = hydra_cfg.get("sweeper", {}) or {}
+    if sweeper.get("_target_") not in (BASIC_SWEEPER, PLANNED_SWEEPER):
+        return None
+    params = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]
+    arguments = params + list(hydra_cfg.get("overrides", {}).get("task", []))
+    overrides = OverridesParser.create().parse_overrides(arguments)
+    return BasicSweeper.split_arguments(overrides, None)[0]
+
+
 def planned_jobs(sweep_cfg: DictConfig) -> list[PlannedJob] | None:
     """Every job of the sweep, in Hydra's order (None: another sweeper, whose jobs are not known in advance)."""
-    from flexlab.sweep.aggregate import sweep_plan  # pandas: not in the sweep's jobs, which import this module
     plan = sweep_plan(OmegaConf.to_container(sweep_cfg, resolve=False))
     return None if plan is None else plan_jobs(sweep_cfg, plan)
 

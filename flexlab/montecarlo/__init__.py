@@ -1,1 +1,0 @@
-"""Monte Carlo inside one job: N seeded simulations of one closed loop, streamed into a table."""
