@@ -70,6 +70,7 @@ def compose_typed(overrides) -> FlexlabConfig:
 # An absolute folder: conf/ of the source tree, or flexlab.conf of an installed wheel (flexlab.config.location).
 @hydra.main(config_path=str(flexlab_config.CONF_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    """The Hydra task: run the composed job in its folder (a sweep's job only once its folder's lock is held)."""
     hydra_cfg = HydraConfig.get()
     folder = Path(hydra_cfg.runtime.output_dir)
     overrides = list(hydra_cfg.overrides.task)
@@ -154,7 +155,7 @@ def cli() -> None:
     finally:
         figure_process.release()
         # The objects alive now live until the process ends: the collections of the interpreter's
-        # shutdown need not walk them (~0.2 s of cvxpy's, scipy's and matplotlib's objects).
+        # shutdown need not walk them (cvxpy's, scipy's and matplotlib's objects: many, and all long-lived).
         gc.freeze()
 
 

@@ -17,8 +17,8 @@ from flexlab import api
 from flexlab.runs import provenance, runfiles
 from flexlab.config import ConfigError
 from flexlab.jobs.rerender import RERENDERED, main as report_main
+from tests.support import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["sim.T=2", "metrics.final_window_s=1"]
 PAPER = ["+experiment=paper", *SHORT]
 
@@ -118,7 +118,8 @@ def test_load_refuses_unfinished_runs_and_other_folders(written, tmp_path):
 
 
 @pytest.mark.parametrize("experiment, key", [("baselines", "comparison"), ("observer_check", "run.mode"),
-                                             ("montecarlo", "montecarlo")])
+                                             ("montecarlo", "montecarlo"), ("tune", "tune"),
+                                             ("fair_comparison", "fair")])
 def test_run_refuses_jobs_that_are_not_one_simulation(experiment, key):
     with pytest.raises(ConfigError, match=rf"^{re.escape(key)} = .* flexlab.run simulates one run"):
         flexlab.run([f"+experiment={experiment}"])

@@ -15,7 +15,7 @@ import re
 
 import pytest
 
-from clone import porcelain, run, snapshot_clone
+from tests.support.clone import porcelain, run, snapshot_clone
 
 from flexlab.bench.run import SECTIONS
 

@@ -25,8 +25,8 @@ import pytest
 
 from flexlab import config
 from flexlab.config.errors import one_line
+from tests.support import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "extending.md"
 EXAMPLE = ROOT / "docs" / "examples" / "my_controller"
 SHORT = ["sim.T=2", "metrics.final_window_s=1", "run.figures=false"]

@@ -1,6 +1,6 @@
 """Extension is one module + one YAML: a toy plant and controller registered from tests/, run end to end.
 
-``extension_plugin`` (beside this file) registers a rigid single link and a PD
+``tests.support.extension_plugin`` registers a rigid single link and a PD
 law with gravity compensation without touching flexlab/; the YAML options
 live in a temporary config folder on Hydra's search path.  They run through
 the pipeline, the claims and the report, from Python and from the command
@@ -14,20 +14,18 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import extension_plugin  # noqa: F401  (registers rigid_link and pd_gravity)
 from flexlab import config
 from flexlab.jobs.run import simulate as pipeline
 from flexlab.claims import Verdict
 from flexlab.config import ConfigError
 from flexlab.system import resolve
+from tests.support import ROOT
+import tests.support.extension_plugin  # noqa: F401  (registers rigid_link and pd_gravity)
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
 OPTIONS = {
     "plant/rigid.yaml": "defaults:\n  - rigid_link_schema\n  - _self_\nname: rigid\nI: 0.5\nMgL: 2.0\nx0: [0.3, 0.0]\n",
     "controller/pd_gravity.yaml": "defaults:\n  - pd_gravity_schema\n  - _self_\nkp: 25.0\nkd: 10.0\n",
@@ -77,8 +75,8 @@ def test_toy_parts_refuse_the_built_in_ones_naming_both(user_conf):
 
 
 def test_toy_parts_run_from_the_command_line_as_a_plugin(user_conf, tmp_path):
-    env = dict(os.environ, FLEXLAB_PLUGINS="extension_plugin",
-               PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
+    env = dict(os.environ, FLEXLAB_PLUGINS="tests.support.extension_plugin",
+               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     done = subprocess.run([sys.executable, "-m", "flexlab", f"hydra.searchpath=[file://{user_conf}]", "plant=rigid",
                            "controller=pd_gravity", "sim.T=2", "metrics.final_window_s=1", "run.figures=false",
                            f"hydra.run.dir={tmp_path / 'run'}"], cwd=tmp_path, env=env, capture_output=True,

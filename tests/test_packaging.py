@@ -19,10 +19,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from clone import snapshot_clone
+from tests.support.clone import snapshot_clone
 from flexlab.runs import provenance, runfiles
+from tests.support import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1"]
 DATA_SUFFIXES = {".yaml", ".c", ".h"}
 

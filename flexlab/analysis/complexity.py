@@ -33,6 +33,7 @@ _NOT_OPERATIONS = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_PARAMETER}
 
 @dataclass(frozen=True)
 class StepSize:
+    """The size of one step's law on CasADi's graph (the counts above)."""
     step: str
     nodes: int
     ops: int

@@ -51,6 +51,7 @@ class JacobianPolytope:
 
     @property
     def vertex_count(self) -> int:
+        """The hull's vertices: every combination of the varying entries' extremes."""
         return 2 ** len(self.varying)
 
     @property
@@ -90,13 +91,14 @@ class LMICertificate:
 
     @property
     def P_eigenvalues(self) -> list[float]:
+        """The eigenvalues of P (empty without a P): all positive for a certificate."""
         return [] if self.P is None else np.linalg.eigvalsh(self.P).tolist()
 
 
 def _entry_range(expr: ca.SX, X: ca.SX, deps: list[int], lower: np.ndarray, upper: np.ndarray,
                  grid: int, samples: int, rng: np.random.Generator) -> tuple[float, float]:
     """Min and max of one Jacobian entry over the box: grid (or samples), then a bounded polish."""
-    import scipy.optimize
+    import scipy.optimize  # slow to import: only a varying Jacobian entry needs it
 
     centre = (lower + upper) / 2
     sub = ca.SX.sym("v", len(deps))
@@ -162,6 +164,7 @@ def observer_polytope(form: CanonicalForm, p: PlantParams, lower, upper, **optio
 
 
 def is_hurwitz(M: np.ndarray) -> bool:
+    """Do all eigenvalues of ``M`` have a negative real part?"""
     return bool(np.max(np.linalg.eigvals(M).real) < 0)
 
 
@@ -187,7 +190,7 @@ def certified_rate(matrices: list[np.ndarray], P: np.ndarray) -> float:
     Independent of any solver: the largest μ with (Mᵀ P + P M) v = μ P v gives
     α = -μ/2.  Returns -inf if P is not positive definite.
     """
-    import scipy.linalg
+    import scipy.linalg  # slow to import: only the LMI's re-check needs it
 
     P = (P + P.T) / 2
     if np.linalg.eigvalsh(P).min() <= 0:

@@ -23,6 +23,7 @@ FILES = ("benchmark.json", "benchmark.md")
 
 
 def default_out() -> Path:
+    """A new folder for this benchmark's results under experiments/bench/."""
     return Path("experiments/bench") / f"{dt.datetime.now():%Y-%m-%d_%H-%M-%S}_{os.getpid()}"
 
 
@@ -53,6 +54,7 @@ def announce(section: str, entry: dict, seconds: float) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m flexlab.bench``: run the sections, write benchmark.json and benchmark.md, publish when asked."""
     parser = argparse.ArgumentParser(prog="python -m flexlab.bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=None,
                         help="folder for benchmark.json and benchmark.md (default: experiments/bench/<date>_<time>_<pid>)")

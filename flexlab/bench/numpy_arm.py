@@ -52,6 +52,7 @@ class NumpyArmESO:
 
     @staticmethod
     def inertia(q: np.ndarray, p: dict) -> np.ndarray:
+        """The arm's inertia matrix D(q)."""
         m, l, lc, I = p["m"], p["l"], p["lc"], p["I"]
         c2 = np.cos(q[1])
         d11 = m[0] * lc[0] ** 2 + m[1] * (l[0] ** 2 + lc[1] ** 2 + 2 * l[0] * lc[1] * c2) + I[0] + I[1]
@@ -60,11 +61,13 @@ class NumpyArmESO:
 
     @staticmethod
     def coriolis(q: np.ndarray, dq: np.ndarray, p: dict) -> np.ndarray:
+        """The Coriolis and centrifugal matrix C(q, q')."""
         h = -p["m"][1] * p["l"][0] * p["lc"][1] * np.sin(q[1])
         return np.array([[h * dq[1], h * (dq[0] + dq[1])], [-h * dq[0], 0.0]])
 
     @staticmethod
     def gravity(q: np.ndarray, p: dict) -> np.ndarray:
+        """The gravity torques g(q)."""
         m, l, lc, g0 = p["m"], p["l"], p["lc"], p["g0"]
         s12 = np.sin(q[0] + q[1])
         return np.array([(m[0] * lc[0] + m[1] * l[0]) * g0 * np.sin(q[0]) + m[1] * lc[1] * g0 * s12,
@@ -86,6 +89,7 @@ class NumpyArmESO:
         return np.linalg.solve(self.B0, v)
 
     def rhs(self, t: float, X: np.ndarray) -> np.ndarray:
+        """The closed loop's derivative: the arm under the ESO law, and the observers."""
         x, z = X[:8].reshape(2, 4), X[8:].reshape(2, ORDER)  # x rows: (q, q', θ, θ') of a joint
         q, dq, th, dth = x.T
         u = self.control(t, z)

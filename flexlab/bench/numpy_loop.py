@@ -45,6 +45,7 @@ class NumpyLoop:
     # -- pieces of the model -------------------------------------------------------------------------
 
     def reference(self, t: float) -> tuple[float, float]:
+        """The reference yr and its derivative at ``t``."""
         r = self.ref
         phase = r.omega * t + r.phase
         return r.offset + r.amplitude * math.sin(phase), r.amplitude * r.omega * math.cos(phase)

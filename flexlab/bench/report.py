@@ -11,6 +11,7 @@ NATIVE_LABELS = {"dopri5": "dopri5 (Dormand–Prince 5(4))", "adams": "adams (CV
 
 
 def markdown(r: dict) -> str:
+    """The benchmark's report from its results (``benchmark.json``)."""
     m, b, f = r["machine"], r["build"], r["flexlab"]
     fast = f["rtol1e-7"]["median_s"]
 

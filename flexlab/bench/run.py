@@ -8,6 +8,7 @@ compares them with the issue's targets.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import platform
@@ -23,11 +24,14 @@ from typing import Callable
 
 import casadi as ca
 import numpy as np
+import pandas as pd
 
-from flexlab.runs import provenance
+from flexlab.bench.numpy_arm import NumpyArmESO
+from flexlab.bench.numpy_loop import NumpyLoop
 from flexlab.config import compose, to_typed
 from flexlab.config.schema import COMPILED_INTEGRATORS, FlexlabConfig
 from flexlab.metrics import compute_metrics
+from flexlab.runs import provenance
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
 from flexlab.sim.cache import CACHE_ENV
@@ -44,6 +48,7 @@ BATCH_ENGINES = ("rk4", *COMPILED_INTEGRATORS, "cvodes")
 
 
 def paper_config(*overrides: str) -> FlexlabConfig:
+    """The typed paper config with extra overrides."""
     return to_typed(compose(["+experiment=paper", *overrides]))
 
 
@@ -69,10 +74,11 @@ def final_max_abs_s1(t: np.ndarray, y: np.ndarray, cfg: FlexlabConfig) -> float:
 
 
 def machine() -> dict:
+    """The machine the benchmark ran on: CPU, cores, platform, library versions, load at the start."""
     cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
                 if line.startswith("model name")), platform.processor()) if Path("/proc/cpuinfo").exists() else ""
-    import control
-    import scipy
+    import control  # slow to import (matplotlib): only the bench's machine record reads its version
+    import scipy  # (as above)
     return {"cpu": cpu, "cores_available": len(os.sched_getaffinity(0)), "platform": platform.platform(),
             "python": platform.python_version(), "casadi": ca.__version__, "scipy": scipy.__version__,
             "control": control.__version__, "numpy": np.__version__,
@@ -112,7 +118,7 @@ def build_times(cfg: FlexlabConfig) -> dict:
 
 
 def _with(cfg: FlexlabConfig, **sim) -> FlexlabConfig:
-    import dataclasses
+    """``cfg`` with these ``sim`` keys replaced."""
     return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, **sim))
 
 
@@ -156,9 +162,7 @@ def native_integration(loop, cfg: FlexlabConfig, repeat: int) -> dict:
 
 def scipy_run(cfg: FlexlabConfig, repeat: int) -> dict:
     """scipy solve_ivp, LSODA, on the independent NumPy right-hand side."""
-    from scipy.integrate import solve_ivp
-
-    from flexlab.bench.numpy_loop import NumpyLoop
+    from scipy.integrate import solve_ivp  # slow to import: only the sections that run scipy need it
     loop, grid = NumpyLoop(cfg), output_grid(cfg.sim)
 
     def run():
@@ -172,9 +176,7 @@ def scipy_run(cfg: FlexlabConfig, repeat: int) -> dict:
 
 def control_run(cfg: FlexlabConfig, repeat: int) -> dict:
     """python-control: one nlsys on the independent NumPy right-hand side, input_output_response (LSODA)."""
-    import control as ct
-
-    from flexlab.bench.numpy_loop import NumpyLoop
+    import control as ct  # slow to import (matplotlib): only the python-control section needs it
     loop, grid = NumpyLoop(cfg), output_grid(cfg.sim)
     sys_ = ct.nlsys(lambda t, x, u, params: loop.rhs(t, x), lambda t, x, u, params: x[0:1],
                     states=len(loop.x0), inputs=0, outputs=1, name="flexlab_paper_loop")
@@ -271,7 +273,6 @@ def _tree_rss_kib(pid: int) -> int:
 def monte_carlo_job(n: int, integrator: str = "bdf", poll_s: float = 0.2) -> dict:
     """``python -m flexlab +experiment=montecarlo`` with n runs from the paper's start: wall time and the peak
     resident memory of its whole process tree (the job and its worker processes), sampled every ``poll_s``."""
-    import pandas as pd
     with tempfile.TemporaryDirectory() as tmp, open(Path(tmp) / "stderr.txt", "w+") as err:
         cmd = [sys.executable, "-m", "flexlab", "+experiment=montecarlo", "montecarlo.radii=[]",
                f"montecarlo.samples={int(n)}", f"sim.integrator={integrator}", "run.publish_dir=null",
@@ -313,9 +314,7 @@ def twolink_runs(repeat: int, alt_repeat: int, routes: tuple[str, ...] = ("bdf",
     """``+experiment=twolink`` with each controller of TWOLINK at rtol 1e-7 on the faster of ``routes``
     (Simulator.run, every signal; each route's time kept), and the ESO loop by scipy LSODA on the independent
     NumPy arm (:mod:`flexlab.bench.numpy_arm`)."""
-    from scipy.integrate import solve_ivp
-
-    from flexlab.bench.numpy_arm import NumpyArmESO
+    from scipy.integrate import solve_ivp  # slow to import: only the sections that run scipy need it
     out = {}
     for controller in TWOLINK:
         base = to_typed(compose(["+experiment=twolink", f"controller={controller}"]))

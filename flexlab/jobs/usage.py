@@ -33,6 +33,7 @@ _SENTENCE_END = re.compile(r"(?<=[^\s.])\.(?=\s+[A-Z(`\[]|\s*$)")
 
 @dataclass(frozen=True)
 class Option:
+    """One option of a config group as the help page lists it: name, first sentence of its YAML, default or not."""
     name: str
     description: str
     default: bool = False

@@ -1,7 +1,8 @@
 """A run's figures drawn in a forked process while the run goes on (claims, its other files).
 
-Why: drawing a run's seven figures takes ~1 s on one core and judging its claims ~0.9 s (the
-observer LMI and the imports it needs); a single run has two cores.  A :class:`FigureProcess` is a
+Why: drawing a run's seven figures and judging its claims (the observer LMI and the imports it
+needs) take about as long as each other, each on one core, and a single run has two cores (the
+benchmark, ``python -m flexlab.bench``, measures them).  A :class:`FigureProcess` is a
 forked child that draws every figure of :func:`flexlab.report.figures.run_figures` into the run
 folder, each file atomically, and sends back their names.  :meth:`FigureProcess.finish` waits for
 it; whatever the child did not write (it failed, was killed, or hung past the timeout) is drawn

@@ -33,7 +33,7 @@ TINY = 1e-300  # |error| floor on a log axis (an exact zero has no logarithm)
 def plain_log_ticks(axis) -> None:
     """Label a log axis in plain text (1e-06, 0.01) rather than mathtext ($10^{-6}$).
 
-    Why: parsing mathtext tick labels took ~0.8 s of the ~2 s a run's seven figures cost.
+    Why: parsing mathtext tick labels was most of what a run's seven figures cost.
     matplotlib's own LogFormatter decides which ticks get a label, as on any log axis.
     """
     axis.set_major_formatter(LogFormatter())
@@ -152,8 +152,8 @@ def write_figures(builders: dict[str, Callable[[], "plt.Figure"]], folder: Path,
                   child_timeout_s: float = 120.0) -> list[str]:
     """Build and write every figure (each file atomically); with ``fork``, half of them in a forked process.
 
-    Why: a figure takes ~0.2 s to lay out and render, on one core; a run's seven take over a
-    second of ``python -m flexlab +experiment=paper``, and the machine has a second core.  The
+    Why: laying out and rendering a figure is slow, on one core; a run's seven are a large part
+    of ``python -m flexlab +experiment=paper``, and the machine has a second core.  The
     result never depends on the fork: where the OS cannot fork, the figures are all drawn here,
     and whatever the child did not finish (it failed, or hung past ``child_timeout_s``) is
     drawn again here.  The child dies with this process (:mod:`flexlab.runs.lifeline`): a killed

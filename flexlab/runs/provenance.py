@@ -45,6 +45,7 @@ def config_hash(cfg: FlexlabConfig) -> str:
 
 
 def package_versions() -> dict[str, str | None]:
+    """The versions of Python and of the packages a result depends on (None: not installed)."""
     versions: dict[str, str | None] = {"python": platform.python_version()}
     for name in PACKAGES:
         try:

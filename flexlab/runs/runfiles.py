@@ -50,54 +50,67 @@ SUMMARY_CSV = "summary.csv"
 
 @dataclass(frozen=True)
 class RunFolder:
+    """A run folder: the names of its files, and whether it holds a complete result."""
     root: Path
 
     @property
     def timeseries(self) -> Path:
+        """``timeseries.parquet``: ``t`` and every logged signal, a row per output time."""
         return self.root / TIMESERIES
 
     @property
     def timeseries_csv(self) -> Path:
+        """``timeseries.csv``: the same table as CSV, written on request."""
         return self.root / TIMESERIES_CSV
 
     @property
     def metrics(self) -> Path:
+        """``metrics.json``: the run's numbers (or a failed job's status and message)."""
         return self.root / METRICS
 
     @property
     def report(self) -> Path:
+        """``report.md``: what was run and what came out, for a reader."""
         return self.root / REPORT
 
     @property
     def config(self) -> Path:
+        """``config.yaml``: every value of the validated config."""
         return self.root / CONFIG
 
     @property
     def claims(self) -> Path:
+        """``claims.json``: the judged claims."""
         return self.root / CLAIMS
 
     @property
     def crosscheck(self) -> Path:
+        """``crosscheck.json``: the run repeated by a second integrator, compared (with sim.crosscheck)."""
         return self.root / CROSSCHECK
 
     @property
     def figures(self) -> Path:
+        """``figures/``: the run's PNG figures."""
         return self.root / FIGURES
 
     @property
     def provenance(self) -> Path:
+        """``provenance.json``: where the result came from, written last (the completion marker)."""
         return self.root / PROVENANCE
 
     @property
     def hydra_overrides(self) -> Path:
+        """``.hydra/overrides.yaml``: the job's overrides, as Hydra recorded them."""
         return self.root / HYDRA_OVERRIDES
 
     @property
     def samples(self) -> Path:
+        """``samples.parquet``: a Monte Carlo job's table, a row per simulation."""
         return self.root / SAMPLES
 
     @property
     def radius_summary(self) -> Path:
+        """``radius_summary.csv``: a Monte Carlo job's per-radius table."""
         return self.root / RADIUS_SUMMARY
 
     def complete_hash(self) -> str | None:
@@ -119,22 +132,27 @@ class SweepFolder:
 
     @property
     def multirun(self) -> Path:
+        """``multirun.yaml``: Hydra's copy of the sweep's config."""
         return self.root / MULTIRUN
 
     @property
     def summary_parquet(self) -> Path:
+        """``summary.parquet``: the sweep's table, a row per job."""
         return self.root / SUMMARY_PARQUET
 
     @property
     def summary_csv(self) -> Path:
+        """``summary.csv``: the same table as CSV."""
         return self.root / SUMMARY_CSV
 
     @property
     def report(self) -> Path:
+        """``report.md``: the sweep's comparison report."""
         return self.root / REPORT
 
     @property
     def figures(self) -> Path:
+        """``figures/``: the sweep's PNG figures."""
         return self.root / FIGURES
 
     def jobs(self) -> dict[int, RunFolder]:
@@ -155,17 +173,21 @@ class ComparisonFolder:
 
     @property
     def report(self) -> Path:
+        """``report.md``: the comparison report."""
         return self.root / REPORT
 
     @property
     def summary(self) -> Path:
+        """``comparison.json``: the comparison's numbers as plain data."""
         return self.root / COMPARISON
 
     @property
     def figures(self) -> Path:
+        """``figures/``: the comparison's PNG figures."""
         return self.root / FIGURES
 
     def variant(self, label: str) -> RunFolder:
+        """The run folder of the variant ``label`` (``variants/<label>/``)."""
         return RunFolder(self.root / VARIANTS / label)
 
 
@@ -249,6 +271,7 @@ def remove_stale_tmp(folder: Path) -> list[Path]:
 
 
 def write_text(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (temporary name, then rename)."""
     return _atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
@@ -266,18 +289,22 @@ def jsonable(value: Any) -> Any:
 
 
 def write_json(path: Path, data: Any) -> Path:
+    """Write ``data`` as JSON atomically; NaN and inf as null."""
     return write_text(path, json.dumps(jsonable(data), indent=2) + "\n")
 
 
 def read_json(path: Path) -> Any:
+    """The JSON file at ``path``."""
     return json.loads(Path(path).read_text(encoding="utf-8"))
 
 
 def write_parquet(path: Path, frame: pd.DataFrame) -> Path:
+    """Write a table as parquet atomically."""
     return _atomic(path, lambda tmp: frame.to_parquet(tmp, index=False))
 
 
 def write_csv(path: Path, frame: pd.DataFrame) -> Path:
+    """Write a table as CSV atomically."""
     return _atomic(path, lambda tmp: frame.to_csv(tmp, index=False))
 
 
@@ -299,6 +326,7 @@ class TableStream:
         self.flush_every, self.count = max(1, int(flush_every)), 0
 
     def append(self, row: dict) -> None:
+        """Add one row; a full batch goes to the temporary file."""
         self._rows.append(row)
         self.count += 1
         if len(self._rows) >= self.flush_every:
@@ -317,6 +345,7 @@ class TableStream:
         self._rows = []
 
     def close(self) -> Path:
+        """Write the last rows and rename the table into place (a table without rows is an error)."""
         self._flush()
         if self._writer is None:
             raise ValueError(f"no rows were written to {self.path}")
@@ -326,6 +355,7 @@ class TableStream:
         return self.path
 
     def abort(self) -> None:
+        """Drop the partial table: nothing appears under its final name."""
         if self._writer is not None:
             self._writer.close()
         self._tmp.unlink(missing_ok=True)
@@ -351,6 +381,7 @@ def copy_file(source: Path, path: Path) -> Path:
 
 
 def write_figure(path: Path, fig) -> Path:
+    """Save a matplotlib figure as PNG atomically."""
     return _atomic(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
 
 

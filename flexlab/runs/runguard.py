@@ -46,6 +46,7 @@ register_resolver()
 
 
 def refuse(message: str) -> None:
+    """Say ``message`` in one line on stderr and exit with status 2 (before Hydra writes anything)."""
     print(f"flexlab: {message}", file=sys.stderr)
     sys.exit(2)
 
@@ -70,10 +71,12 @@ def publish_allowed(target: str | None) -> None:
 
 
 class RunGuard(Callback):
+    """Registered in ``conf/config.yaml`` under ``hydra.callbacks.run_guard``: the checks and the lock above."""
     def __init__(self) -> None:
         self._lock: runlock.FolderLock | None = None
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        """The run folder is writable and ours (locked for the run), cleaned of a killed run's temporary files; publishing is possible."""
         folder = Path(str(config.hydra.run.dir))
         writable(folder, "run folder")
         try:
@@ -85,8 +88,10 @@ class RunGuard(Callback):
             publish_allowed(publish.declared_target(config))
 
     def on_run_end(self, config: DictConfig, **kwargs: Any) -> None:
+        """Let go of the run folder's lock."""
         if self._lock is not None:
             self._lock.release()
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        """The sweep folder is writable (each job locks its own folder)."""
         writable(Path(str(config.hydra.sweep.dir)), "sweep folder")

@@ -33,6 +33,7 @@ class FolderLock:
 
     @property
     def path(self) -> Path:
+        """The lock file in the folder."""
         return self.folder / LOCK_NAME
 
     def acquire(self, wait: bool = False) -> "FolderLock":
@@ -51,6 +52,7 @@ class FolderLock:
         return self
 
     def release(self) -> None:
+        """Let go of the lock (nothing if it is not held)."""
         if self._file is not None:
             self._file.close()  # closing the descriptor drops the lock
             self._file = None

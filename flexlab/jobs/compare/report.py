@@ -58,6 +58,7 @@ def _overlay(comparison, signals, ylabel, title, lower):
 
 
 def tracking_error_overlay(comparison):
+    """Every variant's tracking error s1 = y − yr over the run (top) and its magnitude on a log axis (bottom)."""
     def s1(result, layout):
         return [(y, result.signals[y] - result.signals[r]) for y, r in zip(layout.outputs, layout.references)]
 
@@ -66,6 +67,7 @@ def tracking_error_overlay(comparison):
 
 
 def control_overlay(comparison):
+    """Every variant's control input over the run (top) and after the first second's transient (bottom)."""
     def u(result, layout):
         return [(name, result.signals[name]) for name in layout.inputs]
 
@@ -74,6 +76,7 @@ def control_overlay(comparison):
 
 
 def robustness_figure(comparison):
+    """Final-window max |s1| against the mismatch of each parameter, one line per variant; × where a run did not finish."""
     params = list(dict.fromkeys(r["param"] for r in comparison.robustness))
     fig, axes = plt.subplots(1, len(params), figsize=(5.2 * len(params), 3.8), squeeze=False, sharey=True)
     tol = comparison.settings.tracking_tolerance
@@ -96,12 +99,14 @@ def robustness_figure(comparison):
 
 
 def figures(comparison) -> dict:
+    """The comparison's figures by file name."""
     return {"tracking_error.png": tracking_error_overlay(comparison),
             "control_input.png": control_overlay(comparison),
             "robustness.png": robustness_figure(comparison)}
 
 
 def close(figs) -> None:
+    """Free the figures once written (matplotlib keeps every open figure)."""
     for fig in figs.values():
         plt.close(fig)
 

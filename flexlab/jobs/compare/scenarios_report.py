@@ -81,6 +81,7 @@ def figure(sc):
 
 
 def close(fig) -> None:
+    """Free the figure once written (matplotlib keeps every open figure)."""
     plt.close(fig)
 
 
@@ -118,6 +119,7 @@ def crosscheck_section(sc) -> list[str]:
 
 
 def markdown(sc, overrides: Iterable[str] = ()) -> str:
+    """The report across scenarios: the scenarios, tuned gains, who wins where, each metric per scenario, timing."""
     first = next(iter(sc.comparisons.values()))
     cfg = next(iter(first.outcomes.values())).cfg
     labels = list(first.outcomes)

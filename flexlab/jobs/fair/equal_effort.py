@@ -42,6 +42,7 @@ class Case:
 
     @property
     def claimed(self) -> str:
+        """The variant the claims speak about (the comparison's first)."""
         return next(iter(self.variants))
 
 
@@ -55,11 +56,13 @@ class BudgetOutcome:
     equal_effort: list[Claim]
 
     def gains(self) -> dict[str, dict[str, float]]:
+        """Each variant's tuned gains at this budget; a variant that found none within it is left out."""
         return {label: t.best_gains() for label, t in self.tunings.items() if t.best is not None}
 
 
 @dataclass
 class CaseOutcome:
+    """One case: its comparison at the options' gains and its outcome at each budget."""
     case: Case
     options: compare.Comparison
     budgets: list[BudgetOutcome]
@@ -67,6 +70,7 @@ class CaseOutcome:
 
 @dataclass
 class FairComparison:
+    """Every case of a fair comparison, with the settings they shared."""
     settings: FairConfig
     cases: list[CaseOutcome]
     timings: dict[str, float] = field(default_factory=dict)
@@ -114,6 +118,7 @@ def tuning_config(cfg: FlexlabConfig, settings: FairConfig, budget: float) -> Fl
 
 
 def budget_label(budget: float) -> str:
+    """The folder (and gains file) name of a budget: ``budget_15.5``."""
     return f"budget_{budget:g}"
 
 
@@ -193,6 +198,7 @@ def gains_file(case: CaseOutcome, outcome: BudgetOutcome) -> dict:
 
 
 def summary(fair: FairComparison) -> dict:
+    """The fair comparison's numbers as plain data (``fair.json``): each case's options, tuned gains and claims."""
     return {
         "trials": fair.settings.trials, "seed": fair.settings.seed,
         "cases": [{

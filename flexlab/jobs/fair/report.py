@@ -52,10 +52,12 @@ def tradeoff(case) -> plt.Figure:
 
 
 def figures(fair) -> dict:
+    """One trade-off figure per case, by file name."""
     return {f"tradeoff_{case.case.spec.label}.png": tradeoff(case) for case in fair.cases}
 
 
 def close(figs) -> None:
+    """Free the figures once written (matplotlib keeps every open figure)."""
     for fig in figs.values():
         plt.close(fig)
 
@@ -129,6 +131,7 @@ def _claims_rows(case) -> list[list[str]]:
 
 
 def markdown(fair, figure_names: Iterable[str], overrides: Iterable[str] = ()) -> str:
+    """The fair comparison's report: per case the search spaces, tuned gains, P7 at equal effort, P6 and P8."""
     s = fair.settings
     lines = ["# flexlab fair comparison", "",
              "Every controller of each comparison is tuned for its own gains under the **same effort budget** "

@@ -42,6 +42,7 @@ class RayCluster:
 
     @classmethod
     def connect(cls, address: str | None, local_cpus: int | None) -> "RayCluster":
+        """Reach the Ray cluster at ``address`` (None: a local instance of ``local_cpus``); a ConfigError naming the key if it cannot be reached."""
         try:
             import ray  # optional (flexlab[ray]) and slow to import: only a job on Ray needs it
         except ImportError:
@@ -73,4 +74,5 @@ class RayCluster:
             yield ray.get(ref)
 
     def close(self) -> None:
+        """Disconnect from the cluster (a local instance ends)."""
         self._ray.shutdown()

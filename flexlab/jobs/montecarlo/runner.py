@@ -92,7 +92,7 @@ def _largest(sups: dict[str, float], names) -> float:
 
 
 _LOCAL = threading.local()  # per worker (process or thread): the batch engine built for the job's config
-IN_FLIGHT = 4  # trajectories per thread held at once (each ~1 MB on the paper's grid): memory, not speed
+IN_FLIGHT = 4  # trajectories per thread held at once (each a whole time series): memory, not speed
 
 
 def _batch(cfg: FlexlabConfig) -> Batch:

@@ -18,6 +18,7 @@ from flexlab.config.schema import FlexlabConfig
 
 @dataclass(frozen=True)
 class Sample:
+    """One simulation of the job: its number, the radius of the box it was drawn from, its true parameters and start."""
     index: int
     radius: float | None  # None: no box, the configured start
     params: dict[str, float]  # sampled true plant parameters (the others as configured)

@@ -127,6 +127,7 @@ def write(cfg: FlexlabConfig, run: runfiles.RunFolder, n_rows: int, elapsed_s: f
 
 
 def report(cfg, samples, table, claims, metrics, figures, elapsed_s, overrides) -> str:
+    """The Monte Carlo report: what was drawn, the per-radius table, the claim, the figures, timing and configuration."""
     mc = cfg.montecarlo
     lines = [f"# flexlab Monte Carlo: {cfg.run.name}", ""]
     drawn = []

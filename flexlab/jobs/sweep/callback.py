@@ -38,6 +38,7 @@ REPORT_INPUTS = ".report_inputs.json"  # what the sweep report in the folder was
 
 
 class SweepReportCallback(Callback):
+    """Validate every job before a multirun starts; write (and publish when asked) the sweep report when it ends."""
     def __init__(self, primary_metric: str = "max_abs_s1_final", maximize: bool = False,  # report.PRIMARY_METRIC
                  publish_dir: str | None = None, validate_first: bool = True):
         self.primary_metric, self.maximize, self.publish_dir = primary_metric, maximize, publish_dir
@@ -45,6 +46,7 @@ class SweepReportCallback(Callback):
         self._jobs: list[plan.PlannedJob] | None = None
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        """Exit 2 naming the invalid jobs before any runs (with ``validate_first``); check publishing is possible."""
         if self.validate_first:
             self._jobs = plan.planned_jobs(config)
             if problems := invalid_jobs(self._jobs or []):
@@ -58,6 +60,7 @@ class SweepReportCallback(Callback):
             runguard.publish_allowed(self.publish_dir)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        """Write the sweep report from the folder's files, unless one made from these very results is there; publish it when asked."""
         sweep_dir = Path(str(config.hydra.sweep.dir))
         try:
             jobs = self._jobs if self._jobs is not None else plan.planned_jobs(config)

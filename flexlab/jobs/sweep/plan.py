@@ -36,6 +36,7 @@ PLANNED_SWEEPER = "hydra_plugins.flexlab_launch.PlannedSweeper"  # the basic swe
 
 @dataclass(frozen=True)
 class PlannedJob:
+    """One job the sweep defines: its overrides and config hash, or why its config is invalid."""
     overrides: list[str]
     config_hash: str | None  # None: the configuration is invalid (see error)
     error: str | None = None  # one line naming the key
@@ -62,7 +63,7 @@ class JobComposer:
 
     Hydra composes a job in two stages (``ConfigLoaderImpl._load_configuration_impl``): the defaults
     list that the group overrides choose is merged into one config, then the value overrides are
-    applied in order.  A sweep over values repeats the first stage, ~0.1 s, for every job; here it is
+    applied in order.  A sweep over values repeats the first stage, the slow one, for every job; here it is
     done once per distinct set of group overrides, and each job only copies it and applies its values.
     The first job of each such set is also composed by Hydra in full and compared: if the two differ
     (a Hydra whose internals changed), every job of that set is composed in full.
@@ -80,6 +81,7 @@ class JobComposer:
         return _without_hydra(self.loader.load_sweep_config(self.sweep_cfg, list(overrides)))
 
     def compose(self, overrides: list[str]) -> DictConfig:
+        """The job's config, as Hydra's composition would give it, from the cached base of its group overrides when that base is exact."""
         if self._repo is None:
             parsed, self._repo = self.loader._parse_overrides_and_create_caching_repo(
                 self.name, self.hydra_overrides + list(overrides))

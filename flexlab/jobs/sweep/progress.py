@@ -60,6 +60,7 @@ class SweepProgress(Callback):
     """Registered in ``conf/config.yaml`` under ``hydra.callbacks.sweep_progress``: a line after each sweep job."""
 
     def on_job_end(self, config: DictConfig, job_return: Any = None, **kwargs: Any) -> None:
+        """Print the sweep's progress line after a multirun's job; never fail the job for it."""
         try:
             if HydraConfig.get().mode != RunMode.MULTIRUN:
                 return

@@ -55,7 +55,7 @@ def _write_report(folder: runfiles.SweepFolder, primary: str, title: str | None,
     jobs = folder.jobs()
     finished = [jobs[n].root for n, status in zip(table.frame["job"], table.frame["status"])
                 if status == "ok" and n in jobs]  # their loop gives the figures' units
-    # Half of them drawn in a forked process (each takes ~0.5-1 s; the submitting process has the machine).
+    # Half of them drawn in a forked process (a figure is slow to lay out; the submitting process has the machine).
     figures = write_figures(sweep_figs.sweep_figures(table, metrics, primary, labels.loop_units(finished)),
                             folder.figures, fork=True)
     runfiles.write_text(folder.report, sweep_report(table, primary, figures, title or _title(folder),

@@ -57,10 +57,12 @@ def tradeoff_figure(tuning, ax=None, label: str | None = None):
 
 
 def close(fig) -> None:
+    """Free the figure once written (matplotlib keeps every open figure)."""
     plt.close(fig)
 
 
 def search_table(search) -> str:
+    """The searched gains and their ranges, as a markdown table."""
     return table(["gain", "low", "high", "scale"],
                  [(f"`controller.{k}`", fmt(r.low), fmt(r.high), "log" if r.log else "linear")
                   for k, r in search.items()])
@@ -77,6 +79,7 @@ def trials_table(tuning, limit: int = 10) -> str:
 
 
 def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/tradeoff.png") -> str:
+    """The tuning report: the search, its outcome, the chosen gains, the best trials, the trade-off figure, timing."""
     cfg, s = tuning.cfg, tuning.settings
     statuses = {}
     for r in tuning.rows:

@@ -63,9 +63,11 @@ class Tuning:
 
     @property
     def frame(self) -> pd.DataFrame:
+        """Every trial as a row of a table (``trials.parquet``)."""
         return pd.DataFrame(self.rows)
 
     def best_gains(self) -> dict[str, float] | None:
+        """The chosen trial's gains by name (None: no trial was feasible)."""
         return None if self.best is None else {name: self.best[gain_column(name)] for name in self.search}
 
 
@@ -135,6 +137,7 @@ class Evaluator:
         self.build_time_s = time.perf_counter() - start
 
     def params(self, gains: dict[str, float]) -> np.ndarray:
+        """The loop's runtime-parameter vector with these gains set."""
         return self.loop.with_params({gain_column(k): v for k, v in gains.items()})
 
     def __call__(self, gains: dict[str, float]) -> dict:
@@ -250,10 +253,12 @@ def gain_overrides(gains: dict[str, float]) -> list[str]:
 
 
 def option_name(cfg: FlexlabConfig) -> str:
+    """The controller option the tuned gains are written as (``tuned_<controller>``)."""
     return f"tuned_{cfg.controller.name}"
 
 
 def summary_line(tuning: Tuning) -> str:
+    """The search in one line: trials by status, how many kept the budget, the chosen gains and their numbers."""
     counts = pd.Series([r["status"] for r in tuning.rows]).value_counts().to_dict()
     feasible = sum(r["feasible"] for r in tuning.rows)
     head = f"{len(tuning.rows)} trials ({', '.join(f'{n} {s}' for s, n in counts.items())}; {feasible} within budget)"
