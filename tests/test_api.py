@@ -14,9 +14,9 @@ import pytest
 
 import flexlab
 from flexlab import api
-from flexlab.runs import provenance, runfiles
 from flexlab.config import ConfigError
 from flexlab.jobs.rerender import RERENDERED, main as report_main
+from flexlab.runs import provenance, runfiles
 from tests.support import ROOT
 
 SHORT = ["sim.T=2", "metrics.final_window_s=1"]

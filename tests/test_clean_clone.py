@@ -15,9 +15,8 @@ import re
 
 import pytest
 
-from tests.support.clone import porcelain, run, snapshot_clone
-
 from flexlab.bench.run import SECTIONS
+from tests.support.clone import porcelain, run, snapshot_clone
 
 SHORT = ["sim.T=2", "metrics.final_window_s=1", "run.figures=false"]
 SKIPPED = {"hydra/launcher=ray_local": "starting a Ray instance takes ~30 s",

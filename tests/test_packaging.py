@@ -19,9 +19,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from tests.support.clone import snapshot_clone
 from flexlab.runs import provenance, runfiles
 from tests.support import ROOT
+from tests.support.clone import snapshot_clone
 
 SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1"]
 DATA_SUFFIXES = {".yaml", ".c", ".h"}

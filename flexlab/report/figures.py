@@ -21,8 +21,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import LogFormatter  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import LogFormatter  # noqa: E402
 
 from flexlab.runs import lifeline, runfiles  # noqa: E402
 from flexlab.sim.result import SimResult  # noqa: E402

@@ -29,8 +29,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
 
-from flexlab.runs import provenance, runfiles, runlock
 from flexlab.config.schema import FlexlabConfig
+from flexlab.runs import provenance, runfiles, runlock
 
 INVALID = "invalid"
 ERROR = "error"

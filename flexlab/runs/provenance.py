@@ -14,13 +14,13 @@ them would make every run after the first publication dirty.
 from __future__ import annotations
 
 import dataclasses
-from datetime import datetime, timezone
 import hashlib
 import json
 import platform
 import socket
 import subprocess
 import sys
+from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 from typing import Any

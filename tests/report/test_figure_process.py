@@ -9,8 +9,7 @@ import pytest
 
 from flexlab import config
 from flexlab.jobs.run import simulate
-from flexlab.report import figures as figs
-from flexlab.report import figure_process
+from flexlab.report import figure_process, figures as figs
 from flexlab.report.figure_process import FigureProcess
 
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -10,12 +10,11 @@ import pytest
 
 import flexlab
 from flexlab import config
+from flexlab.jobs.montecarlo import runner, summary as mc_summary
 from flexlab.jobs.run import simulate
-from flexlab.runs import runfiles
-from flexlab.jobs.montecarlo import runner
-from flexlab.jobs.montecarlo import summary as mc_summary
-from flexlab.report.markdown import table
 from flexlab.jobs.sweep.report import write_sweep_report
+from flexlab.report.markdown import table
+from flexlab.runs import runfiles
 
 SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1", "run.figures=false"]
 JOBS = [["controller.c1=4.5", "claims.signal_bounds.states=50"],     # complete, bounded

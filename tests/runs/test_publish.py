@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from tests.support.clone import git, porcelain, run, snapshot_clone
 from flexlab.runs import runfiles
+from tests.support.clone import git, porcelain, run, snapshot_clone
 
 SHORT = ["sim.T=2", "metrics.final_window_s=1"]
 

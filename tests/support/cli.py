@@ -9,7 +9,6 @@ from pathlib import Path
 from tests.support import ROOT
 
 
-
 def run_flexlab(*args: str, run_dir: Path, timeout: float = 120) -> subprocess.CompletedProcess:
     """``python -m flexlab ARGS hydra.run.dir=RUN_DIR`` from the project root."""
     return subprocess.run([sys.executable, "-m", "flexlab", *args, f"hydra.run.dir={run_dir}"],

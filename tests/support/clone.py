@@ -11,7 +11,6 @@ from pathlib import Path
 from tests.support import ROOT
 
 
-
 def git(*args: str, cwd: Path) -> str:
     return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, check=True).stdout
 

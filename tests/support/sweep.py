@@ -6,7 +6,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-
 # Tiny jobs: 2-s horizon, metrics over the last second, no figures.
 TINY = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1", "run.figures=false"]
 

@@ -19,13 +19,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from flexlab.jobs.run import simulate
+from flexlab.analysis.complexity import StepSize, law_sizes
 from flexlab.claims.claim import Claim
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
 from flexlab.claims.crosscheck import crosscheck_sim, recheck
-from flexlab.analysis.complexity import StepSize, law_sizes
 from flexlab.config.schema import ComparisonConfig, FlexlabConfig
 from flexlab.config.validate import ConfigError
+from flexlab.jobs.run import simulate
 from flexlab.metrics import compute_metrics
 from flexlab.sim.integrate import Simulator
 from flexlab.system import resolve

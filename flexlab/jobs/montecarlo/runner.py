@@ -25,15 +25,15 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
-from flexlab.runs import lifeline, runfiles
 from flexlab.claims.run_claims import sups_over_bounds, within_bounds, worst_signal
 from flexlab.config.schema import FlexlabConfig
-from flexlab.metrics import compute_metrics
-from flexlab.model.observer import per_block
-from flexlab.runs.provenance import config_hash
 from flexlab.jobs.montecarlo import summary
 from flexlab.jobs.montecarlo.ray_backend import RayCluster
 from flexlab.jobs.montecarlo.samples import Sample, draw_samples
+from flexlab.metrics import compute_metrics
+from flexlab.model.observer import per_block
+from flexlab.runs import lifeline, runfiles
+from flexlab.runs.provenance import config_hash
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
 from flexlab.sim.closed_loop import ClosedLoop

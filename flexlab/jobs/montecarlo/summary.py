@@ -11,11 +11,11 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from flexlab.runs import runfiles
 from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval
 from flexlab.config.schema import FlexlabConfig
 from flexlab.report.markdown import fmt, table as md_table
 from flexlab.report.run_report import config_yaml, configuration_section
+from flexlab.runs import runfiles
 
 FIGURE = "fraction_bounded.png"
 

@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from flexlab.runs import jobstate, runfiles, runlock
 from flexlab.claims import Claim, judge_run
 from flexlab.claims.crosscheck import CrossCheck, compare, crosscheck_sim
 from flexlab.config.schema import FlexlabConfig
@@ -24,6 +23,7 @@ from flexlab.metrics import compute_metrics
 from flexlab.report.claims_report import crosscheck_section, observer_section, verdict_table
 from flexlab.report.figure_process import FigureProcess
 from flexlab.report.run_report import config_yaml, run_report
+from flexlab.runs import jobstate, runfiles, runlock
 from flexlab.sim import ClosedLoop, SimResult, build_closed_loop
 from flexlab.sim.integrate import Simulator
 

@@ -30,8 +30,8 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from flexlab.runs import provenance, publish, runfiles, runguard
 from flexlab.jobs.sweep import plan
+from flexlab.runs import provenance, publish, runfiles, runguard
 
 SHOWN = 10  # invalid jobs listed in the error
 REPORT_INPUTS = ".report_inputs.json"  # what the sweep report in the folder was made from

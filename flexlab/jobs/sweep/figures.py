@@ -25,9 +25,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from flexlab.report.figures import plain_log_ticks  # noqa: E402
 from flexlab.jobs.sweep.aggregate import SweepTable, is_number  # noqa: E402
 from flexlab.jobs.sweep.labels import key_label, metric_label  # noqa: E402
+from flexlab.report.figures import plain_log_ticks  # noqa: E402
 
 MAX_LINES = 8
 LOG_SPAN = 30.0  # values (outliers aside) spanning this factor or more get a log axis

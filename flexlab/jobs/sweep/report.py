@@ -14,13 +14,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from flexlab.runs import runfiles, runlock
-from flexlab.report.markdown import fmt, table as md_table
-from flexlab.report.figures import write_figures
-from flexlab.jobs.sweep import figures as sweep_figs
-from flexlab.jobs.sweep import labels
-from flexlab.jobs.sweep import plan
+from flexlab.jobs.sweep import figures as sweep_figs, labels, plan
 from flexlab.jobs.sweep.aggregate import CLAIM_PREFIX, SweepTable, claim_detail, numeric_metrics, sweep_table
+from flexlab.report.figures import write_figures
+from flexlab.report.markdown import fmt, table as md_table
+from flexlab.runs import runfiles, runlock
 
 PRIMARY_METRIC = "max_abs_s1_final"
 RANKED = 3  # best and worst configurations shown

@@ -7,18 +7,16 @@ import sys
 
 import pytest
 
-from flexlab.jobs.compare import comparison as compare
-from flexlab.jobs.compare import report as compare_report
 from flexlab import config
-from flexlab.runs import runfiles
+from flexlab.analysis.complexity import StepSize, law_sizes
 from flexlab.claims.claim import Verdict
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
-from flexlab.analysis.complexity import StepSize, law_sizes
 from flexlab.config.schema import ComparisonConfig, ComparisonVariant
 from flexlab.config.validate import ConfigError
+from flexlab.jobs.compare import comparison as compare, report as compare_report
+from flexlab.runs import runfiles
 from flexlab.system import resolve
 from tests.support import ROOT
-
 
 
 def sizes_of(controller):

@@ -8,6 +8,7 @@ import sys
 
 import pytest
 import yaml
+
 from tests.support import ROOT
 
 SMALL = ["+experiment=scenarios", "sim.T=2", "metrics.final_window_s=1", "comparison.mismatch=[]",

@@ -9,11 +9,10 @@ import pytest
 import yaml
 
 from flexlab import config
-from flexlab.jobs.fair import equal_effort as fair
-from flexlab.jobs.fair import report as fair_report
 from flexlab.claims.claim import Verdict
 from flexlab.claims.comparison import p7_superiority
 from flexlab.config import ConfigError
+from flexlab.jobs.fair import equal_effort as fair, report as fair_report
 
 SMALL = ["fair.cases=[{label: paper, experiment: baselines, budgets: [15.5, 155.0], "
          "overrides: ['comparison.mismatch=[0.2]']}]", "fair.trials=3", "fair.startup_trials=2", "sim.T=2",

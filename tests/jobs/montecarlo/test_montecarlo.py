@@ -18,8 +18,7 @@ from flexlab import config
 from flexlab.claims.claim import Verdict
 from flexlab.claims.run_claims import sups_over_bounds
 from flexlab.claims.semiglobal import judge_semiglobal, wilson_interval
-from flexlab.jobs.montecarlo import runner
-from flexlab.jobs.montecarlo import summary as mc_summary
+from flexlab.jobs.montecarlo import runner, summary as mc_summary
 from flexlab.jobs.montecarlo.samples import draw_samples
 from flexlab.jobs.run import simulate
 from flexlab.runs import runfiles

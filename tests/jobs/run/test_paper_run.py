@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from flexlab.jobs.run import simulate
-from flexlab.runs import runfiles
 from flexlab.report import figures as figs
-import os
+from flexlab.runs import runfiles
 
 # Independent implementation of the spec (LSODA, rtol 1e-9), t in [15, 20] s.
 REFERENCE_MAX_ABS_S1 = 0.1076

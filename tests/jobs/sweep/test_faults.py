@@ -13,8 +13,8 @@ import pandas as pd
 from flexlab import config
 from flexlab.jobs.run import simulate
 from flexlab.runs import provenance, runfiles
-from tests.support.processes import kill_group, start_paused, wait_paused
 from tests.support import ROOT
+from tests.support.processes import kill_group, start_paused, wait_paused
 from tests.support.sweep import TINY, flexlab
 
 

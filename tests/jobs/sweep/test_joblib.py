@@ -10,11 +10,10 @@ import pandas as pd
 import pytest
 
 from flexlab import config
-from flexlab.runs import provenance, runfiles
-from flexlab.jobs.sweep import aggregate
-from flexlab.jobs.sweep import plan as sweep_plan
 from flexlab.jobs.rerender import main as report_main
+from flexlab.jobs.sweep import aggregate, plan as sweep_plan
 from flexlab.jobs.sweep.report import ranked, write_sweep_report
+from flexlab.runs import provenance, runfiles
 from tests.support.sweep import TINY, flexlab
 
 # c1=20 with tau3=0.01 diverges before t = 2 s (at 1.16 s; c1=4 does not); tau3=-1 is rejected by validation

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import os
 
-from flexlab.runs import runfiles
 from flexlab.jobs.sweep.plan import BASIC_SWEEPER
 from flexlab.jobs.sweep.progress import duration, progress_line
+from flexlab.runs import runfiles
 
 
 def make_sweep(root, finished_before: int, finished_now: int, started: int, start: float) -> None:

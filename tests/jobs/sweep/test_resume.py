@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 from omegaconf import OmegaConf
 
-from flexlab.runs import provenance, runfiles
 from flexlab.jobs.sweep import callback, plan
+from flexlab.runs import provenance, runfiles
 from tests.support.sweep import TINY, flexlab
 
 

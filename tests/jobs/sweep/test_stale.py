@@ -10,8 +10,8 @@ import sys
 
 import pandas as pd
 
-from flexlab.runs import provenance, runfiles
 from flexlab.jobs.rerender import main as report_main
+from flexlab.runs import provenance, runfiles
 from tests.support.processes import kill_group, start_paused, wait_paused
 from tests.support.sweep import TINY, flexlab
 

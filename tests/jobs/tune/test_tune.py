@@ -14,12 +14,12 @@ import pytest
 import yaml
 
 from flexlab import config
-from flexlab.jobs.run import simulate
-from flexlab.jobs.tune import search as tune
 from flexlab.config import ConfigError
 from flexlab.config.errors import one_line
-from tests.support import ROOT
+from flexlab.jobs.run import simulate
+from flexlab.jobs.tune import search as tune
 from flexlab.system import resolve
+from tests.support import ROOT
 
 SHORT = ["sim.T=2", "metrics.final_window_s=1"]
 
