@@ -8,12 +8,12 @@ the tuned gains files and the report.
 from __future__ import annotations
 
 from flexlab.jobs.base import Job, JobKind, say
-from flexlab.jobs.fair import equal_effort
 
 
 def run_fair(job: Job) -> str:
     """Tune and compare every case at every budget, write the job folder, one line per P7 at equal effort."""
-    from flexlab.jobs.fair import report  # matplotlib: only a fair comparison pays for it
+    # pandas, optuna, matplotlib: only a fair comparison pays for them, not every python -m flexlab
+    from flexlab.jobs.fair import equal_effort, report
 
     result = equal_effort.run(job.cfg.fair, job.compose, job.folder, job.overrides, log=say)
     report.write(result, job.folder, job.overrides)

@@ -7,12 +7,12 @@
 from __future__ import annotations
 
 from flexlab.jobs.base import Job, JobKind, say
-from flexlab.jobs.tune import search
 
 
 def run_tuning(job: Job) -> str:
     """Search (or resume) the gains and write the job folder; ``no feasible trial`` if none kept the budget."""
-    from flexlab.jobs.tune import report  # matplotlib: only a tuning job pays for it
+    # pandas, optuna, matplotlib: only a tuning job pays for them, not every python -m flexlab
+    from flexlab.jobs.tune import report, search
 
     tuning = search.run(job.cfg, job.folder)
     report.write(tuning, job.folder, overrides=job.overrides)
