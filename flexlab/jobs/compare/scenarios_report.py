@@ -118,41 +118,66 @@ def crosscheck_section(sc) -> list[str]:
             table(["scenario", "variants cross-checked", "fragile verdicts", "unconfirmed verdicts"], rows), ""]
 
 
+METRIC_SECTIONS = (("max_abs_s1_final", "Final-window max |s1| [rad]"), ("rms_s1_final", "Final-window RMS s1 [rad]"),
+                   ("max_abs_u", "max |u| over the run [N m]"))
+
+
+def _opening(sc) -> list[str]:
+    """Title, what every scenario shares, and each scenario's own settings."""
+    first = next(iter(sc.comparisons.values()))
+    cfg = next(iter(first.outcomes.values())).cfg
+    gains = (f"tuned gains from `{sc.settings.tuned_gains}` for {', '.join(sc.gains) or 'no variant'}; the others at "
+             "their options' gains" if sc.settings.tuned_gains else "every variant at its option's gains")
+    return [f"# flexlab comparison across scenarios: {cfg.run.name}", "",
+            f"Plant `{cfg.plant.name}`, reference `{cfg.reference.kind}`, T = {cfg.sim.T:g} s, final window "
+            f"{cfg.metrics.final_window_s:g} s, sim.integrator {cfg.sim.integrator} rtol {cfg.sim.rtol:g}; {gains}. "
+            f"The claims speak about `{first.claimed}`. Each scenario is a complete comparison (metrics, P6–P8) in "
+            "`scenarios/<name>/report.md` of the job folder.", "", "## Scenarios", "",
+            table(["scenario", "settings"], [(s, describe(next(iter(c.outcomes.values())).cfg))
+                                              for s, c in sc.comparisons.items()]), ""]
+
+
+def _gains_section(sc) -> list[str]:
+    """The tuned gains each variant ran with (nothing when every variant ran at its option's gains)."""
+    if not sc.gains:
+        return []
+    return ["## Tuned gains", "", table(["variant", "gains"], [(label, ", ".join(
+        f"`{k}` = {v:.6g}" for k, v in g.items())) for label, g in sc.gains.items()]), ""]
+
+
+def _winners_section(sc, won: dict[str, dict[str, str | None]]) -> list[str]:
+    """Per scenario: the best variant on each metric, and the verdicts of P7 and P8."""
+    first = next(iter(sc.comparisons.values()))
+    p7_ids = [c for c in first.claims if c.id.startswith("P7")]
+    return ["## Who wins where", "",
+            "Lowest value among the runs that finished, per scenario; P7 and P8 as in each scenario's comparison.", "",
+            table(["scenario", *(f"best {h}" for h in WINNER_METRICS.values()),
+                   *(f"{c.id} ({c.statement.rsplit(' vs ', 1)[-1]})" for c in p7_ids), "P8"],
+                  [(s, *(won[s][k] or "none finished" for k in WINNER_METRICS),
+                    *(_verdict(c) for c in comp.claims if c.id.startswith("P7")),
+                    next(f"**{c.verdict.value}**" for c in comp.claims if c.id == "P8"))
+                   for s, comp in sc.comparisons.items()]), ""]
+
+
+def _metric_section(sc, won: dict[str, dict[str, str | None]], key: str, title: str) -> list[str]:
+    """One metric, scenario by variant, the best of each scenario in bold."""
+    labels = list(next(iter(sc.comparisons.values())).outcomes)
+    rows = []
+    for s, comp in sc.comparisons.items():
+        metrics = comp.variant_metrics()
+        rows.append([s, *(("**" + _cell(metrics[label], key) + "**") if won[s][key] == label
+                          else _cell(metrics[label], key) for label in labels)])
+    return [f"## {title}", "", "Bold: the best in that scenario.", "", table(["scenario", *labels], rows), ""]
+
+
 def markdown(sc, overrides: Iterable[str] = ()) -> str:
     """The report across scenarios: the scenarios, tuned gains, who wins where, each metric per scenario, timing."""
     first = next(iter(sc.comparisons.values()))
     cfg = next(iter(first.outcomes.values())).cfg
-    labels = list(first.outcomes)
     won = winners(sc)
-    gains = (f"tuned gains from `{sc.settings.tuned_gains}` for {', '.join(sc.gains) or 'no variant'}; the others at "
-             "their options' gains" if sc.settings.tuned_gains else "every variant at its option's gains")
-    lines = [f"# flexlab comparison across scenarios: {cfg.run.name}", "",
-             f"Plant `{cfg.plant.name}`, reference `{cfg.reference.kind}`, T = {cfg.sim.T:g} s, final window "
-             f"{cfg.metrics.final_window_s:g} s, sim.integrator {cfg.sim.integrator} rtol {cfg.sim.rtol:g}; {gains}. "
-             f"The claims speak about `{first.claimed}`. Each scenario is a complete comparison (metrics, P6–P8) in "
-             "`scenarios/<name>/report.md` of the job folder.", "", "## Scenarios", "",
-             table(["scenario", "settings"], [(s, describe(next(iter(c.outcomes.values())).cfg))
-                                               for s, c in sc.comparisons.items()]), ""]
-    if sc.gains:
-        lines += ["## Tuned gains", "", table(["variant", "gains"], [(label, ", ".join(
-            f"`{k}` = {v:.6g}" for k, v in g.items())) for label, g in sc.gains.items()]), ""]
-    p7_ids = [c for c in first.claims if c.id.startswith("P7")]
-    lines += ["## Who wins where", "",
-              "Lowest value among the runs that finished, per scenario; P7 and P8 as in each scenario's comparison.", "",
-              table(["scenario", *(f"best {h}" for h in WINNER_METRICS.values()),
-                     *(f"{c.id} ({c.statement.rsplit(' vs ', 1)[-1]})" for c in p7_ids), "P8"],
-                    [(s, *(won[s][k] or "none finished" for k in WINNER_METRICS),
-                      *(_verdict(c) for c in comp.claims if c.id.startswith("P7")),
-                      next(f"**{c.verdict.value}**" for c in comp.claims if c.id == "P8"))
-                     for s, comp in sc.comparisons.items()]), ""]
-    for key, title in (("max_abs_s1_final", "Final-window max |s1| [rad]"), ("rms_s1_final", "Final-window RMS s1 [rad]"),
-                       ("max_abs_u", "max |u| over the run [N m]")):
-        rows = []
-        for s, comp in sc.comparisons.items():
-            metrics = comp.variant_metrics()
-            rows.append([s, *(("**" + _cell(metrics[label], key) + "**") if won[s][key] == label
-                              else _cell(metrics[label], key) for label in labels)])
-        lines += [f"## {title}", "", "Bold: the best in that scenario.", "", table(["scenario", *labels], rows), ""]
+    lines = [*_opening(sc), *_gains_section(sc), *_winners_section(sc, won)]
+    for key, title in METRIC_SECTIONS:
+        lines += _metric_section(sc, won, key, title)
     lines += crosscheck_section(sc)
     lines += ["## Figure", "", "![scenarios](figures/scenarios.png)", "",
               "## Timing", "", table(["stage", "seconds"], sc.timings.items()), "",

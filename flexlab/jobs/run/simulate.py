@@ -149,12 +149,11 @@ def write_complete(outcome: RunOutcome, folder: Path) -> runfiles.RunFolder:
 
     Raises :class:`flexlab.runs.runlock.FolderBusy` if another process is writing the folder.
     """
-
     folder = Path(folder)
     with runlock.FolderLock(folder):
         runfiles.remove_stale_tmp(folder)
         jobstate.begin(folder)
         run = write(outcome, folder, overrides=outcome.overrides)
         jobstate.record_provenance(folder, outcome.cfg, complete=True, status=outcome.metrics["status"],
-                              wall_time_s=sum(outcome.timings.values()), overrides=outcome.overrides)
+                                   wall_time_s=sum(outcome.timings.values()), overrides=outcome.overrides)
     return run
