@@ -36,6 +36,7 @@ def copy_of(folder: Path, tmp_path: Path) -> Path:
     return Path(shutil.copytree(folder, tmp_path / folder.name))
 
 
+@pytest.mark.slow
 def test_run_gives_frame_metrics_and_claims(written):
     outcome, _ = written
     assert outcome.metrics["status"] == "ok" and outcome.frame["t"].iloc[-1] == pytest.approx(2.0)
@@ -58,6 +59,7 @@ def test_load_reads_back_what_write_wrote(written):
     assert record["complete"] is True and record["status"] == "ok"
 
 
+@pytest.mark.slow
 def test_load_reads_a_folder_written_by_the_command_line(tmp_path):
     run_dir = tmp_path / "cli"
     out = subprocess.run([sys.executable, "-m", "flexlab", *PAPER, "controller=eso", "run.figures=false",
@@ -129,6 +131,7 @@ def docs_blocks() -> list[str]:
     return re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "api.md").read_text(), re.S)
 
 
+@pytest.mark.slow
 def test_the_examples_of_docs_api_run_as_written(tmp_path, monkeypatch, capsys):
     """Every ```python block of docs/api.md, in order, in one namespace, from a folder holding the docs'
     example config folder; flexlab.run gets the 2-s horizon on top of each call's overrides."""
@@ -157,6 +160,7 @@ def test_the_examples_of_docs_api_run_as_written(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "runs" / "paper_eso" / runfiles.PROVENANCE).exists()
 
 
+@pytest.mark.slow
 def test_report_rerenders_a_run_folder_from_its_files(tmp_path, capsys):
     outcome = flexlab.run([*PAPER, "run.figures=false"])
     folder = tmp_path / "run"

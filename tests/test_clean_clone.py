@@ -2,10 +2,10 @@
 
 The commands are read from README.md's ```bash blocks at test time, shortened where they allow it
 (2-s horizon, no per-job figures, tiny robustness grids and scenario lists, 2 Monte Carlo samples in the
-job's process, 2-trial tuning searches, a 100-run benchmark Monte Carlo), so a new command in the README is tested too (~100 s in all).  Skipped,
-each for a reason: the Ray and SLURM launcher lines (a Ray instance takes ~30 s to start, the others need
+job's process, 2-trial tuning searches, a 100-run benchmark Monte Carlo), so a new command in the README is tested too.  Skipped,
+each for a reason: the Ray and SLURM launcher lines (a Ray instance is slow to start, the others need
 a cluster); the full benchmark (`python -m flexlab.bench`, minutes; its `--quick` form runs); the README's
-9-job example sweep (25 s here), since the sweep that matters is one with a publish folder: the ablations,
+9-job example sweep, since the sweep that matters is one with a publish folder: the ablations,
 a README table rather than a bash block, so one runs here on a 2-job grid; `pip` and `pytest`.
 """
 
@@ -19,7 +19,7 @@ from flexlab.bench.run import SECTIONS
 from tests.support.clone import porcelain, run, snapshot_clone
 
 SHORT = ["sim.T=2", "metrics.final_window_s=1", "run.figures=false"]
-SKIPPED = {"hydra/launcher=ray_local": "starting a Ray instance takes ~30 s",
+SKIPPED = {"hydra/launcher=ray_local": "starting a Ray instance is slow",
            "hydra/launcher=ray_cluster": "needs a Ray cluster",
            "hydra/launcher=slurm": "needs SLURM",
            "controller.c1=3.5,4.5,5.5 controller.tau4=1,2,3": "9 jobs; the ablation below is the sweep that publishes"}
@@ -73,6 +73,7 @@ def test_readme_commands_are_found(clone):
     assert "python -m flexlab.bench --quick" in commands
 
 
+@pytest.mark.slow
 def test_readme_commands_leave_the_clone_clean(clone):
     assert porcelain(clone) == ""
     commands = readme_commands((clone / "README.md").read_text()) + EXTRA

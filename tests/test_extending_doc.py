@@ -71,6 +71,7 @@ def test_the_files_the_guide_shows_are_the_example_files():
         assert text == (ROOT / name).read_text(), f"docs/extending.md shows another {name}"
 
 
+@pytest.mark.slow
 def test_the_documented_run_judges_the_observer_claims(tmp_path):
     done, run = run_documented("run", tmp_path)
     assert "flexlab: paper: status=ok" in done.stdout
@@ -92,6 +93,7 @@ def test_the_documented_run_judges_the_observer_claims(tmp_path):
     assert implementation == {"plant": "flexlab.model.flexible_joint", "controller": "my_pid"}
 
 
+@pytest.mark.slow
 def test_the_documented_state_feedback_run_has_no_estimator_claims(tmp_path):
     done, run = run_documented("state", tmp_path)
     assert json.loads((run / "metrics.json").read_text())["status"] == "ok"
@@ -105,6 +107,7 @@ def test_the_documented_state_feedback_run_has_no_estimator_claims(tmp_path):
     assert "P1=not applicable" in done.stdout
 
 
+@pytest.mark.slow
 def test_the_documented_comparison_runs_the_users_experiment_and_option(tmp_path):
     """The experiment and the variants' option come from the user's folder: the variants must be
     composed with the command line's hydra.searchpath (they were not, and this stopped with

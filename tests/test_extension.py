@@ -65,6 +65,7 @@ def test_toy_plant_and_controller_run_through_pipeline_claims_and_report(user_co
     assert (run.figures / "plant_states.png").exists()
 
 
+@pytest.mark.slow
 def test_toy_parts_refuse_the_built_in_ones_naming_both(user_conf):
     with pytest.raises(ConfigError, match="controller 'nn_dsc' does not support plant 'rigid'"):
         resolve(compose(user_conf, "plant=rigid"))
@@ -74,6 +75,7 @@ def test_toy_parts_refuse_the_built_in_ones_naming_both(user_conf):
         compose(user_conf, "plant=rigid", "controller=pd_gravity", "plant.I=-1")
 
 
+@pytest.mark.slow
 def test_toy_parts_run_from_the_command_line_as_a_plugin(user_conf, tmp_path):
     env = dict(os.environ, FLEXLAB_PLUGINS="tests.support.extension_plugin",
                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))

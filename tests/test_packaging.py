@@ -107,6 +107,7 @@ def only_run(folder: Path) -> Path:
     return runs[0]
 
 
+@pytest.mark.slow
 def test_the_wheel_holds_code_c_sources_and_every_config(installed):
     _, wheel, clone = installed
     names = set(zipfile.ZipFile(wheel).namelist())
@@ -116,6 +117,7 @@ def test_the_wheel_holds_code_c_sources_and_every_config(installed):
     assert not any(n.endswith("py.typed") for n in names)
 
 
+@pytest.mark.slow
 def test_the_installed_wheel_runs_from_any_folder_with_the_editable_numbers(installed, tmp_path):
     python, _, _ = installed
     where = run_in(python, tmp_path / "probe", "-c", "import flexlab, flexlab.config as c; "
@@ -136,6 +138,7 @@ def test_the_installed_wheel_runs_from_any_folder_with_the_editable_numbers(inst
         runfiles.read_json(editable / runfiles.PROVENANCE)["config_hash"]
 
 
+@pytest.mark.slow
 def test_the_installed_wheel_lists_and_runs_a_users_config_folder(installed, tmp_path):
     python, _, clone = installed
     mine = f"hydra.searchpath=[file://{clone / 'docs' / 'examples' / 'my_conf'}]"

@@ -74,6 +74,7 @@ def test_hull_of_a_function_with_several_varying_entries():
     assert hull.hull_violation == 0.0
 
 
+@pytest.mark.slow
 def test_paper_gain_A_not_hurwitz_but_vertices_are_and_lmi_certifies():
     claims = by_id(judge_design(typed()))
     assert claims["P1"].verdict is Verdict.FAILS
@@ -125,6 +126,7 @@ def test_two_hurwitz_vertices_without_a_common_lyapunov_function_are_not_certifi
     assert max(lmi.vertex_max_real) < 0 and lmi.status == "infeasible"
 
 
+@pytest.mark.slow
 def test_norm_bound_numbers_are_those_of_the_lyapunov_equation():
     L = placed_gain([-16.0, -17.0, -18.0, -19.0], FORM, PAPER)
     A = error_matrix(L, FORM)
@@ -154,6 +156,7 @@ def test_placed_gain_puts_the_linearisation_poles_where_asked():
     assert np.allclose(np.sort(eig.real), sorted(poles), atol=1e-6) and np.allclose(eig.imag, 0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_placed_gain_makes_P1_hold_and_paper_gain_fails():
     assert by_id(judge_design(typed()))["P1"].verdict is Verdict.FAILS
     placed = by_id(judge_design(typed("observer.gain=placed")))

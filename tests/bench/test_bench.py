@@ -15,6 +15,7 @@ def routes():
             "python_control": control_run(cfg, repeat=1)}
 
 
+@pytest.mark.slow
 def test_three_routes_agree_on_the_headline_metric(routes):
     ref = routes["flexlab"]["paper"]["max_abs_s1_final"]
     assert ref == pytest.approx(0.1076, rel=2e-3)  # spec §4's independent implementation

@@ -96,6 +96,7 @@ def test_metrics_agree_relatively_or_below_the_absolute_floor():
     assert agree(None, float("nan"), 1e-4, 1e-8) and not agree(None, 1.0, 1e-4, 1e-8)
 
 
+@pytest.mark.slow
 def test_every_variant_of_a_comparison_is_cross_checked(tmp_path):
     labels = {"nn_dsc": ["controller=nn_dsc"], "eso": ["controller=eso"]}
     configs = {label: typed(*o, "sim.crosscheck=bdf") for label, o in labels.items()}
@@ -116,6 +117,7 @@ def test_every_variant_of_a_comparison_is_cross_checked(tmp_path):
     assert set(runfiles.read_json(out.summary)["crosscheck"]) == {"nn_dsc", "eso"}
 
 
+@pytest.mark.slow
 def test_a_p7_verdict_the_second_runs_reverse_is_fragile():
     """P7 judged on each variant's cross-check run: the winner changes, so the verdict is fragile."""
     def outcome(first, second):
@@ -132,6 +134,7 @@ def test_a_p7_verdict_the_second_runs_reverse_is_fragile():
     assert not plain[0].fragile and plain[0].crosscheck["verdict"] == "holds"
 
 
+@pytest.mark.slow
 def test_relative_difference_and_bad_values():
     assert relative_difference(2.0, 1.0) == 0.5 and relative_difference(0.0, 0.0) == 0.0
     assert relative_difference(None, 1.0) is None and relative_difference(float("nan"), 1.0) is None
@@ -143,6 +146,7 @@ def test_relative_difference_and_bad_values():
         config.to_typed(config.compose(["+experiment=montecarlo", "sim.crosscheck=bdf"]))
 
 
+@pytest.mark.slow
 def test_a_sweep_lists_the_jobs_whose_verdicts_are_fragile(tmp_path):
     """Two jobs, both cross-checked: one P4 tolerance far from max|s1|, one between the two integrators' values."""
 

@@ -26,6 +26,7 @@ def verdicts(outcome):
     return {c.id: c for c in outcome.claims}
 
 
+@pytest.mark.slow
 def test_eso_on_the_paper_setup_reproduces_its_figures_and_judges_its_own_estimator(runs):
     eso = runs["eso"]
     assert eso.metrics["max_abs_s1_final"] == pytest.approx(0.02395, rel=1e-3)

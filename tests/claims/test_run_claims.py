@@ -66,6 +66,7 @@ def test_P4_P5_do_not_flip_when_tolerances_are_tightened_tenfold(paper):
     assert by_id(tight.claims)["P4"].value == pytest.approx(by_id(paper.claims)["P4"].value, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_diverged_run_fails_P3_with_the_time():
     out = pipeline.execute(typed("controller.tau3=0.01", "controller.tau4=0.01"))
     assert out.result.status.value == "diverged"
@@ -193,6 +194,7 @@ def test_certify_mode_judges_the_design_only(tmp_path):
     assert not run.timeseries.exists()
 
 
+@pytest.mark.slow
 def test_observer_check_command_writes_claims_without_simulating(tmp_path):
     folder = tmp_path / "oc"
     done = subprocess.run([sys.executable, "-m", "flexlab", "+experiment=observer_check", f"hydra.run.dir={folder}"],

@@ -68,6 +68,7 @@ def _option_values(group: str, option: str) -> dict:
     return _flatten(getattr(config.to_typed(config.compose([f"{group}={option}"])), group), group)
 
 
+@pytest.mark.slow
 def test_every_group_has_options_and_every_experiment_composes_alone():
     assert all(OPTIONS[g] for g in GROUPS) and "paper" in EXPERIMENTS
     for name in EXPERIMENTS:
@@ -81,6 +82,7 @@ def all_deltas(experiment: str) -> set[str]:
             for k in documented_deltas(experiment, section)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("experiment", EXPERIMENTS)
 def test_chosen_options_keep_their_values_or_are_refused(experiment):
     """A pair is refused (one line) by a combination check (resolve), or at composition because the
@@ -140,6 +142,7 @@ def test_an_ablation_sweep_of_nn_dsc_gains_is_refused_for_another_controller(abl
     assert "is not a key of ESOConfig (option 'eso')" in one_line(err.value)
 
 
+@pytest.mark.slow
 def test_cli_run_with_a_swapped_plant_writes_the_values_it_simulated(tmp_path):
     run = tmp_path / "run"
     done = subprocess.run([sys.executable, "-m", "flexlab", "+experiment=paper", "plant=quanser_rotflex", "sim.T=1",

@@ -92,6 +92,7 @@ def test_wrong_type_fails_at_composition():
         paper_config("plant.K=stiff")
 
 
+@pytest.mark.slow
 def test_cli_invalid_value_exits_nonzero_naming_the_key(tmp_path):
     proc = run_flexlab("+experiment=paper", "controller.tau3=0", run_dir=tmp_path)
     assert proc.returncode != 0
@@ -99,6 +100,7 @@ def test_cli_invalid_value_exits_nonzero_naming_the_key(tmp_path):
     assert not (tmp_path / "timeseries.parquet").exists()  # no work was done
 
 
+@pytest.mark.slow
 def test_cli_typo_exits_nonzero_naming_the_key(tmp_path):
     proc = run_flexlab("+experiment=paper", "controller.c5=1", run_dir=tmp_path)
     assert proc.returncode != 0

@@ -79,6 +79,7 @@ def test_the_reference_frequency_check_follows_the_reference():
         resolve(typed("reference=multisine", "scenario=sampled", "scenario.rate_hz=0.5", "sim.dt=2"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("overrides, text", [
     (["scenario=noise", "scenario.rate_hz=1000"], "scenario.rate_hz is not a key of NoiseScenario"),
     (["scenario=sampled", "scenario.rate_hz=0.2"], "the reference's highest frequency 0.1592 Hz"),

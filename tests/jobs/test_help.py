@@ -54,6 +54,7 @@ def page(tmp_path_factory):
     return out.stdout
 
 
+@pytest.mark.slow
 def test_help_lists_every_experiment_and_option_with_its_first_comment(page):
     found = sections(page)
     groups = option_files(CONF)
@@ -73,6 +74,7 @@ def test_help_lists_every_experiment_and_option_with_its_first_comment(page):
     assert "--cfg job" in page and "docs/" in page and "--hydra-help" in page
 
 
+@pytest.mark.slow
 def test_hydra_help_stays_hydras(tmp_path):
     out = flexlab("--hydra-help", cwd=tmp_path)
     assert out.returncode == 0 and out.stdout.startswith("Hydra (") and "== Flags ==" in out.stdout

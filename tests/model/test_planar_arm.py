@@ -118,12 +118,14 @@ def test_one_link_arm_is_the_paper_plant():
     assert arm.state_signal("x1").unit == "rad" and arm.joints == 1
 
 
+@pytest.mark.slow
 def test_one_link_arm_reproduces_the_paper_run(paper_outcome):
     out = pipeline.execute(_one_link("run.figures=false"))
     assert out.metrics["max_abs_s1_final"] == pytest.approx(0.10762, abs=5e-6)
     assert out.metrics["max_abs_s1_final"] == pytest.approx(paper_outcome.metrics["max_abs_s1_final"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_backstepping_on_the_exact_arm_decays_as_designed():
     """V(t) = ½ Σ |z_i|² <= V(0) e^(-2 min(k) t) along the run; both joints track to < 1e-6."""
     out = pipeline.execute(twolink_config("controller=backstepping", "run.figures=false"))
@@ -161,6 +163,7 @@ def test_bad_per_joint_input_names_the_key(override, key):
     assert err.value.key == key
 
 
+@pytest.mark.slow
 def test_bad_per_joint_input_exits_2_in_one_line(tmp_path):
     done = run_flexlab("+experiment=twolink", "plant.lc=[0.5,1.5]", run_dir=tmp_path)
     assert done.returncode == 2

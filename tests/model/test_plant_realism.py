@@ -31,6 +31,7 @@ def test_disturbance_enters_the_configured_equation(channel, row, scale):
     np.testing.assert_allclose(diff, expected, atol=1e-12)  # only the plant row moves: no controller sees d
 
 
+@pytest.mark.slow
 def test_noise_is_seeded_and_feeds_only_the_measurement():
     runs = [pipeline.execute(typed("controller=eso", "scenario=noise", "scenario.noise.std=1e-3", f"scenario.noise.seed={s}",
                                    "sim.T=5", "metrics.final_window_s=2")) for s in (7, 7, 8)]
@@ -78,6 +79,7 @@ QUANSER_VARIANTS = {
 }
 
 
+@pytest.mark.slow
 def test_quanser_preset_variants_match_the_experiment_file():
     """The options tested below are the ones conf/experiment/baselines_quanser.yaml ships, with their gains."""
     cfg = typed("+experiment=baselines_quanser")
@@ -90,6 +92,7 @@ def test_quanser_preset_variants_match_the_experiment_file():
     assert (eso.omega0, eso.omegac) == (400.0, 10.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("label", list(QUANSER_VARIANTS))
 def test_every_controller_tracks_on_the_quanser_preset(label):
     cfg = typed("+experiment=baselines_quanser", *QUANSER_VARIANTS[label])

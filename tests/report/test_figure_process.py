@@ -26,6 +26,7 @@ def _draw(outcome, folder):
     return FigureProcess(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T, folder)
 
 
+@pytest.mark.slow
 def test_the_child_draws_every_figure(outcome, tmp_path):
     job = _draw(outcome, tmp_path)
     assert job.child is not None and job.child.pid != os.getpid()
@@ -36,6 +37,7 @@ def test_the_child_draws_every_figure(outcome, tmp_path):
     assert job.child.exitcode == 0
 
 
+@pytest.mark.slow
 def test_what_a_failing_child_did_not_draw_is_drawn_here(outcome, tmp_path, monkeypatch):
     parent, real = os.getpid(), figs.run_figures
 
@@ -59,6 +61,7 @@ def test_what_a_failing_child_did_not_draw_is_drawn_here(outcome, tmp_path, monk
     assert not list(tmp_path.glob(".*"))  # no temporary file left behind
 
 
+@pytest.mark.slow
 def test_a_single_run_draws_its_figures_while_judging(outcome, tmp_path):
     run = tmp_path / "run"
     late = simulate.execute(outcome.cfg, figures_to=run / "figures")
@@ -87,6 +90,7 @@ def test_log_error_axes_are_labelled_in_plain_text(outcome):
         figs.plt.close(fig)
 
 
+@pytest.mark.slow
 def test_a_child_standing_by_draws_the_next_runs_figures(outcome, tmp_path):
     """stand_by() forks before the run exists; the next FigureProcess sends it the run and it draws every figure."""
     figure_process.stand_by()
@@ -99,6 +103,7 @@ def test_a_child_standing_by_draws_the_next_runs_figures(outcome, tmp_path):
     assert waiting.exitcode == 0
 
 
+@pytest.mark.slow
 def test_a_dead_child_standing_by_costs_no_figure(outcome, tmp_path):
     figure_process.stand_by()
     waiting = figure_process._standing_by.process

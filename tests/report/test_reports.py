@@ -34,6 +34,7 @@ def sweep(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
 def test_a_complete_job_whose_P3_fails_is_listed_with_why(sweep):
     claims = {c["id"]: c for c in runfiles.read_json(sweep / "1" / runfiles.CLAIMS)}
     assert runfiles.read_json(sweep / "1" / runfiles.METRICS)["status"] == "ok" and claims["P3"]["verdict"] == "fails"

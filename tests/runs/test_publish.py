@@ -23,6 +23,7 @@ def head(clone):
     git("clean", "-fdq", "--", "reports", cwd=clone)
 
 
+@pytest.mark.slow
 def test_publish_copies_a_finished_run_to_its_declared_folder(clone, head):
     folder = clone / "experiments" / "runs" / "check"
     made = run("-m", "flexlab", "+experiment=observer_check", "run.publish_dir=reports/observer_check",
@@ -48,6 +49,7 @@ def test_publish_copies_a_finished_run_to_its_declared_folder(clone, head):
     assert record["source_provenance"] == runfiles.read_json(folder / runfiles.PROVENANCE)
 
 
+@pytest.mark.slow
 def test_run_publish_true_publishes_the_complete_run(clone, head, tmp_path):
     target = tmp_path / "pub"
     (target / runfiles.FIGURES).mkdir(parents=True)
@@ -64,6 +66,7 @@ def test_run_publish_true_publishes_the_complete_run(clone, head, tmp_path):
     assert record["source_provenance"]["complete"] is True and record["git"]["dirty"] is False
 
 
+@pytest.mark.slow
 def test_uncommitted_code_is_refused_or_marked(clone, head, tmp_path):
     (clone / "flexlab" / "metrics.py").write_text((clone / "flexlab" / "metrics.py").read_text() + "\n# edited\n")
     folder = tmp_path / "run"
@@ -94,6 +97,7 @@ def test_an_unfinished_result_is_refused(clone, head, tmp_path):
                           f"(no {runfiles.PROVENANCE} or {runfiles.REPORT})\n")
 
 
+@pytest.mark.slow
 def test_a_sweep_publishes_its_report_when_asked(clone, head, tmp_path):
     sweep, target = tmp_path / "sweep", tmp_path / "ablation"
     out = run("-m", "flexlab", "-m", "+experiment=ablate_tau", "controller.tau3=1,3", "controller.tau4=2", *SHORT,

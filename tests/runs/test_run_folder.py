@@ -16,6 +16,8 @@ import pytest
 from flexlab.runs import runfiles
 from tests.support.processes import descendants, kill_group, start_paused, wait_dead, wait_paused
 
+pytestmark = pytest.mark.slow  # every test here runs flexlab in subprocesses or sweeps
+
 SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1"]
 
 

@@ -39,6 +39,7 @@ def paper():
     return cfg, loop, reference
 
 
+@pytest.mark.slow
 def test_rk4_engine_agrees_with_the_adaptive_integrator(paper):
     cfg, loop, reference = paper
     batch = Batch(loop, cfg, engine="rk4", block=4)  # 5 samples: one full block and a padded one
@@ -50,6 +51,7 @@ def test_rk4_engine_agrees_with_the_adaptive_integrator(paper):
     assert got[4]["max_abs_s1_final"] != got[4]["max_abs_s1_final"]  # NaN: the window was never reached
 
 
+@pytest.mark.slow
 def test_rk4_engine_finds_the_bound_crossing_of_an_independent_integrator(paper):
     """K = 25: LSODA on the NumPy loop, the rk4 engine and CVODES cross |X| = bound at the same sample.
 
@@ -73,6 +75,7 @@ def test_rk4_engine_finds_the_bound_crossing_of_an_independent_integrator(paper)
     assert reference[4]["status"] == "diverged" and reference[4]["t_stop"] == got["t_stop"]
 
 
+@pytest.mark.slow
 def test_cvodes_engine_is_simulator_run_in_order(paper):
     cfg, loop, reference = paper
     batch = Batch(loop, cfg, engine="cvodes", workers=2, block=2)
@@ -83,6 +86,7 @@ def test_cvodes_engine_is_simulator_run_in_order(paper):
         assert m["max_abs_s1"] == ref["max_abs_s1"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine", ["rk4", "idas"])
 def test_an_integrator_serves_simulator_and_batch_alike(paper, engine):
     """The same integrator object behind both: the same metrics, sample by sample."""

@@ -32,6 +32,7 @@ def loop():
     return build_closed_loop(paper_config())
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 @pytest.mark.parametrize("name", DRIVERS)
 def test_every_driver_compiles_without_a_warning(name, loop, tmp_path):
@@ -89,6 +90,7 @@ def test_the_c_files_ship_with_the_package():
     assert files and all(any(fnmatch.fnmatch(f, pattern) for pattern in patterns) for f in files)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 def test_debug_build_keeps_its_sources_and_says_where(tmp_path, monkeypatch, capfd):
     """FLEXLAB_DEBUG_BUILD=1: -g -O0, the sources beside the library, its paths on stderr; the same numbers."""

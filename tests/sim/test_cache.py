@@ -85,6 +85,7 @@ def digest_of(library) -> str:
     return hashlib.sha256(library.read_bytes()).hexdigest()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator", ["bdf", "cvodes"])
 @pytest.mark.parametrize("corruption", sorted(CORRUPTIONS))
 def test_a_corrupted_library_is_rebuilt_before_it_is_loaded(cache, integrator, corruption):
@@ -106,6 +107,7 @@ def test_a_truncated_library_would_kill_the_process_that_loads_it(cache, tmp_pat
     assert proc.returncode == -signal.SIGBUS
 
 
+@pytest.mark.slow
 def test_a_library_without_its_digest_is_rebuilt(cache):
     (cache["bdf"].parent / f"{cache['bdf'].name}.sha256").unlink()
     with pytest.warns(UserWarning, match="has no digest beside it; rebuilding it"):
@@ -113,6 +115,7 @@ def test_a_library_without_its_digest_is_rebuilt(cache):
     assert not sim.compiled.cache_hit and tracking == pytest.approx(PAPER_MAX_ABS_S1_FINAL, abs=5e-6)
 
 
+@pytest.mark.slow
 def test_a_verified_library_that_fails_to_load_is_rebuilt(cache):
     library = cache["cvodes"]
     library.write_bytes(b"not a shared library")
@@ -141,6 +144,7 @@ GARBAGE_LINKER = 'out=""; prev=""; for a in "$@"; do [ "$prev" = "-o" ] && out="
                  'echo "garbage, not ELF" > "$out"\n'
 
 
+@pytest.mark.slow
 def test_a_library_that_does_not_load_even_rebuilt_is_one_clear_error(empty_cache, tmp_path, monkeypatch):
     monkeypatch.setenv("CC", fake_compiler(tmp_path, GARBAGE_LINKER))
     with pytest.raises(ConfigError) as first:  # built now: fails at once, nothing to rebuild
@@ -174,6 +178,7 @@ def test_a_cache_that_cannot_be_written_is_one_line(tmp_path, monkeypatch):
     assert sim.backend == "casadi" and tracking == pytest.approx(PAPER_MAX_ABS_S1_FINAL, abs=5e-6)
 
 
+@pytest.mark.slow
 def test_the_command_line_prints_a_failing_compiler_in_one_line(empty_cache, tmp_path, monkeypatch):
     monkeypatch.setenv("CC", fake_compiler(tmp_path, "echo 'cc1: error: garbage option' >&2; exit 4\n"))
     proc = run_flexlab("+experiment=paper", "sim.integrator=bdf", "run.publish_dir=null", run_dir=tmp_path / "run")
@@ -216,6 +221,7 @@ def test_prune_removes_the_unused_then_the_least_recently_used_above_the_size_bo
         assert prune(tmp_path, keep=entries["b"], max_mb=0, max_age_days=30, now=now) == [entries["e"]]
 
 
+@pytest.mark.slow
 def test_a_build_prunes_the_cache_to_its_bound(empty_cache, monkeypatch):
     empty_cache.mkdir()
     stale = make_entry(empty_cache, "stale", 2**20, 1, time.time())

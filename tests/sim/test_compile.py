@@ -28,6 +28,7 @@ def cache(tmp_path, monkeypatch):
 needs_compiler = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 
 
+@pytest.mark.slow
 @needs_compiler
 def test_compiled_and_uncompiled_give_the_same_run(cache):
     cfg = config()
@@ -64,6 +65,7 @@ def test_a_failing_compiler_warns_and_falls_back(cache, monkeypatch):
     assert sim.backend == "casadi" and sim.run().status.value == "ok"
 
 
+@pytest.mark.slow
 @needs_compiler
 def test_second_build_loads_the_cached_library_and_another_structure_compiles_anew(cache):
     cfg = config()

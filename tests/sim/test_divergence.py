@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
@@ -16,6 +17,7 @@ from tests.support.configs import paper_config
 ALL_TAU_FAST = ("controller.tau2=0.01", "controller.tau3=0.01", "controller.tau4=0.01")
 
 
+@pytest.mark.slow
 def test_all_fast_filters_diverge_and_everything_is_still_written(tmp_path):
     proc = run_flexlab("+experiment=paper", *ALL_TAU_FAST, "run.publish_dir=null", run_dir=tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -32,6 +34,7 @@ def test_all_fast_filters_diverge_and_everything_is_still_written(tmp_path):
     assert (run.figures / "fig6_tracking.png").exists()
 
 
+@pytest.mark.slow
 def test_divergence_time_matches_an_independent_integrator():
     """scipy's LSODA with a terminal event on |X| = bound crosses in the same output step."""
     cfg = paper_config(*ALL_TAU_FAST)

@@ -37,6 +37,7 @@ def test_paper_run_matches_cvodes_at_tight_tolerance(paper):
     assert np.max(np.abs(result.signals["u"] - cvodes.signals["u"])) < 1e-5  # signals come from the states
 
 
+@pytest.mark.slow
 def test_paper_run_matches_scipy_dop853_on_the_independent_numpy_loop():
     """An independent referee: scipy's 8th-order DOP853 at rtol 1e-12 on the NumPy right-hand side.
 

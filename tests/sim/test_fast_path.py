@@ -35,6 +35,7 @@ def test_bound_crossing_is_found_at_the_same_sample_by_both_routes():
     assert np.abs(fast.states[:-1]).max() <= 2.0 < np.abs(fast.states[-1]).max()
 
 
+@pytest.mark.slow
 def test_runaway_plant_stops_early_with_finite_data():
     """K = 25 with the paper's gains runs away: diverged at the first sample beyond the bound."""
     sim = simulator()
@@ -46,6 +47,7 @@ def test_runaway_plant_stops_early_with_finite_data():
     assert np.abs(result.states[:-1]).max() <= 1e4 < np.abs(result.states[-1]).max()
 
 
+@pytest.mark.slow
 def test_step_limit_is_per_chunk_as_before():
     """sim.max_num_steps bounds one chunk: the whole-horizon call may exceed it, the chunks do not."""
     limited = simulator("sim.max_num_steps=300").run()  # < the horizon's ~3000 steps, > any chunk's

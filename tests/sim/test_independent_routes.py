@@ -23,6 +23,7 @@ def test_cvodes_and_idas_agree(paper_outcome):
     np.testing.assert_allclose(idas.result.states, paper_outcome.result.states, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_scipy_lsoda_on_the_same_rhs_agrees(paper_outcome):
     cfg = paper_config()
     loop = build_closed_loop(cfg)

@@ -39,6 +39,7 @@ def referee():
     return sol.y.T
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(METHODS))
 def test_paper_run_within_cvodes_accuracy_of_the_referee(name, referee):
     """At the paper's rtol 1e-9 CVODES (BDF) is 1.1e-7 off the referee; the compiled methods as close."""
@@ -66,6 +67,7 @@ def test_same_work_as_cvodes_with_the_same_method(name, rtol):
     assert abs(evaluations / theirs["nfevals"] - 1) < 0.15
 
 
+@pytest.mark.slow
 def test_bdf_takes_large_steps_on_a_stiff_problem_adams_cannot():
     """x' = -k (x - cos t), k = 1e4: BDF follows the slow solution in large steps, Adams is held by stability."""
     cfg, _ = setup("sim.T=2", "metrics.final_window_s=1", "sim.rtol=1e-8", "sim.atol=1e-10")
@@ -134,6 +136,7 @@ CONFIGS = {  # every kind of run the reports make: divergence, NN targets, basel
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(CONFIGS))
 def test_same_verdicts_as_cvodes_across_the_experiments(case):
     """Status, stop time and final-window tracking as CVODES gives them, for both methods."""

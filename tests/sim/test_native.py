@@ -69,6 +69,7 @@ def test_the_config_offers_the_registered_integrators_with_error_control():
         validate(to_typed(compose(["+experiment=paper", "sim.integrator=rk45"])))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", INTEGRATORS)
 def test_exact_solution_of_a_linear_system_on_the_grid(name):
     cfg, _ = setup("sim.rtol=1e-10", "sim.atol=1e-12")
@@ -87,6 +88,7 @@ def test_exact_solution_of_a_linear_system_on_the_grid(name):
         integrator.integrate(np.array([w, a]), np.array([1.0, 0.0, z0]), out[:-1])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", INTEGRATORS)
 def test_diverging_config_stops_in_the_output_step_the_bound_is_crossed(name):
     cfg, loop = setup(f"sim.integrator={name}", *ALL_TAU_FAST)
@@ -102,6 +104,7 @@ def test_diverging_config_stops_in_the_output_step_the_bound_is_crossed(name):
     assert np.abs(result.states[:-1]).max() <= cfg.sim.divergence_bound < np.abs(result.states[-1]).max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", INTEGRATORS)
 def test_step_budget_is_per_chunk_of_the_horizon(name):
     """sim.max_num_steps bounds the steps per sim.chunk_s, as for the SUNDIALS route: a 20-s run with
@@ -128,6 +131,7 @@ def test_step_budget_exhausted_is_failed_with_a_message(name):
     assert result.t[-1] <= result.t_stop
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", INTEGRATORS)
 def test_blow_up_in_finite_time_is_a_step_size_underflow(name):
     """z' = z^2, z(0) = 1 leaves every bound at t = 1, never at a finite sample: the steps shrink to nothing."""
@@ -141,6 +145,7 @@ def test_blow_up_in_finite_time_is_a_step_size_underflow(name):
     np.testing.assert_allclose(states[:, 0], 1 / (1 - grid[:100]), rtol=BLOW_UP_ERROR[name])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", INTEGRATORS)
 def test_right_hand_side_non_finite_past_a_point_is_diverged_there(name):
     """z' = sqrt(0.5 - t) is NaN for t > 0.5: every step past it fails, whatever its size."""
@@ -184,6 +189,7 @@ def test_batch_engine_streams_simulator_metrics_in_order(name):
         np.testing.assert_equal(got, want)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", INTEGRATORS)
 def test_needs_compiled_code(monkeypatch, name):
     with pytest.raises(ConfigError, match="sim.compile"):

@@ -118,6 +118,7 @@ def _sampled(rate: float, counts="null"):
     return Simulator(build_closed_loop(cfg), cfg.sim).run()
 
 
+@pytest.mark.slow
 def test_a_fast_digital_loop_converges_to_the_continuous_one_at_first_order(continuous):
     """Forward Euler and the hold are first order: the error is C h + O(h²), so error · rate agrees at two
     rates (the O(h²) part within 10 %), and at 20 kHz it is below 30 / rate (C ≈ 24 rad s on this loop)."""

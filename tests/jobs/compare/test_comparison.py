@@ -87,6 +87,7 @@ def variant_configs(*extra):
     return {label: config.to_typed(config.compose([*o, *extra])) for label, o in labels.items()}
 
 
+@pytest.mark.slow
 def test_comparison_job_end_to_end(tmp_path):
     settings = ComparisonConfig(variants=[ComparisonVariant(label=l) for l in ("nn_dsc", "backstepping_state", "eso")],
                                 mismatch=[-0.1, 0.2], mismatch_params=["K"])
@@ -131,6 +132,7 @@ def test_invalid_comparison_settings_name_the_key(overrides, key):
         resolve(config.to_typed(config.compose(["+experiment=baselines", *overrides])))
 
 
+@pytest.mark.slow
 def test_cli_runs_the_baselines_experiment(tmp_path):
     """``python -m flexlab +experiment=baselines``: variants composed inside the Hydra app; no publishing
     unless asked (run.publish=true)."""
@@ -146,6 +148,7 @@ def test_cli_runs_the_baselines_experiment(tmp_path):
     assert (tmp_path / "run" / runfiles.REPORT).exists() and not (tmp_path / "pub").exists()
 
 
+@pytest.mark.slow
 def test_cli_refuses_an_order_mismatch_before_running(tmp_path):
     cmd = [sys.executable, "-m", "flexlab", "controller=eso", "reference=smooth_step", "reference.continuity=3",
            f"hydra.run.dir={tmp_path / 'run'}"]

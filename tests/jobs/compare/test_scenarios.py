@@ -31,6 +31,7 @@ def job(tmp_path_factory):
     return folder / "run"
 
 
+@pytest.mark.slow
 def test_each_scenario_is_a_whole_comparison_with_its_own_scenario(job):
     for name in ("nominal", "saturation", "sampled_200hz"):
         summary = json.loads((job / "scenarios" / name / "comparison.json").read_text())
@@ -63,6 +64,7 @@ def test_who_wins_where(job):
     assert "best final max \\|s1\\|" in report and (job / "figures" / "scenarios.png").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bad, text", [
     ("comparison.scenarios=[nominal,sampled_0hz]", "comparison.scenarios = 'sampled_0hz' is invalid"),
     ("comparison.tuned_gains=/nonexistent/gains.yaml", "comparison.tuned_gains"),
@@ -75,6 +77,7 @@ def test_bad_scenario_lists_and_gains_files_are_one_line_before_any_work(tmp_pat
     assert not (tmp_path / "run" / "scenarios").exists()
 
 
+@pytest.mark.slow
 def test_a_gains_file_naming_no_variant_is_refused(tmp_path):
     gains = tmp_path / "gains.yaml"
     gains.write_text(yaml.safe_dump({"pid": {"controller.kp": 1.0}}))
@@ -83,6 +86,7 @@ def test_a_gains_file_naming_no_variant_is_refused(tmp_path):
     assert done.returncode == 2 and "names ['pid'], which are not variants" in done.stderr
 
 
+@pytest.mark.slow
 def test_a_cross_checked_scenario_comparison_says_what_the_second_integrator_judged(tmp_path):
     done = flexlab(*SMALL[:4], "comparison.scenarios=[nominal,sampled_200hz]", SMALL[5], "sim.crosscheck=bdf",
                    f"hydra.run.dir={tmp_path / 'run'}")

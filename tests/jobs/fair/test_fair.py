@@ -33,6 +33,7 @@ def small(tmp_path_factory):
     return result, folder
 
 
+@pytest.mark.slow
 def test_every_variant_gets_the_same_budget_trials_and_seed(small):
     result, _ = small
     (case,) = result.cases

@@ -64,6 +64,7 @@ def test_samples_are_seeded_per_index():
     assert draw_samples(other, *runner.starts(other))[0].x0 != a[0].x0
 
 
+@pytest.mark.slow
 def test_rows_are_streamed_in_order_and_match_a_direct_run(mc_job):
     cfg, run, line = mc_job
     samples = pd.read_parquet(run.samples)
@@ -125,6 +126,7 @@ def test_blocks_cover_the_samples_in_order_with_work_for_every_worker():
     assert [len(b) for b in runner.blocks(list(range(3)), size=250, workers=8)] == [1, 1, 1]
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_local_table_row_by_row(mc_job, tmp_path):
     """The same job's blocks as Ray tasks on a local instance (loopback, 2 CPUs): identical rows."""
     cfg, run, _ = mc_job
@@ -143,6 +145,7 @@ def _refused(tmp_path, *overrides, python=("-m", "flexlab")):
     return lines[0]
 
 
+@pytest.mark.slow
 def test_ray_backend_without_ray_says_how_to_install_it(tmp_path):
     hide_ray = ("-c", "import sys, runpy; sys.modules['ray'] = None; sys.argv[0] = 'flexlab'; "
                 "runpy.run_module('flexlab', run_name='__main__')")
@@ -150,6 +153,7 @@ def test_ray_backend_without_ray_says_how_to_install_it(tmp_path):
     assert "montecarlo.backend = 'ray'" in line and "pip install 'flexlab[ray]'" in line
 
 
+@pytest.mark.slow
 def test_ray_backend_with_an_unreachable_address_names_it(tmp_path):
     with socket.socket() as probe:  # a loopback port nothing listens on
         probe.bind(("127.0.0.1", 0))
@@ -248,6 +252,7 @@ def test_table_stream_appears_only_when_closed(tmp_path):
     assert not (tmp_path / "broken.parquet").exists() and not list(tmp_path.glob(".broken*"))
 
 
+@pytest.mark.slow
 def test_montecarlo_jobs_inside_a_joblib_sweep(tmp_path):
     """Nested parallelism: each sweep job (a loky worker) runs its own Monte Carlo."""
     sweep = tmp_path / "sweep"

@@ -49,6 +49,7 @@ def test_filters_start_on_their_inputs(paper_outcome):
     assert first.z4 == pytest.approx(first.alpha3, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_run_folder_has_table_metrics_figures_report(paper_outcome, tmp_path):
     run = simulate.write(paper_outcome, tmp_path / "run", overrides=["+experiment=paper"])
     frame = pd.read_parquet(run.timeseries)
@@ -73,6 +74,7 @@ def test_run_folder_has_table_metrics_figures_report(paper_outcome, tmp_path):
     assert not list(tmp_path.rglob("*.tmp")), "atomic writes leave no temporary files"
 
 
+@pytest.mark.slow
 def test_figures_are_written_whole_even_when_the_forked_half_fails(tmp_path, paper_outcome):
     """write_figures draws half the figures in a forked child; anything the child did not write is redone."""
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import json
 import sys
 import time
@@ -18,6 +19,7 @@ from tests.support.processes import kill_group, start_paused, wait_paused
 from tests.support.sweep import TINY, flexlab
 
 
+@pytest.mark.slow
 def test_a_job_that_raises_is_a_row_and_the_sweep_goes_on(tmp_path, monkeypatch):
     """In-process (basic launcher) so the failure can be injected into one job."""
     import flexlab.__main__ as entry
@@ -44,6 +46,7 @@ def _complete(folder):
     return {n: r for n, r in runfiles.SweepFolder(folder).jobs().items() if r.complete_hash()}
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume(tmp_path):
     """Killed (the sweep and its workers) once exactly two jobs are complete; the resume runs each of the
     other four exactly once and leaves the two untouched."""
@@ -84,6 +87,7 @@ def test_sigkill_then_resume(tmp_path):
     assert "6 jobs of the 6 the sweep defines: 6 ok." in (sweep / runfiles.REPORT).read_text()
 
 
+@pytest.mark.slow
 def test_rerun_gives_bit_identical_metrics(tmp_path):
     first, second = tmp_path / "a", tmp_path / "b"
     for folder in (first, second):

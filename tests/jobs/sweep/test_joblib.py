@@ -29,6 +29,7 @@ def sweep(tmp_path_factory):
     return root / "sweep", out
 
 
+@pytest.mark.slow
 def test_every_job_is_a_row_with_its_status(sweep):
     folder, out = sweep
     assert "Joblib.Parallel" in out.stdout + out.stderr
@@ -89,6 +90,7 @@ def test_provenance_of_a_job(sweep):
     assert invalid["complete"] is False and jobs[0].complete_hash() is None
 
 
+@pytest.mark.slow
 def test_report_on_demand_counts_killed_and_missing_jobs(sweep, tmp_path):
     folder, _ = sweep
     copy = tmp_path / "copy"
@@ -103,6 +105,7 @@ def test_report_on_demand_counts_killed_and_missing_jobs(sweep, tmp_path):
     assert (table.loc[5, "controller.c1"], table.loc[5, "controller.tau3"]) == (20, 3.0)
 
 
+@pytest.mark.slow
 def test_claim_verdicts_are_columns_and_counted(sweep, tmp_path):
     folder, _ = sweep
     copy = tmp_path / "claims"
@@ -138,6 +141,7 @@ def test_report_of_a_folder_that_is_no_sweep(tmp_path, capsys):
     assert f"no such folder: {tmp_path / 'nothing'}" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_an_invalid_value_anywhere_stops_the_sweep_before_any_job(tmp_path):
     sweep = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "flexlab", "-m", *TINY, *SWEEP, f"hydra.sweep.dir={sweep}"]

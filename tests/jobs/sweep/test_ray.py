@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import pytest
 import pandas as pd
 
 from flexlab.runs import runfiles
 from tests.support.sweep import TINY, flexlab
+
+pytestmark = pytest.mark.slow  # every test here runs flexlab in subprocesses or sweeps
 
 
 def test_ray_local_sweep(tmp_path):

@@ -11,6 +11,8 @@ from flexlab.jobs.sweep import callback, plan
 from flexlab.runs import provenance, runfiles
 from tests.support.sweep import TINY, flexlab
 
+pytestmark = pytest.mark.slow  # every test here runs flexlab in subprocesses or sweeps
+
 
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):

@@ -5,6 +5,7 @@ Each kill happens at a named stage (flexlab.runs.testhook), never after a guesse
 
 from __future__ import annotations
 
+import pytest
 import subprocess
 import sys
 
@@ -14,6 +15,8 @@ from flexlab.jobs.rerender import main as report_main
 from flexlab.runs import provenance, runfiles
 from tests.support.processes import kill_group, start_paused, wait_paused
 from tests.support.sweep import TINY, flexlab
+
+pytestmark = pytest.mark.slow  # every test here runs flexlab in subprocesses or sweeps
 
 ONE_AT_A_TIME = ["hydra.launcher.n_jobs=1"]  # jobs in order, in the sweep's own process
 

@@ -64,6 +64,7 @@ def test_a_gain_the_loop_does_not_read_is_refused_before_any_trial(tmp_path):
     assert not (tmp_path / tune.STUDY_FILE).exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bad", ["tune.budget=-1", "tune.trials=0", "controller.search.c2.high=0.5"])
 def test_cli_refuses_bad_tuning_input_in_one_line_before_any_work(tmp_path, bad):
     run = tmp_path / "run"
@@ -118,6 +119,7 @@ class Counting(tune.Evaluator):
         return super().__call__(gains)
 
 
+@pytest.mark.slow
 def test_a_search_asked_for_more_trials_resumes_with_the_missing_ones_only(tmp_path):
     cfg = typed("controller=eso", "tune.trials=3", "tune.startup_trials=2", "tune.budget=40")
     first = tune.run(cfg, tmp_path)
@@ -130,6 +132,7 @@ def test_a_search_asked_for_more_trials_resumes_with_the_missing_ones_only(tmp_p
     assert tune.study_name(other) != tune.study_name(cfg)  # another budget is another question
 
 
+@pytest.mark.slow
 def test_the_tuned_option_runs_as_an_ordinary_run_with_the_same_numbers(tmp_path):
     job = tmp_path / "job"
     done = subprocess.run([sys.executable, "-m", "flexlab", "+experiment=tune", "controller=eso", *SHORT,
