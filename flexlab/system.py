@@ -6,7 +6,7 @@ controller supports the plant, the reference provides the derivatives the
 controller needs, options tuned for one plant are not used on another, and
 every per-plant list (observer gain and start, mismatch and Monte Carlo
 parameters, the operating box) has the plant's size.  Each refusal is one
-:class:`~flexlab.config.validate.ConfigError` naming both sides.
+:class:`~flexlab.registry.rules.ConfigError` naming both sides.
 """
 
 from __future__ import annotations
@@ -17,17 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-import flexlab.control  # noqa: F401  (registers the built-in controllers)
-import flexlab.model.flexible_joint  # noqa: F401  (registers the built-in plants)
-import flexlab.model.planar_arm  # noqa: F401
 from flexlab.config.schema import FlexlabConfig, MismatchScenario, SampledScenario
-from flexlab.config.validate import ConfigError, apply_rules, numbers
 from flexlab.control.base import LUENBERGER, Controller
 from flexlab.model.observer import per_block
 from flexlab.model.plant import PlantModel
 from flexlab.model.rbf import per_joint_centres
 from flexlab.model.reference import highest_frequency, make_reference
 from flexlab.registry import CONTROLLERS, PLANTS
+from flexlab.registry.rules import ConfigError, apply_rules, numbers
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,11 @@
-"""Configuration: schemas, ConfigStore registration, composition and validation."""
+"""Configuration: the run-level schemas, composition and validation.
+
+The sections of the run (sim, metrics, claims, run and the job sections) are
+:mod:`flexlab.config.schema`; the sections a group option chooses (plant,
+scenario, observer, controller, reference) are the schemas of the registered
+kinds (:mod:`flexlab.registry`), which :func:`compose` registers before Hydra
+composes and :func:`to_typed` validates.
+"""
 
 from __future__ import annotations
 
@@ -10,10 +17,12 @@ import dataclasses
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from flexlab.config.schema import FlexlabConfig
 from flexlab.config.location import conf_dir
+from flexlab.config.schema import FlexlabConfig
 from flexlab.config.store import register
-from flexlab.config.validate import ConfigError, validate
+from flexlab.config.validate import validate
+from flexlab.registry import load_builtins
+from flexlab.registry.rules import ConfigError
 
 CONF_DIR: Path = conf_dir()  # conf/ of the source tree, or the installed package flexlab.conf
 
@@ -60,10 +69,13 @@ def _refuse_unknown_keys(node: DictConfig, typed, prefix: str) -> None:
 
 
 def compose(overrides: Sequence[str] = ()) -> DictConfig:
-    """Compose flexlab's ``config.yaml`` (in :data:`CONF_DIR`) with overrides, as ``python -m flexlab`` would."""
+    """Compose flexlab's ``config.yaml`` (in :data:`CONF_DIR`) with overrides, as ``python -m flexlab`` would.
+
+    The built-in kinds are registered first: their schemas are what the options' defaults name."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
+    load_builtins()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return hydra_compose(config_name="config", overrides=list(overrides))
 

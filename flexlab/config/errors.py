@@ -14,9 +14,11 @@ from __future__ import annotations
 import dataclasses
 import re
 
-from flexlab.config.validate import ConfigError
+from hydra.core.config_store import ConfigStore
 
-SCHEMA_SUFFIX = "_schema"  # ConfigStore entries that back the options, not options themselves
+from flexlab.registry import PLUGIN_GROUP, PLUGINS_ENV, SCHEMA_SUFFIX
+from flexlab.registry.rules import ConfigError
+
 LAUNCHER_GROUP = "hydra/launcher"
 # Launcher configs that come with an optional Hydra plugin -> (flexlab's extra, the plugin's distribution).
 # flexlab's own launcher options (conf/hydra/launcher/) build on them: slurm on submitit_slurm, ray_* on ray.
@@ -51,10 +53,6 @@ def _missing_option(err) -> str:
 
 def _missing_schema(group: str, name: str) -> str:
     """An option whose defaults name a schema nobody stored: the module that registers it was not imported."""
-    from hydra.core.config_store import ConfigStore
-
-    from flexlab.registry import PLUGIN_GROUP, PLUGINS_ENV
-
     try:
         stored = sorted(n.removesuffix(".yaml") for n in ConfigStore.instance().list(group))
     except OSError:  # no schema stored in this group at all

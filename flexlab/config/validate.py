@@ -6,9 +6,10 @@ constant of zero, a gain vector of the wrong length, a NaN).  Every error
 names the full key and the allowed range, e.g.
 ``plant.K = -1.0 is invalid: must be > 0``.
 
-Rules are declared per schema class in :data:`RULES`; :func:`validate` walks
-the config tree and applies the rules of every dataclass it meets, so a new
-group (a controller, a reference) adds its rules in one place.
+The rule machinery is :mod:`flexlab.registry.rules`; every kind adds its rules
+there when it registers, and this module adds those of the run-level sections.
+:func:`validate` walks the config tree and applies the rules of every dataclass
+it meets.
 """
 
 from __future__ import annotations
@@ -16,47 +17,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from flexlab.config import schema as S
-
-
-class ConfigError(ValueError):
-    """A config value outside its allowed range; the message names the key."""
-
-    def __init__(self, key: str, value: Any, allowed: str):
-        self.key, self.value, self.allowed = key, value, allowed
-        super().__init__(f"{key} = {value!r} is invalid: {allowed}")
-
-
-@dataclass(frozen=True)
-class Rule:
-    """One check on one field: ``ok(value, node)`` or the ``allowed`` text."""
-
-    field: str
-    ok: Callable[[Any, Any], bool]
-    allowed: str
-
-
-def positive(name: str) -> Rule:
-    return Rule(name, lambda v, _: v > 0, "must be > 0")
-
-
-def nonnegative(name: str) -> Rule:
-    return Rule(name, lambda v, _: v >= 0, "must be >= 0")
-
-
-def positive_or_null(name: str) -> Rule:
-    return Rule(name, lambda v, _: v is None or v > 0, "must be > 0 (or null: same as the true plant)")
-
-
-def one_of(name: str, options: Sequence[str]) -> Rule:
-    return Rule(name, lambda v, _: v in options, f"must be one of {list(options)}")
-
-
-def length(name: str, n: int) -> Rule:
-    return Rule(name, lambda v, _: len(v) == n, f"must be a list of {n} numbers")
+from flexlab.registry.rules import (
+    ConfigError, Rule, add_rules, apply_rules, length, nonnegative, number_per_joint, numbers, one_of, positive,
+    positive_or_null, positive_per_joint)
 
 
 def same_length_as_centres(name: str) -> Rule:
@@ -64,28 +30,6 @@ def same_length_as_centres(name: str) -> Rule:
         return v is None or len(v) == rbf_size(node.rbf)
 
     return Rule(name, ok, "must have one entry per RBF centre (rbf.nodes, or len(rbf.centres))")
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def numbers(v: Any) -> list | None:
-    """The numbers of a per-joint setting: [v] for a number, the list for a non-empty list of numbers, else None."""
-    if _is_number(v):
-        return [v]
-    if isinstance(v, (list, tuple)) and v and all(_is_number(x) for x in v):
-        return list(v)
-    return None
-
-
-def positive_per_joint(name: str) -> Rule:
-    return Rule(name, lambda v, _: numbers(v) is not None and all(x > 0 for x in numbers(v)),
-                "must be a number > 0, or a list of one number > 0 per joint")
-
-
-def number_per_joint(name: str) -> Rule:
-    return Rule(name, lambda v, _: numbers(v) is not None, "must be a number, or a list of one number per joint")
 
 
 def _centre_sets(v: Any) -> list | None:
@@ -114,7 +58,7 @@ def _valid_centres(v: Any) -> bool:
         and len({len(c) for c in sets}) == 1
 
 
-RULES: dict[type, list[Rule]] = {
+_RULES: dict[type, list[Rule]] = {
     S.NominalParams: [positive_or_null("I"), positive_or_null("J"), positive_or_null("K"),
                       Rule("MgL", lambda v, _: v is None or v >= 0, "must be >= 0 (or null)")],
     S.SingleLinkConfig: [one_of("kind", ["single_link"]), positive("I"), positive("J"), positive("K"),
@@ -268,6 +212,10 @@ RULES: dict[type, list[Rule]] = {
 }
 
 
+for _schema, _rules in _RULES.items():
+    add_rules(_schema, _rules)
+
+
 def _walk_numbers(value: Any, key: str):
     """Yield (key, number) for every number below ``value``."""
     if dataclasses.is_dataclass(value):
@@ -296,16 +244,6 @@ def _walk_nodes(value: Any, key: str):
     elif isinstance(value, dict):
         for name, item in value.items():
             yield from _walk_nodes(item, f"{key}.{name}")
-
-
-def apply_rules(node: Any, prefix: str, fields: Sequence[str] | None = None) -> None:
-    """The rules of ``node``'s class (only those of ``fields`` if given); ConfigError on the first broken one."""
-    for rule in RULES.get(type(node), []):
-        if fields is not None and rule.field not in fields:
-            continue
-        value = getattr(node, rule.field)
-        if not rule.ok(value, node):
-            raise ConfigError(f"{prefix}.{rule.field}" if prefix else rule.field, value, rule.allowed)
 
 
 def check_search(node: Any, prefix: str) -> None:
