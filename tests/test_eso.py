@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 
 from flexlab import config, pipeline
-from flexlab.config.schema import ESOConfig
 from flexlab.config.validate import ConfigError
-from flexlab.control.eso import controller_gains, observer_gains
+from flexlab.control.eso import ESOConfig, controller_gains, observer_gains
 
 
 def run(*overrides):

@@ -14,7 +14,8 @@ from math import comb
 
 import numpy as np
 
-from flexlab.config.schema import ESOConfig, FlexlabConfig, NominalScenario, PlanarArmConfig, SineReferenceConfig
+from flexlab.config.schema import FlexlabConfig, NominalScenario, PlanarArmConfig, SineReferenceConfig
+from flexlab.control.eso import ESOConfig
 
 ORDER = 5
 

@@ -309,24 +309,6 @@ class BacksteppingConfig:
 
 
 @dataclass
-class ESOConfig:
-    """Extended-state-observer based control (docs/model.md §6, Talole et al. 2010)."""
-
-    name: str = "eso"
-    omega0: Any = MISSING  # observer bandwidth: beta from (s + omega0)^5 (one number, or one per joint)
-    omegac: Any = MISSING  # controller bandwidth: k from (s + omegac)^4 (one number, or one per joint)
-    # Explicit gains; null = the bandwidth placement above.
-    beta: Optional[List[float]] = None  # [beta1 .. beta5]
-    k: Optional[List[float]] = None  # [k1 .. k4], k1 multiplies (ẑ1 - yr)
-    zhat0: List[float] = _list(0.0, 0.0, 0.0, 0.0, 0.0)  # ẑ1..ẑ5(0): five (every joint) or five per joint
-    # [choice] on an arm: "matrix" B0 = D(0)^-1 K J^-1 | "diagonal" K_i / (D_ii(0) J_i) per joint.
-    b0: str = "matrix"
-    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
-    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
-    search: Dict[str, SearchRange] = _search()
-
-
-@dataclass
 class SineReferenceConfig:
     """yr(t) = offset + amplitude sin(omega t + phase)."""
 

@@ -17,7 +17,6 @@ GROUP_SCHEMAS = {
     ("observer", "observer_schema"): schema.ObserverConfig,
     ("controller", "nn_dsc_schema"): schema.NNDSCConfig,
     ("controller", "backstepping_schema"): schema.BacksteppingConfig,
-    ("controller", "eso_schema"): schema.ESOConfig,
     ("reference", "sine_schema"): schema.SineReferenceConfig,
     ("reference", "multisine_schema"): schema.MultisineReferenceConfig,
     ("reference", "smooth_step_schema"): schema.SmoothStepReferenceConfig,

@@ -113,15 +113,6 @@ _RULES: dict[type, list[Rule]] = {
                              "must be an integer >= 2 (encoder counts per revolution), or null (no quantisation)")],
     S.BacksteppingConfig: [*(positive_per_joint(k) for k in ("k1", "k2", "k3", "k4")),
                            one_of("feedback", ["state", "observer"])],
-    S.ESOConfig: [
-        positive_per_joint("omega0"), positive_per_joint("omegac"), one_of("b0", ["matrix", "diagonal"]),
-        Rule("zhat0", lambda v, _: len(v) % 5 == 0 and len(v) > 0,
-             "must be 5 numbers (ẑ1..ẑ5(0), for every joint) or 5 per joint"),
-        Rule("beta", lambda v, _: v is None or (len(v) == 5 and all(b > 0 for b in v)),
-             "must be a list of 5 positive numbers (or null: from omega0)"),
-        Rule("k", lambda v, _: v is None or (len(v) == 4 and all(g > 0 for g in v)),
-             "must be a list of 4 positive numbers (or null: from omegac)"),
-    ],
     S.SineReferenceConfig: [positive_per_joint("omega"), number_per_joint("amplitude"), number_per_joint("phase"),
                             number_per_joint("offset"), one_of("kind", ["sine"])],
     S.MultisineReferenceConfig: [

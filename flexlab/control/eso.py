@@ -19,20 +19,42 @@ in a digital implementation).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from math import comb
+from typing import Any, Dict, List, Optional
 
 import casadi as ca
 import numpy as np
+from omegaconf import MISSING
 
-from flexlab.config.schema import ESOConfig
+from flexlab.config.schema import SearchRange
 from flexlab.control.base import ESO, Controller, ControllerLaw, EstimatePair, LoopSignals
 from flexlab.model.flexible_joint import FlexibleJointArm
 from flexlab.model.parameters import elements
 from flexlab.model.plant import Signal
 from flexlab.registry import register_controller
+from flexlab.registry.rules import Rule, one_of, positive_per_joint
 
 ORDER = 5  # ẑ1 .. ẑ5
 _ESTIMATES = (("q", "rad"), ("q'", "rad/s"), ("q''", "rad/s^2"), ("q'''", "rad/s^3"))
+
+
+@dataclass
+class ESOConfig:
+    """The keys of ``controller`` when controller=eso (docs/model.md §6); the values live in its YAML options."""
+
+    name: str = "eso"
+    omega0: Any = MISSING  # observer bandwidth: beta from (s + omega0)^5 (one number, or one per joint)
+    omegac: Any = MISSING  # controller bandwidth: k from (s + omegac)^4 (one number, or one per joint)
+    # Explicit gains; null = the bandwidth placement above.
+    beta: Optional[List[float]] = None  # [beta1 .. beta5]
+    k: Optional[List[float]] = None  # [k1 .. k4], k1 multiplies (ẑ1 - yr)
+    zhat0: List[float] = field(default_factory=lambda: [0.0] * ORDER)  # ẑ1..ẑ5(0): five, or five per joint
+    # [choice] on an arm: "matrix" B0 = D(0)^-1 K J^-1 | "diagonal" K_i / (D_ii(0) J_i) per joint.
+    b0: str = "matrix"
+    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
+    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
+    search: Dict[str, SearchRange] = field(default_factory=dict)
 
 
 def observer_gains(c) -> list:
@@ -59,8 +81,19 @@ def error_matrix(beta: list) -> ca.SX:
 
 @register_controller
 class ESOControl(Controller):
+    """Output feedback through its own extended state observer: no Luenberger observer, no model of f."""
+
     name = "eso"
     schema = ESOConfig
+    rules = [
+        positive_per_joint("omega0"), positive_per_joint("omegac"), one_of("b0", ["matrix", "diagonal"]),
+        Rule("zhat0", lambda v, _: len(v) % ORDER == 0 and len(v) > 0,
+             "must be 5 numbers (ẑ1..ẑ5(0), for every joint) or 5 per joint"),
+        Rule("beta", lambda v, _: v is None or (len(v) == ORDER and all(b > 0 for b in v)),
+             "must be a list of 5 positive numbers (or null: from omega0)"),
+        Rule("k", lambda v, _: v is None or (len(v) == 4 and all(g > 0 for g in v)),
+             "must be a list of 4 positive numbers (or null: from omegac)"),
+    ]
     reference_order = 4  # u contains yr''''
     per_joint = ("omega0", "omegac")
 
