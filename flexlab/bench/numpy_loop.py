@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from flexlab.config.schema import FlexlabConfig, NNDSCConfig, SineReferenceConfig
+from flexlab.config.schema import FlexlabConfig, SineReferenceConfig
+from flexlab.control.nn_dsc import NNDSCConfig
 
 
 class NumpyLoop:

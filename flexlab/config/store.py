@@ -15,8 +15,6 @@ GROUP_SCHEMAS = {
     ("plant", "single_link_schema"): schema.SingleLinkConfig,
     ("plant", "planar_arm_schema"): schema.PlanarArmConfig,
     ("observer", "observer_schema"): schema.ObserverConfig,
-    ("controller", "nn_dsc_schema"): schema.NNDSCConfig,
-    ("controller", "backstepping_schema"): schema.BacksteppingConfig,
     ("reference", "sine_schema"): schema.SineReferenceConfig,
     ("reference", "multisine_schema"): schema.MultisineReferenceConfig,
     ("reference", "smooth_step_schema"): schema.SmoothStepReferenceConfig,

@@ -25,39 +25,6 @@ from flexlab.registry.rules import (
     positive_or_null, positive_per_joint)
 
 
-def same_length_as_centres(name: str) -> Rule:
-    def ok(v, node):
-        return v is None or len(v) == rbf_size(node.rbf)
-
-    return Rule(name, ok, "must have one entry per RBF centre (rbf.nodes, or len(rbf.centres))")
-
-
-def _centre_sets(v: Any) -> list | None:
-    """Centres as one list of sets: a list of [c ...] points (shared), or one such list per joint."""
-    if v is None:
-        return None
-    if all(numbers(c) is not None for c in v):
-        return [v]
-    return list(v)
-
-
-def rbf_size(rbf: S.RBFConfig) -> int:
-    """Centres per network: the length of (each joint's) list of centres, else ``nodes``."""
-    sets = _centre_sets(rbf.centres)
-    return len(sets[0]) if sets else rbf.nodes
-
-
-def _valid_centres(v: Any) -> bool:
-    if v is None:
-        return True
-    if not isinstance(v, (list, tuple)) or not v:
-        return False
-    sets = _centre_sets(v)
-    return all(isinstance(c, (list, tuple)) and c and all(numbers(p) is not None and len(p) == len(c[0]) >= 2
-                                                          for p in c) for c in sets) \
-        and len({len(c) for c in sets}) == 1
-
-
 _RULES: dict[type, list[Rule]] = {
     S.NominalParams: [positive_or_null("I"), positive_or_null("J"), positive_or_null("K"),
                       Rule("MgL", lambda v, _: v is None or v >= 0, "must be >= 0 (or null)")],
@@ -84,22 +51,6 @@ _RULES: dict[type, list[Rule]] = {
                        one_of("gain", ["paper", "placed"]),
                        Rule("poles", lambda v, _: len(v) == 4 and len(set(v)) == 4,
                             "must be a list of 4 distinct real poles (python-control place)")],
-    S.RBFConfig: [
-        Rule("centres", lambda v, _: _valid_centres(v),
-             "must be a non-empty list of centres [c_x1, c_x3] (or one such list per joint, all of one length), "
-             "or null"),
-        Rule("nodes", lambda v, _: v >= 1, "must be >= 1"),
-        Rule("span", lambda v, _: len(v) == 2 and v[0] <= v[1], "must be [low, high] with low <= high"),
-        positive_per_joint("width"),
-        one_of("denominator", ["2b2", "b2"]),
-    ],
-    S.NNDSCConfig: [
-        *(positive_per_joint(k) for k in ("c1", "c2", "c3", "c4", "gamma2", "gamma4", "eta2", "eta4",
-                                          "sigma2", "sigma4", "delta2", "delta4", "tau2", "tau3", "tau4")),
-        number_per_joint("eps2_0"), number_per_joint("eps4_0"),
-        same_length_as_centres("W0"), same_length_as_centres("theta0"),
-        one_of("nn_target", ["full", "residual"]), one_of("rbf_inputs", ["own", "all"]),
-    ],
     S.DisturbanceConfig: [nonnegative("omega"), one_of("channel", ["motor", "link"])],
     S.MeasurementNoiseConfig: [nonnegative("std"), positive("sample_s"),
                                Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
@@ -111,8 +62,6 @@ _RULES: dict[type, list[Rule]] = {
                              "(sim.integrator)"),
                         Rule("counts_per_rev", lambda v, _: v is None or v >= 2,
                              "must be an integer >= 2 (encoder counts per revolution), or null (no quantisation)")],
-    S.BacksteppingConfig: [*(positive_per_joint(k) for k in ("k1", "k2", "k3", "k4")),
-                           one_of("feedback", ["state", "observer"])],
     S.SineReferenceConfig: [positive_per_joint("omega"), number_per_joint("amplitude"), number_per_joint("phase"),
                             number_per_joint("offset"), one_of("kind", ["sine"])],
     S.MultisineReferenceConfig: [

@@ -20,12 +20,33 @@ the "explosion of complexity" that DSC avoids (claim P6 measures it).
 
 from __future__ import annotations
 
-import casadi as ca
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional
 
-from flexlab.config.schema import BacksteppingConfig
+import casadi as ca
+from omegaconf import MISSING
+
+from flexlab.config.schema import SearchRange
 from flexlab.control.base import LUENBERGER, Controller, ControllerLaw, LoopSignals
 from flexlab.model.flexible_joint import FlexibleJointArm, solve
 from flexlab.registry import register_controller
+from flexlab.registry.rules import one_of, positive_per_joint
+
+
+@dataclass
+class BacksteppingConfig:
+    """The keys of ``controller`` when controller=backstepping (docs/model.md §5); values in its YAML option."""
+
+    name: str = "backstepping"
+    k1: Any = MISSING  # one number, or one per joint
+    k2: Any = MISSING
+    k3: Any = MISSING
+    k4: Any = MISSING
+    # "state": the true x (all four states measured); "observer": the Luenberger x̂.
+    feedback: str = "state"
+    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
+    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
+    search: Dict[str, SearchRange] = field(default_factory=dict)
 
 
 def total_derivative(expr: ca.SX, X: ca.SX, drift: ca.SX, t: ca.SX) -> ca.SX:
@@ -58,8 +79,11 @@ def step4(c, plant, p, q, theta, z3, z4, dalpha3):
 
 @register_controller
 class Backstepping(Controller):
+    """Every α_i' differentiated exactly: the design whose growth P6 measures against DSC."""
+
     name = "backstepping"
     schema = BacksteppingConfig
+    rules = [*(positive_per_joint(k) for k in ("k1", "k2", "k3", "k4")), one_of("feedback", ["state", "observer"])]
     reference_order = 4  # α3' contains yr''''
     complexity_role = "backstepping"
     per_joint = ("k1", "k2", "k3", "k4")

@@ -10,15 +10,67 @@ not in the paper); a gain given as one number serves every joint.
 
 from __future__ import annotations
 
-import casadi as ca
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional
 
-from flexlab.config.schema import NNDSCConfig
+import casadi as ca
+from omegaconf import MISSING
+
+from flexlab.config.schema import SearchRange
 from flexlab.control.base import LUENBERGER, Controller, ControllerLaw, LoopSignals
 from flexlab.model import rbf
 from flexlab.model.flexible_joint import FlexibleJointArm
 from flexlab.model.parameters import elements, entry
 from flexlab.model.plant import Signal
 from flexlab.registry import register_controller
+from flexlab.registry.rules import Rule, number_per_joint, one_of, positive_per_joint, within
+
+
+@dataclass
+class NNDSCConfig:
+    """The keys of ``controller`` when controller=nn_dsc (docs/model.md §3); the values live in its YAML options."""
+
+    name: str = "nn_dsc"
+    # Gains, filter constants and robust terms: one number (every joint) or one per joint.
+    c1: Any = MISSING
+    c2: Any = MISSING
+    c3: Any = MISSING
+    c4: Any = MISSING
+    # [choice] the printed r2 = r4 = 0.2 read as both adaptation gains gamma and eta.
+    gamma2: Any = MISSING
+    gamma4: Any = MISSING
+    eta2: Any = MISSING
+    eta4: Any = MISSING
+    sigma2: Any = MISSING
+    sigma4: Any = MISSING
+    delta2: Any = MISSING
+    delta4: Any = MISSING  # not printed: taken equal to delta2
+    # [choice] printed tau1, tau2, tau3 = 0.01, 3, 2 shifted by one index onto
+    # the filters of alpha1, alpha2, alpha3 (tau2, tau3, tau4).
+    tau2: Any = MISSING
+    tau3: Any = MISSING
+    tau4: Any = MISSING
+    rbf: rbf.RBFConfig = field(default_factory=rbf.RBFConfig)
+    # Initial weights; null = `weight_init` in every entry (the paper: ones).
+    W0: Optional[List[float]] = None
+    theta0: Optional[List[float]] = None
+    weight_init: float = 1.0
+    eps2_0: Any = MISSING
+    eps4_0: Any = MISSING
+    # [choice] "full": the networks stand in for all of f2, f4 (the default);
+    # "residual": nominal f2, f4 are compensated, the networks learn the mismatch.
+    nn_target: str = "full"
+    # [choice] RBF inputs on an arm: "own" (x̂1, x̂3 of the joint, as in the paper) | "all" (every joint's).
+    rbf_inputs: str = "own"
+    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
+    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
+    search: Dict[str, SearchRange] = field(default_factory=dict)
+
+
+def one_weight_per_centre(name: str) -> Rule:
+    """``name`` (initial weights) is null or has one entry per RBF centre; checked after the centres' own rules."""
+    return Rule(name, lambda v, node: v is None or len(v) == rbf.size(node.rbf),
+                "must have one entry per RBF centre (rbf.nodes, or len(rbf.centres))")
 
 
 def step1(c, j: int, y, yr, z2, xhat2):
@@ -66,6 +118,14 @@ class NNDSC(Controller):
 
     name = "nn_dsc"
     schema = NNDSCConfig
+    rules = [
+        *within("rbf", rbf.RULES),
+        *(positive_per_joint(k) for k in ("c1", "c2", "c3", "c4", "gamma2", "gamma4", "eta2", "eta4",
+                                          "sigma2", "sigma4", "delta2", "delta4", "tau2", "tau3", "tau4")),
+        number_per_joint("eps2_0"), number_per_joint("eps4_0"),
+        one_weight_per_centre("W0"), one_weight_per_centre("theta0"),
+        one_of("nn_target", ["full", "residual"]), one_of("rbf_inputs", ["own", "all"]),
+    ]
     reference_order = 1  # yr and yr'
     complexity_role = "dsc"
     per_joint = ("c1", "c2", "c3", "c4", "gamma2", "gamma4", "eta2", "eta4", "sigma2", "sigma4", "delta2", "delta4",
