@@ -6,8 +6,7 @@ import pytest
 
 from flexlab import pipeline
 from flexlab.config import compose, to_typed
-from flexlab.config.schema import SingleLinkConfig
-from flexlab.model.flexible_joint import SingleLink
+from flexlab.model.flexible_joint import SingleLink, SingleLinkConfig
 
 
 def paper_config(*overrides: str):

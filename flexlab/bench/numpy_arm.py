@@ -14,8 +14,9 @@ from math import comb
 
 import numpy as np
 
-from flexlab.config.schema import FlexlabConfig, NominalScenario, PlanarArmConfig, SineReferenceConfig
+from flexlab.config.schema import FlexlabConfig, NominalScenario, SineReferenceConfig
 from flexlab.control.eso import ESOConfig
+from flexlab.model.planar_arm import PlanarArmConfig
 
 ORDER = 5
 

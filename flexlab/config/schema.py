@@ -26,16 +26,6 @@ def _list(*values: float):
 
 
 @dataclass
-class NominalParams:
-    """Model the observer and controllers believe in; ``null`` = the true value."""
-
-    I: Optional[float] = None
-    J: Optional[float] = None
-    K: Optional[float] = None
-    MgL: Optional[float] = None
-
-
-@dataclass
 class DisturbanceConfig:
     """Bounded torque d(t) = constant + amplitude sin(omega t + phase), unknown to the controllers.
 
@@ -145,58 +135,6 @@ class SampledScenario:
 
 SCENARIOS = (NominalScenario, NoiseScenario, DisturbanceScenario, SaturationScenario, MismatchScenario,
              SampledScenario)
-
-
-@dataclass
-class SingleLinkConfig:
-    """Single-link flexible joint (Spong model), true parameters (docs/model.md §1).
-
-    The values live in the plant options (``conf/plant/*.yaml``), not here.
-    """
-
-    kind: str = "single_link"
-    name: str = MISSING  # the preset (the option's name)
-    I: float = MISSING  # link inertia [kg m^2]
-    J: float = MISSING  # motor inertia [kg m^2]
-    K: float = MISSING  # joint stiffness [N m/rad]
-    MgL: float = MISSING  # gravity torque coefficient [N m]
-    x0: List[float] = _list(0.0, 0.0, 0.0, 0.0)  # [q1, q1', q2, q2']
-    nominal: NominalParams = field(default_factory=NominalParams)
-    source: str = ""  # where the numbers come from
-
-
-@dataclass
-class PlanarArmNominal:
-    """The model the observer and controllers believe in; ``null`` = the true value (per key)."""
-
-    m: Optional[List[float]] = None
-    l: Optional[List[float]] = None
-    lc: Optional[List[float]] = None
-    I: Optional[List[float]] = None
-    J: Optional[List[float]] = None
-    k: Optional[List[float]] = None
-    g0: Optional[float] = None
-
-
-@dataclass
-class PlanarArmConfig:
-    """An n-link planar arm in a vertical plane with flexible joints (Spong's model, docs/model.md §7).
-
-    One entry per link/joint in each list; angles from the downward vertical.
-    """
-
-    kind: str = "planar_arm"
-    name: str = MISSING
-    m: List[float] = MISSING  # link masses [kg]
-    l: List[float] = MISSING  # link lengths [m]
-    lc: List[float] = MISSING  # joint to the link's centre of mass [m]
-    I: List[float] = MISSING  # link inertias about their centres of mass [kg m^2]
-    J: List[float] = MISSING  # motor inertias [kg m^2]
-    k: List[float] = MISSING  # joint stiffnesses [N m/rad]
-    g0: float = 9.81  # gravity [m/s^2]
-    x0: List[float] = MISSING  # per joint (q, q', θ, θ'), joint after joint
-    nominal: PlanarArmNominal = field(default_factory=PlanarArmNominal)
-    source: str = ""
 
 
 @dataclass

@@ -12,8 +12,6 @@ from hydra.core.config_store import ConfigStore
 from flexlab.config import schema
 
 GROUP_SCHEMAS = {
-    ("plant", "single_link_schema"): schema.SingleLinkConfig,
-    ("plant", "planar_arm_schema"): schema.PlanarArmConfig,
     ("observer", "observer_schema"): schema.ObserverConfig,
     ("reference", "sine_schema"): schema.SineReferenceConfig,
     ("reference", "multisine_schema"): schema.MultisineReferenceConfig,

@@ -21,31 +21,11 @@ from typing import Any
 
 from flexlab.config import schema as S
 from flexlab.registry.rules import (
-    ConfigError, Rule, add_rules, apply_rules, length, nonnegative, number_per_joint, numbers, one_of, positive,
+    ConfigError, Rule, add_rules, apply_rules, nonnegative, number_per_joint, numbers, one_of, positive,
     positive_or_null, positive_per_joint)
 
 
 _RULES: dict[type, list[Rule]] = {
-    S.NominalParams: [positive_or_null("I"), positive_or_null("J"), positive_or_null("K"),
-                      Rule("MgL", lambda v, _: v is None or v >= 0, "must be >= 0 (or null)")],
-    S.SingleLinkConfig: [one_of("kind", ["single_link"]), positive("I"), positive("J"), positive("K"),
-                         nonnegative("MgL"), length("x0", 4)],
-    S.PlanarArmConfig: [
-        one_of("kind", ["planar_arm"]),
-        Rule("m", lambda v, _: len(v) >= 1, "must list one mass per link (at least one link)"),
-        *(Rule(k, lambda v, n: len(v) == len(n.m), "must have one entry per link (as many as plant.m)")
-          for k in ("l", "lc", "I", "J", "k")),
-        *(Rule(k, lambda v, _: all(x > 0 for x in v), "every entry must be > 0") for k in ("m", "l", "lc", "I", "J", "k")),
-        Rule("lc", lambda v, n: all(c <= length for c, length in zip(v, n.l)),
-             "every entry must be <= the link's length plant.l (the centre of mass lies on the link)"),
-        nonnegative("g0"),
-        Rule("x0", lambda v, n: len(v) == 4 * len(n.m), "must have 4 entries per joint (q, q', θ, θ')"),
-    ],
-    S.PlanarArmNominal: [
-        *(Rule(k, lambda v, _: v is None or all(x > 0 for x in v), "every entry must be > 0 (or null: the true value)")
-          for k in ("m", "l", "lc", "I", "J", "k")),
-        Rule("g0", lambda v, _: v is None or v >= 0, "must be >= 0 (or null)"),
-    ],
     S.ObserverConfig: [one_of("sign_convention", ["minus_L_in_A", "plus_L_in_A"]),
                        one_of("coupling", ["full", "decentralised"]),
                        one_of("gain", ["paper", "placed"]),

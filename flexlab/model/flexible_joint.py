@@ -16,14 +16,16 @@ C = 0, g = MgL sin q), written exactly as the paper writes it.
 
 from __future__ import annotations
 
-from typing import Mapping
+from dataclasses import dataclass, field
+from typing import List, Mapping, Optional
 
 import casadi as ca
 import numpy as np
+from omegaconf import MISSING
 
-from flexlab.config.schema import SingleLinkConfig
 from flexlab.model.plant import CanonicalForm, PlantModel, PlantParams, Signal
 from flexlab.registry import register_plant
+from flexlab.registry.rules import Rule, length, nonnegative, positive, positive_or_null
 
 BLOCK = 4  # (q, q', θ, θ') per joint
 _STATE_KINDS = (("link angle", "q", "rad"), ("link velocity", "\\dot q", "rad/s"),
@@ -162,6 +164,34 @@ class FlexibleJointArm(PlantModel):
         return CanonicalForm(A0, C, F, B, n, BLOCK, names)
 
 
+@dataclass
+class NominalParams:
+    """Model the observer and controllers believe in; ``null`` = the true value."""
+
+    I: Optional[float] = None
+    J: Optional[float] = None
+    K: Optional[float] = None
+    MgL: Optional[float] = None
+
+
+@dataclass
+class SingleLinkConfig:
+    """Single-link flexible joint (Spong model), true parameters (docs/model.md §1).
+
+    The values live in the plant options (``conf/plant/*.yaml``), not here.
+    """
+
+    kind: str = "single_link"
+    name: str = MISSING  # the preset (the option's name)
+    I: float = MISSING  # link inertia [kg m^2]
+    J: float = MISSING  # motor inertia [kg m^2]
+    K: float = MISSING  # joint stiffness [N m/rad]
+    MgL: float = MISSING  # gravity torque coefficient [N m]
+    x0: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])  # [q1, q1', q2, q2']
+    nominal: NominalParams = field(default_factory=NominalParams)
+    source: str = ""  # where the numbers come from
+
+
 @register_plant
 class SingleLink(FlexibleJointArm):
     """The paper's single-link flexible joint: I q1'' + MgL sin q1 + K (q1 − q2) = 0, J q2'' − K (q1 − q2) = u.
@@ -171,6 +201,9 @@ class SingleLink(FlexibleJointArm):
 
     kind = "single_link"
     schema = SingleLinkConfig
+    rules = [positive_or_null("nominal.I"), positive_or_null("nominal.J"), positive_or_null("nominal.K"),
+             Rule("nominal.MgL", lambda v, _: v is None or v >= 0, "must be >= 0 (or null)"),
+             positive("I"), positive("J"), positive("K"), nonnegative("MgL"), length("x0", 4)]
     joints = 1
     param_names = ("I", "J", "K", "MgL")
     param_units = {"I": "kg m^2", "J": "kg m^2", "K": "N m/rad", "MgL": "N m"}

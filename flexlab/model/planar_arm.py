@@ -16,11 +16,51 @@ the textbook arm whose closed-form D, C, g the tests compare with.
 
 from __future__ import annotations
 
-import casadi as ca
+from dataclasses import dataclass, field
+from typing import List, Optional
 
-from flexlab.config.schema import PlanarArmConfig
+import casadi as ca
+from omegaconf import MISSING
+
 from flexlab.model.flexible_joint import FlexibleJointArm
 from flexlab.registry import register_plant
+from flexlab.registry.rules import Rule, nonnegative
+
+PER_LINK = ("m", "l", "lc", "I", "J", "k")  # the parameters with one entry per link (joint)
+
+
+@dataclass
+class PlanarArmNominal:
+    """The model the observer and controllers believe in; ``null`` = the true value (per key)."""
+
+    m: Optional[List[float]] = None
+    l: Optional[List[float]] = None
+    lc: Optional[List[float]] = None
+    I: Optional[List[float]] = None
+    J: Optional[List[float]] = None
+    k: Optional[List[float]] = None
+    g0: Optional[float] = None
+
+
+@dataclass
+class PlanarArmConfig:
+    """An n-link planar arm in a vertical plane with flexible joints (Spong's model, docs/model.md §7).
+
+    One entry per link/joint in each list; angles from the downward vertical.
+    """
+
+    kind: str = "planar_arm"
+    name: str = MISSING
+    m: List[float] = MISSING  # link masses [kg]
+    l: List[float] = MISSING  # link lengths [m]
+    lc: List[float] = MISSING  # joint to the link's centre of mass [m]
+    I: List[float] = MISSING  # link inertias about their centres of mass [kg m^2]
+    J: List[float] = MISSING  # motor inertias [kg m^2]
+    k: List[float] = MISSING  # joint stiffnesses [N m/rad]
+    g0: float = 9.81  # gravity [m/s^2]
+    x0: List[float] = MISSING  # per joint (q, q', θ, θ'), joint after joint
+    nominal: PlanarArmNominal = field(default_factory=PlanarArmNominal)
+    source: str = ""
 
 
 def _symbolic(q, build):
@@ -31,8 +71,23 @@ def _symbolic(q, build):
 
 @register_plant
 class PlanarArm(FlexibleJointArm):
+    """D, C and g of n rigid links from their masses, lengths and inertias, joined by flexible joints."""
+
     kind = "planar_arm"
     schema = PlanarArmConfig
+    rules = [
+        *(Rule(f"nominal.{k}", lambda v, _: v is None or all(x > 0 for x in v),
+               "every entry must be > 0 (or null: the true value)") for k in PER_LINK),
+        Rule("nominal.g0", lambda v, _: v is None or v >= 0, "must be >= 0 (or null)"),
+        Rule("m", lambda v, _: len(v) >= 1, "must list one mass per link (at least one link)"),
+        *(Rule(k, lambda v, n: len(v) == len(n.m), "must have one entry per link (as many as plant.m)")
+          for k in PER_LINK[1:]),
+        *(Rule(k, lambda v, _: all(x > 0 for x in v), "every entry must be > 0") for k in PER_LINK),
+        Rule("lc", lambda v, n: all(c <= length for c, length in zip(v, n.l)),
+             "every entry must be <= the link's length plant.l (the centre of mass lies on the link)"),
+        nonnegative("g0"),
+        Rule("x0", lambda v, n: len(v) == 4 * len(n.m), "must have 4 entries per joint (q, q', θ, θ')"),
+    ]
     param_names = ("m", "l", "lc", "I", "J", "k", "g0")
     param_units = {"m": "kg", "l": "m", "lc": "m", "I": "kg m^2", "J": "kg m^2", "k": "N m/rad", "g0": "m/s^2"}
 
