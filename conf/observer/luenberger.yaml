@@ -1,6 +1,6 @@
 # Luenberger observer in the plant's canonical form (docs/model.md §2), the paper's gain and start.
 defaults:
-  - observer_schema
+  - luenberger_schema
   - _self_
 L: [12.0, 40.0, -6.0, -32.0]
 sign_convention: minus_L_in_A   # [choice] A carries -L in its first column, the observer adds +L y

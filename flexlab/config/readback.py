@@ -21,7 +21,7 @@ from flexlab.config import to_typed
 from flexlab.config.schema import FlexlabConfig
 from flexlab.config.validate import ConfigError
 
-TYPED_BY = {"plant": "kind", "controller": "name", "reference": "kind"}  # group -> the key naming its schema
+TYPED_BY = {"plant": "kind", "observer": "name", "controller": "name", "reference": "kind"}  # group -> the key naming its schema
 
 
 def _schema(group: str, section) -> DictConfig:

@@ -138,30 +138,6 @@ SCENARIOS = (NominalScenario, NoiseScenario, DisturbanceScenario, SaturationScen
 
 
 @dataclass
-class ObserverConfig:
-    """Luenberger observer in the plant's canonical form (docs/model.md §2)."""
-
-    name: str = "luenberger"
-    L: Any = MISSING  # [l1, l2, l3, l4], used for every joint, or one such list per joint
-    # [choice] "minus_L_in_A": A = [-L | shift], observer adds +L y (the default);
-    # "plus_L_in_A": A = [L3 I3; l4 0], observer adds -L y (every result with L negated).
-    sign_convention: str = "minus_L_in_A"
-    xhat0: Any = MISSING  # [x̂1, x̂2, x̂3, x̂4](0), for every joint, or one such list per joint
-    # "paper": use L above; "placed": python-control `place` on the linearisation
-    # (A0 + dF/dX(0), C) with `poles` (L above is then ignored).
-    gain: str = "paper"
-    # Distinct real poles of A0 + dF/dX(0) - L C for gain=placed.  Fast enough that
-    # A itself is also Hurwitz (slower poles leave A unstable: see the P1 claim).
-    poles: List[float] = _list(-16.0, -17.0, -18.0, -19.0)
-    # [choice] on an arm, the known nonlinearity F of each joint's block: "full" (the whole nominal
-    # model, D(x̂1)^-1 (K (x̂3 - x̂1) - C x̂2 - g) - x̂3) | "decentralised" (the joint's own states only,
-    # with D_ii(0), the other joints' terms dropped).
-    coupling: str = "full"
-    # The plant option these values were designed for (null: any plant); another plant is refused.
-    tuned_for: Optional[str] = None
-
-
-@dataclass
 class SearchRange:
     """One gain's range in a tuning search (``+experiment=tune``): [low, high], sampled on a log scale or not."""
 
@@ -423,7 +399,7 @@ class FlexlabConfig:
 
     plant: Any = MISSING
     scenario: Any = MISSING  # what a real rig adds: nominal | noise | disturbance | saturation | mismatch | sampled
-    observer: ObserverConfig = MISSING
+    observer: Any = MISSING
     controller: Any = MISSING
     reference: Any = MISSING
     sim: SimConfig = MISSING

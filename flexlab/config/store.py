@@ -12,7 +12,6 @@ from hydra.core.config_store import ConfigStore
 from flexlab.config import schema
 
 GROUP_SCHEMAS = {
-    ("observer", "observer_schema"): schema.ObserverConfig,
     ("reference", "sine_schema"): schema.SineReferenceConfig,
     ("reference", "multisine_schema"): schema.MultisineReferenceConfig,
     ("reference", "smooth_step_schema"): schema.SmoothStepReferenceConfig,

@@ -26,11 +26,6 @@ from flexlab.registry.rules import (
 
 
 _RULES: dict[type, list[Rule]] = {
-    S.ObserverConfig: [one_of("sign_convention", ["minus_L_in_A", "plus_L_in_A"]),
-                       one_of("coupling", ["full", "decentralised"]),
-                       one_of("gain", ["paper", "placed"]),
-                       Rule("poles", lambda v, _: len(v) == 4 and len(set(v)) == 4,
-                            "must be a list of 4 distinct real poles (python-control place)")],
     S.DisturbanceConfig: [nonnegative("omega"), one_of("channel", ["motor", "link"])],
     S.MeasurementNoiseConfig: [nonnegative("std"), positive("sample_s"),
                                Rule("seed", lambda v, _: v >= 0, "must be >= 0")],

@@ -21,10 +21,11 @@ from typing import Any, Callable, ClassVar
 
 import casadi as ca
 
+from flexlab.model.observer import LuenbergerObserver
 from flexlab.model.parameters import ParamView
 from flexlab.model.plant import CanonicalForm, PlantModel, PlantParams, Signal
 
-LUENBERGER, ESO = "luenberger", "eso"
+LUENBERGER, ESO = LuenbergerObserver.name, "eso"  # what estimator() names: the observer group's, or the law's own
 
 
 @dataclass(frozen=True)

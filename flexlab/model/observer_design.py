@@ -21,8 +21,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from flexlab.config.schema import ObserverConfig
-from flexlab.model.observer import effective_gain
+from flexlab.model.observer import ObserverConfig, effective_gain
 from flexlab.model.plant import CanonicalForm, PlantParams
 
 
