@@ -22,7 +22,7 @@ from flexlab.control.base import LUENBERGER, Controller
 from flexlab.model.observer import per_block
 from flexlab.model.plant import PlantModel
 from flexlab.model.rbf import per_joint_centres
-from flexlab.model.reference import highest_frequency, make_reference
+from flexlab.model.reference import highest_frequency, make_reference, reference_kind
 from flexlab.registry import CONTROLLERS, PLANTS
 from flexlab.registry.rules import ConfigError, apply_rules, numbers
 
@@ -155,8 +155,7 @@ def _check_per_joint(cfg: FlexlabConfig, plant: PlantModel, cls) -> None:
     """Per-joint settings have one entry or one per joint (output); the RBF centres fit the networks' inputs."""
     n = plant.n_outputs
     checks = [(f"controller.{k}", _field(cfg.controller, k)) for k in cls.per_joint]
-    if cfg.reference.kind == "sine":
-        checks += [(f"reference.{k}", getattr(cfg.reference, k)) for k in ("amplitude", "omega", "phase", "offset")]
+    checks += [(f"reference.{k}", getattr(cfg.reference, k)) for k in reference_kind(cfg.reference).per_joint]
     for key, value in checks:
         entries = numbers(value)
         if entries is not None and len(entries) not in (1, n):

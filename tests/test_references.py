@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from flexlab import config
-from flexlab.config.schema import MultisineReferenceConfig, SmoothStepReferenceConfig
 from flexlab.config.validate import ConfigError
-from flexlab.model.reference import ReferenceOrderError, make_reference
+from flexlab.model.reference import (
+    MultisineReferenceConfig, ReferenceOrderError, SmoothStepReferenceConfig, make_reference)
 
 t = ca.SX.sym("t")
 

@@ -14,9 +14,10 @@ from math import comb
 
 import numpy as np
 
-from flexlab.config.schema import FlexlabConfig, NominalScenario, SineReferenceConfig
+from flexlab.config.schema import FlexlabConfig, NominalScenario
 from flexlab.control.eso import ESOConfig
 from flexlab.model.planar_arm import PlanarArmConfig
+from flexlab.model.reference import SineReferenceConfig
 
 ORDER = 5
 

@@ -15,8 +15,9 @@ import math
 
 import numpy as np
 
-from flexlab.config.schema import FlexlabConfig, SineReferenceConfig
+from flexlab.config.schema import FlexlabConfig
 from flexlab.control.nn_dsc import NNDSCConfig
+from flexlab.model.reference import SineReferenceConfig
 
 
 class NumpyLoop:

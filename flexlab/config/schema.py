@@ -146,46 +146,6 @@ class SearchRange:
     log: bool = False
 
 
-@dataclass
-class SineReferenceConfig:
-    """yr(t) = offset + amplitude sin(omega t + phase)."""
-
-    kind: str = "sine"
-    # Each: one number (every output), or one per output (joint).
-    amplitude: Any = 1.0
-    omega: Any = 1.0  # [rad/s]
-    phase: Any = 0.0
-    offset: Any = 0.0
-
-
-@dataclass
-class MultisineReferenceConfig:
-    """yr(t) = offset + sum_k amplitudes[k] sin(omegas[k] t + phases[k]): smooth, all derivatives bounded."""
-
-    kind: str = "multisine"
-    amplitudes: List[float] = _list(0.6, 0.3, 0.1)
-    omegas: List[float] = _list(0.5, 1.3, 2.1)  # [rad/s]
-    phases: Optional[List[float]] = None  # null = zeros
-    offset: float = 0.0
-
-
-@dataclass
-class SmoothStepReferenceConfig:
-    """A step from ``initial`` to ``final`` over [t_start, t_start + duration].
-
-    The transition is the smoothstep polynomial of degree 2 n + 1 with
-    n = ``continuity``: yr and its first n derivatives are continuous and
-    bounded, the (n+1)-th jumps, so the reference provides order n exactly.
-    """
-
-    kind: str = "smooth_step"
-    initial: float = 0.0
-    final: float = 1.0
-    t_start: float = 1.0  # [s]
-    duration: float = 2.0  # [s]
-    continuity: int = 4
-
-
 SUNDIALS_INTEGRATORS = ("cvodes", "idas")  # through CasADi; no compiler needed
 COMPILED_INTEGRATORS = ("dopri5", "adams", "bdf")  # flexlab's own C drivers (flexlab.sim.native)
 

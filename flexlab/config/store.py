@@ -12,9 +12,6 @@ from hydra.core.config_store import ConfigStore
 from flexlab.config import schema
 
 GROUP_SCHEMAS = {
-    ("reference", "sine_schema"): schema.SineReferenceConfig,
-    ("reference", "multisine_schema"): schema.MultisineReferenceConfig,
-    ("reference", "smooth_step_schema"): schema.SmoothStepReferenceConfig,
     ("sim", "sim_schema"): schema.SimConfig,
     ("scenario", "nominal_schema"): schema.NominalScenario,
     ("scenario", "noise_schema"): schema.NoiseScenario,

@@ -21,8 +21,7 @@ from typing import Any
 
 from flexlab.config import schema as S
 from flexlab.registry.rules import (
-    ConfigError, Rule, add_rules, apply_rules, nonnegative, number_per_joint, numbers, one_of, positive,
-    positive_or_null, positive_per_joint)
+    ConfigError, Rule, add_rules, apply_rules, nonnegative, numbers, one_of, positive, positive_or_null)
 
 
 _RULES: dict[type, list[Rule]] = {
@@ -37,18 +36,6 @@ _RULES: dict[type, list[Rule]] = {
                              "(sim.integrator)"),
                         Rule("counts_per_rev", lambda v, _: v is None or v >= 2,
                              "must be an integer >= 2 (encoder counts per revolution), or null (no quantisation)")],
-    S.SineReferenceConfig: [positive_per_joint("omega"), number_per_joint("amplitude"), number_per_joint("phase"),
-                            number_per_joint("offset"), one_of("kind", ["sine"])],
-    S.MultisineReferenceConfig: [
-        one_of("kind", ["multisine"]),
-        Rule("amplitudes", lambda v, _: len(v) >= 1, "must be a non-empty list"),
-        Rule("omegas", lambda v, n: len(v) == len(n.amplitudes) and all(w > 0 for w in v),
-             "must have one positive frequency per amplitude"),
-        Rule("phases", lambda v, n: v is None or len(v) == len(n.amplitudes),
-             "must have one phase per amplitude (or null: zeros)"),
-    ],
-    S.SmoothStepReferenceConfig: [one_of("kind", ["smooth_step"]), nonnegative("t_start"), positive("duration"),
-                                  Rule("continuity", lambda v, _: 1 <= v <= 12, "must be an integer in [1, 12]")],
     S.ComparisonVariant: [Rule("label", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None,
                                "must be a non-empty name of letters, digits, '_', '.' or '-' (it names a folder)")],
     S.ComparisonConfig: [
