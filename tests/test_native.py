@@ -11,18 +11,18 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from flexlab.config import compose, to_typed
-from flexlab.config.schema import COMPILED_INTEGRATORS, SUNDIALS_INTEGRATORS
 from flexlab.config.validate import ConfigError, validate
 from flexlab.metrics import compute_metrics
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
-from flexlab.sim.integrate import INTEGRATORS as REGISTRY
+from flexlab.registry import INTEGRATORS as REGISTRY
 from flexlab.sim.integrate import Simulator, output_grid
 from flexlab.sim.native import NativeIntegrator
 from flexlab.sim.sundials import Sundials
 
 from conftest import plant_rows
 
+COMPILED_INTEGRATORS, SUNDIALS_INTEGRATORS = REGISTRY.compiled(), REGISTRY.uncompiled()
 INTEGRATORS = sorted(COMPILED_INTEGRATORS)
 # Worst error each method reaches on the test problems below, at their tolerances.  The multistep
 # methods control the local error only; CVODES's own Adams and BDF at the same tolerances:
@@ -59,6 +59,7 @@ def forced_oscillator():
 
 def test_the_config_offers_the_registered_integrators_with_error_control():
     """Every name the config accepts is registered as its kind; rk4 (fixed step) is the one it does not offer."""
+    assert (COMPILED_INTEGRATORS, SUNDIALS_INTEGRATORS) == (["adams", "bdf", "dopri5"], ["cvodes", "idas"])
     assert all(issubclass(REGISTRY[name], Sundials) for name in SUNDIALS_INTEGRATORS)
     assert all(issubclass(REGISTRY[name], NativeIntegrator) for name in COMPILED_INTEGRATORS)
     assert set(REGISTRY) - {*SUNDIALS_INTEGRATORS, *COMPILED_INTEGRATORS} == {"rk4"}

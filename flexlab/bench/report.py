@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from flexlab.bench.run import BATCH_ENGINES, TWOLINK
-from flexlab.config.schema import COMPILED_INTEGRATORS
+from flexlab.bench.run import BATCH_ENGINES, COMPILED_INTEGRATORS, TWOLINK
 from flexlab.report.run_report import fmt, table
 
 NATIVE_LABELS = {"dopri5": "dopri5 (Dormand–Prince 5(4))", "adams": "adams (CVODE's Adams, functional iteration)",
@@ -27,7 +26,7 @@ def markdown(r: dict) -> str:
         row("flexlab Simulator.run, paper config, CasADi evaluator (no compiler)", f["paper_uncompiled"]),
         row("flexlab Simulator.run, CVODES rtol 1e-7, CasADi evaluator", f["rtol1e-7_uncompiled"]),
         row(f"flexlab rk4 engine, one run + metrics (fixed step {f['rk4']['step_s'] * 1e3:g} ms, compiled)", f["rk4"]),
-        *(row(f"flexlab Simulator.run, {NATIVE_LABELS[n]}, compiled C, {tol}", f[f"{n}_{key}"])
+        *(row(f"flexlab Simulator.run, {NATIVE_LABELS.get(n, n)}, compiled C, {tol}", f[f"{n}_{key}"])
           for n in COMPILED_INTEGRATORS for key, tol in (("paper", "paper config rtol 1e-9"), ("rtol1e-7", "rtol 1e-7"))),
         *(row(f"flexlab {n} C call alone (states on the grid; no signals, no metrics), rtol 1e-7",
               f[f"{n}_rtol1e-7_integrate_only"]) for n in COMPILED_INTEGRATORS),

@@ -26,14 +26,16 @@ import numpy as np
 
 from flexlab import provenance
 from flexlab.config import compose, to_typed
-from flexlab.config.schema import COMPILED_INTEGRATORS, FlexlabConfig
+from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
+from flexlab.registry import INTEGRATORS
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
 from flexlab.sim.cache import CACHE_ENV
 from flexlab.sim.integrate import Simulator, output_grid
 
 ROOT = Path(__file__).resolve().parents[2]
+COMPILED_INTEGRATORS = tuple(INTEGRATORS.compiled())  # every compiled C driver with error control is measured
 ALT_RTOL, ALT_ATOL = 1e-7, 1e-9  # the alternatives' tolerances, and flexlab's like-for-like run
 # Simulator.run routes: name -> (sim.integrator, tolerances "paper" | "alt", sim.compile).
 ROUTES = {"paper": ("cvodes", "paper", "auto"), "rtol1e-7": ("cvodes", "alt", "auto"),

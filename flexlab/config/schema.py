@@ -146,24 +146,20 @@ class SearchRange:
     log: bool = False
 
 
-SUNDIALS_INTEGRATORS = ("cvodes", "idas")  # through CasADi; no compiler needed
-COMPILED_INTEGRATORS = ("dopri5", "adams", "bdf")  # flexlab's own C drivers (flexlab.sim.native)
-
-
 @dataclass
 class SimConfig:
     """Integration of the closed loop and the output grid."""
 
     T: float = 20.0  # [choice] horizon not printed in the paper [s]
     dt: float = 0.01  # output grid step [s]
-    # cvodes | idas (SUNDIALS via CasADi) | dopri5 | adams | bdf (compiled C drivers, need a C compiler)
+    # A registered integrator with error control (flexlab.registry.INTEGRATORS; the compiled C ones need
+    # a C compiler); the validation lists them.
     integrator: str = "cvodes"
-    # Linear solver of the integrator's Newton iterations (a CasADi linsol plugin):
-    # "lapacklu" (dense LU, fastest on this 27-state loop), "csparse", "qr".
+    # Linear solver of the SUNDIALS integrators' Newton iterations (a CasADi linsol plugin):
+    # "lapacklu" (dense LU), "csparse", "qr".
     linear_solver: str = "lapacklu"
     # Tolerances of the adaptive integrators, at most LOOSEST_RTOL / LOOSEST_ATOL: looser
-    # ones move the reported metrics in their third significant digit (rtol 1e-3 shifts the
-    # paper run's final-window max|s1| by 0.8 %, 1e-4 by 0.3 %, 1e-5 by 0.04 %).
+    # ones move the reported metrics in their third significant digit.
     rtol: float = 1e-9
     atol: float = 1e-11
     # Step attempts per chunk_s of the horizon, for every integrator (SUNDIALS: per chunk call).

@@ -20,8 +20,14 @@ import re
 from typing import Any
 
 from flexlab.config import schema as S
+from flexlab.registry import INTEGRATORS
 from flexlab.registry.rules import (
     ConfigError, Rule, add_rules, apply_rules, nonnegative, numbers, one_of, positive, positive_or_null)
+
+
+def _words(names: list[str], conjunction: str) -> str:
+    """'a, b or c' (``conjunction`` "or") for a message that lists registered names in a sentence."""
+    return f" {conjunction} ".join(filter(None, [", ".join(names[:-1]), names[-1]])) if names else "(none)"
 
 
 _RULES: dict[type, list[Rule]] = {
@@ -30,10 +36,8 @@ _RULES: dict[type, list[Rule]] = {
                                Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
     S.ActuatorConfig: [positive_or_null("limit"), one_of("kind", ["hard", "smooth"])],
     S.SampledScenario: [positive("rate_hz"),
-                        Rule("segment_integrator", lambda v, _: v is None or v in (*S.SUNDIALS_INTEGRATORS,
-                                                                                     *S.COMPILED_INTEGRATORS),
-                             f"must be one of {[*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS]} or null "
-                             "(sim.integrator)"),
+                        Rule("segment_integrator", lambda v, _: v is None or v in INTEGRATORS.selectable(),
+                             lambda: f"must be one of {INTEGRATORS.selectable()} or null (sim.integrator)"),
                         Rule("counts_per_rev", lambda v, _: v is None or v >= 2,
                              "must be an integer >= 2 (encoder counts per revolution), or null (no quantisation)")],
     S.ComparisonVariant: [Rule("label", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None,
@@ -50,21 +54,23 @@ _RULES: dict[type, list[Rule]] = {
         positive("T"), positive("dt"), Rule("dt", lambda v, n: v <= n.T, "must be <= sim.T"),
         Rule("dt", lambda v, n: abs(n.T / v - round(n.T / v)) <= 1e-9 * max(1.0, n.T / v),
              "must divide sim.T into a whole number of output steps (the last sample is at T)"),
-        one_of("integrator", [*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS]),
+        one_of("integrator", INTEGRATORS.selectable),
         Rule("rtol", lambda v, _: 0 < v <= S.LOOSEST_RTOL,
              f"must be in (0, {S.LOOSEST_RTOL:g}]: looser tolerances move the reported metrics in their third "
              "significant digit"),
         Rule("atol", lambda v, _: 0 < v <= S.LOOSEST_ATOL, f"must be in (0, {S.LOOSEST_ATOL:g}]"),
         positive("memory_budget_mib"),
-        Rule("compile", lambda v, n: not (v == "never" and n.integrator in S.COMPILED_INTEGRATORS),
-             "must be 'auto' with sim.integrator = dopri5, adams or bdf (they run only as compiled C)"),
+        Rule("compile", lambda v, n: not (v == "never" and n.integrator in INTEGRATORS.compiled()),
+             lambda: f"must be 'auto' with sim.integrator = {_words(INTEGRATORS.compiled(), 'or')} (they run only as "
+                     "compiled C)"),
         Rule("max_num_steps", lambda v, _: v >= 1, "must be >= 1"),
         positive("divergence_bound"), positive("chunk_s"),
         one_of("compile", ["auto", "never"]), one_of("linear_solver", ["lapacklu", "csparse", "qr"]),
-        Rule("crosscheck", lambda v, _: v is None or v in (*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS),
-             f"must be null or one of {[*S.SUNDIALS_INTEGRATORS, *S.COMPILED_INTEGRATORS]}"),
-        Rule("crosscheck", lambda v, n: not (v in S.COMPILED_INTEGRATORS and n.compile == "never"),
-             "must be null, cvodes or idas with sim.compile = never (dopri5, adams and bdf run only as compiled C)"),
+        Rule("crosscheck", lambda v, _: v is None or v in INTEGRATORS.selectable(),
+             lambda: f"must be null or one of {INTEGRATORS.selectable()}"),
+        Rule("crosscheck", lambda v, n: not (v in INTEGRATORS.compiled() and n.compile == "never"),
+             lambda: f"must be null, {_words(INTEGRATORS.uncompiled(), 'or')} with sim.compile = never "
+                     f"({_words(INTEGRATORS.compiled(), 'and')} run only as compiled C)"),
     ],
     S.MetricsConfig: [positive("final_window_s")],
     S.SearchRange: [Rule("high", lambda v, n: v > n.low, "must be > its low (a range [low, high] with low < high)"),

@@ -16,11 +16,14 @@ Compiled, loaded and judged by :mod:`flexlab.sim.native`.
 
 from __future__ import annotations
 
+from flexlab.registry import register_integrator
 from flexlab.sim.native import NativeIntegrator
 
 
+@register_integrator
 class Dopri5(NativeIntegrator):
     """Compiled Dormand–Prince 5(4)."""
 
     NAME = "dopri5"
     C_FILE = "dopri5.c"
+    ENTRY = "flexlab_dopri5"

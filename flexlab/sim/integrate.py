@@ -1,7 +1,8 @@
-"""Integrate a closed loop on its output grid: the integrator registry and the one-run front end.
+"""Integrate a closed loop on its output grid: the integrator a name chooses, and the one-run front end.
 
-Every integrator implements :mod:`flexlab.sim.integrator`'s interface, and
-:class:`Simulator` and :class:`flexlab.sim.batch.Batch` call only that:
+Every integrator implements :mod:`flexlab.sim.integrator`'s interface and registers itself in
+:data:`flexlab.registry.INTEGRATORS` from its own module; :class:`Simulator` and
+:class:`flexlab.sim.batch.Batch` look it up by name and call only that interface.  The built-in ones:
 
 - ``cvodes``, ``idas``: CasADi's SUNDIALS integrators (:mod:`flexlab.sim.sundials`), the reference;
   they work without a C compiler.
@@ -23,25 +24,17 @@ import time
 import numpy as np
 
 from flexlab.config.schema import SimConfig
-from flexlab.config.validate import ConfigError
+from flexlab.registry import INTEGRATORS
 from flexlab.sim.closed_loop import ClosedLoop
 from flexlab.sim.compile import Compiled
-from flexlab.sim.dopri5 import Dopri5
 from flexlab.sim.integrator import Integrator, LoopSolver, sim_result
-from flexlab.sim.multistep import BDF, Adams
 from flexlab.sim.result import SimResult
-from flexlab.sim.rk4 import RK4
 from flexlab.sim.sampled import Sampled
-from flexlab.sim.sundials import CVODES, IDAS
-
-INTEGRATORS: dict[str, type[Integrator]] = {cls.NAME: cls for cls in (CVODES, IDAS, Dopri5, Adams, BDF, RK4)}
 
 
 def integrator(name: str) -> Integrator:
     """The registered integrator ``name`` with its default options."""
-    if name not in INTEGRATORS:
-        raise ConfigError("sim.integrator", name, f"must be one of {list(INTEGRATORS)}")
-    return INTEGRATORS[name]()
+    return INTEGRATORS.lookup(name, "sim.integrator")()
 
 
 def method(loop: ClosedLoop, engine: str | Integrator) -> Integrator:

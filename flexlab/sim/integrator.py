@@ -1,8 +1,9 @@
 """The one interface of every closed-loop integrator: what Simulator and Batch call, whatever the method.
 
 In diffrax's style an :class:`Integrator` is a small object naming a method and its options
-(``BDF()``, ``RK4(substeps=2)``), registered by its ``NAME`` in
-:data:`flexlab.sim.integrate.INTEGRATORS`.  ``build(loop, sim_cfg, grid)`` prepares it for one closed
+(``BDF()``, ``RK4(substeps=2)``), registered by its ``NAME`` with
+:func:`flexlab.registry.register_integrator` (into :data:`flexlab.registry.INTEGRATORS`) in its own
+module, which is all a new method needs besides its code (and, compiled, its ``.c`` file).  ``build(loop, sim_cfg, grid)`` prepares it for one closed
 loop on one output grid (generated code, a compiled library, CasADi integrators) and returns a
 :class:`LoopSolver`, whose ``run`` simulates one sample and whose ``batch`` streams many.  Both give
 :class:`Trajectory` values: the states and every logged signal on the grid, up to where the run
@@ -48,9 +49,17 @@ class LoopSolver(ABC):
 
 
 class Integrator(ABC):
-    """A method and its options; ``NAME`` is its ``sim.integrator`` value."""
+    """A method and its options; ``NAME`` is its ``sim.integrator`` value.
+
+    ``ERROR_CONTROL``: the method controls its local error (``sim.rtol``, ``sim.atol``); only such a
+    method may be named in the config, a fixed-step one is chosen in code (``Batch(engine=...)``).
+    ``NEEDS_COMPILER``: it runs only as compiled C, so not with ``sim.compile = never``.  The config's
+    validation reads both from the registry, so adding a method edits no list of names.
+    """
 
     NAME: ClassVar[str] = ""
+    ERROR_CONTROL: ClassVar[bool] = True
+    NEEDS_COMPILER: ClassVar[bool] = False
 
     @abstractmethod
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> LoopSolver:

@@ -47,6 +47,7 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import SimConfig
+from flexlab.registry import register_integrator
 from flexlab.sim.native import NativeIntegrator, NativeSolver
 
 
@@ -127,15 +128,19 @@ class MultistepSolver(NativeSolver):
         return x
 
 
+@register_integrator
 class Adams(Multistep):
     """Compiled Adams–Moulton (orders 1–12, functional iteration)."""
 
     NAME = "adams"
+    ENTRY = "flexlab_adams"
     STEP_FAILED = "the step failed its error test or its corrector iteration repeatedly"
 
 
+@register_integrator
 class BDF(Multistep):
     """Compiled BDF (orders 1–5, Newton with the exact Jacobian)."""
 
     NAME = "bdf"
+    ENTRY = "flexlab_bdf"
     STEP_FAILED = "the step failed its error test or its Newton iteration repeatedly"

@@ -1,8 +1,8 @@
 """A whole simulation as one call of a compiled C integrator (the drivers in ``flexlab/sim/c``).
 
 The loop's right-hand side (with its Jacobian when the driver needs it) and its logged signals are
-generated as C by CasADi and linked with a fixed C driver (``dopri5.c``, ``multistep.c``, ``rk4.c``)
-and ``common.c``; the few model-dependent numbers (state and signal counts, work-array sizes, the
+generated as C by CasADi and linked with a fixed C driver (the integrator's ``C_FILE``: ``dopri5.c``,
+``multistep.c``, ``rk4.c`` ...) and ``common.c``; the few model-dependent numbers (state and signal counts, work-array sizes, the
 function names) are compiler definitions (``-DNATIVE_NX=27`` ...: :func:`model_defines`), so no C is
 written by Python.  A whole run — steps, rejections, the output grid and the
 signals at every output sample — happens in C with no Python per step.  The library is built,
@@ -17,7 +17,7 @@ on a non-finite right-hand side does.  ``sim.max_num_steps`` bounds the attempte
 of the horizon, as it bounds one chunk of the SUNDIALS route (the whole run may take
 ``max_num_steps * ceil(T / chunk_s)``); exhausting it, a step below the rounding of t otherwise, or a step the method cannot complete
 is ``failed``.  A driver needs a C compiler: with none (or ``sim.compile = never``), or a compiler
-that fails, building it raises :class:`flexlab.config.validate.ConfigError` (one line); there is no
+that fails, building it raises :class:`flexlab.registry.rules.ConfigError` (one line); there is no
 fallback.
 """
 
@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import SimConfig
-from flexlab.config.validate import ConfigError
+from flexlab.registry.rules import ConfigError
 from flexlab.sim.cache import BuildError, Source, find_compiler, load
 from flexlab.sim.compile import MODEL_FILE, Compiled, generate_source
 from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
@@ -97,15 +97,25 @@ def step_budget(cfg) -> int:
 
 
 class NativeIntegrator(Integrator):
-    """A compiled C driver: ``C_FILE`` in ``flexlab/sim/c`` defines ``flexlab_<NAME>``.
+    """A compiled C driver: the file ``C_FILE`` defines the entry point ``ENTRY`` (of the signature of
+    ``c/native.h``).
 
-    ``JACOBIAN``: does the driver call the Jacobian; ``STEP_FAILED``: what a step the method cannot
-    complete means, for the message; :meth:`defines`: the driver's own compiler definitions.
+    ``C_FILE`` is a name in ``flexlab/sim/c`` or a path to a file anywhere (a user's driver beside its
+    module); it includes ``native.h``, which the build puts beside it.  ``JACOBIAN``: does the driver call
+    the Jacobian; ``STEP_FAILED``: what a step the method cannot complete means, for the message;
+    :meth:`defines`: the driver's own compiler definitions.
     """
 
-    C_FILE: ClassVar[str] = ""
+    NEEDS_COMPILER = True
+    C_FILE: ClassVar[str | Path] = ""
+    ENTRY: ClassVar[str] = ""
     JACOBIAN: ClassVar[bool] = False
     STEP_FAILED: ClassVar[str] = "the step could not be completed"
+
+    @classmethod
+    def c_source(cls) -> Path:
+        """The driver's C file."""
+        return C_DIR / cls.C_FILE
 
     def defines(self, functions: list[ca.Function]) -> dict[str, str]:
         """Compiler definitions the driver's C needs beyond :func:`model_defines` (none by default)."""
@@ -114,9 +124,10 @@ class NativeIntegrator(Integrator):
     def sources(self, functions: list[ca.Function]) -> list[Source]:
         """Every file of the library: CasADi's C, then flexlab's fixed C built with this loop's definitions."""
         defines = tuple({**model_defines(functions), **self.defines(functions)}.items())
+        driver = self.c_source()
         return [Source(MODEL_FILE, generate_source(functions, [False] * len(functions)), ours=False),
-                *(Source(name, (C_DIR / name).read_text(), defines=defines)
-                  for name in ("native.h", "common.c", self.C_FILE))]
+                *(Source(path.name, path.read_text(), defines=defines)
+                  for path in (C_DIR / "native.h", C_DIR / "common.c", driver))]
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> NativeSolver:
         return NativeSolver(self, loop, sim_cfg, grid)
@@ -144,7 +155,7 @@ class NativeSolver(LoopSolver):
             raise ConfigError("sim.integrator", name, f"the {name} integrator runs only as compiled C, "
                               f"and building it failed: {err}") from None
         self._handle = library
-        self._call = getattr(library, f"flexlab_{name}")
+        self._call = getattr(library, integrator.ENTRY)
         self._call.restype = ctypes.c_int
         self._call.argtypes = [kind for _, kind in SIGNATURE]
         self.build_time_s = time.perf_counter() - start

@@ -7,7 +7,7 @@ a run an adaptive solver gives up on (too much work on a plant that has lost tra
 first checked against it: the eigenvalues of the loop linearised at the run's start point, times h,
 must lie where |R(z)| <= 1 (the 0.01-s DSC filter of the paper's loop puts one near -100).
 ``sim.rtol`` and ``sim.atol`` are not used; ``sim.max_num_steps`` bounds the steps per ``sim.chunk_s``.
-The config offers only integrators with error control, so ``rk4`` is chosen in code:
+The config offers only integrators with error control (``ERROR_CONTROL``), so ``rk4`` is chosen in code:
 ``Batch(loop, cfg, engine="rk4")`` or ``engine=RK4(substeps=4)``.
 """
 
@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import SimConfig
+from flexlab.registry import register_integrator
 from flexlab.sim.fastcall import BufferedCall, pad_rows
 from flexlab.sim.integrator import Trajectory
 from flexlab.sim.native import NativeIntegrator, NativeSolver
@@ -31,11 +32,14 @@ def rk4_amplification(z: np.ndarray) -> np.ndarray:
     return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
 
 
+@register_integrator
 class RK4(NativeIntegrator):
     """Compiled classical RK4, ``substeps`` fixed steps per output interval."""
 
     NAME = "rk4"
+    ERROR_CONTROL = False
     C_FILE = "rk4.c"
+    ENTRY = "flexlab_rk4"
 
     def __init__(self, substeps: int = 2):
         if substeps < 1:

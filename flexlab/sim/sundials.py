@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import SimConfig
+from flexlab.registry import register_integrator
 from flexlab.sim.compile import compile_functions
 from flexlab.sim.fastcall import BufferedCall, pad_rows
 from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
@@ -45,12 +46,14 @@ class Sundials(Integrator):
         return SundialsSolver(self.NAME, loop, sim_cfg, grid)
 
 
+@register_integrator
 class CVODES(Sundials):
     """CVODES: BDF with Newton iterations (the default and the reference of every report)."""
 
     NAME = "cvodes"
 
 
+@register_integrator
 class IDAS(Sundials):
     """IDAS: the DAE solver, here on the ODE."""
 

@@ -43,6 +43,8 @@ static double initial_step(flexlab_run *r, double t, const double *y, const doub
   return isfinite(h) && h > 0 ? h : 1e-6;
 }
 
+FLEXLAB_EXPORT flexlab_driver flexlab_dopri5;
+
 /* The steps are not cut to hit the grid: samples come from the dense output, only the last step
    lands on T.  A step whose error estimate is non-finite is retried with a tenth of the step. */
 int flexlab_dopri5(const double *x0, const double *p, const double *grid, long long n_grid, double rtol, double atol,

@@ -315,6 +315,7 @@ static void solve(const newton *n, double *b) {
 
 /* The Newton linear solve on its own, for verification: b <- (I - gamma J)^-1 b, J column-major.
    Returns 0 if the matrix is singular. */
+FLEXLAB_EXPORT int flexlab_newton_solve(const double *J, double gamma, double *b);
 int flexlab_newton_solve(const double *J, double gamma, double *b) {
   newton n;
   memcpy(n.J, J, sizeof n.J);
@@ -548,7 +549,10 @@ done:
   return status;
 }
 
-/* stats: accepted steps, failed step attempts (error test + convergence), right-hand-side evaluations. */
+/* The two entry points, one per method: stats = accepted steps, failed step attempts (error test +
+   convergence), right-hand-side evaluations. */
+FLEXLAB_EXPORT flexlab_driver flexlab_adams, flexlab_bdf;
+
 int flexlab_adams(const double *x0, const double *p, const double *grid, long long n_grid, double rtol, double atol,
                   double bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
                   long long *stats) {

@@ -1,11 +1,13 @@
 /* flexlab's compiled integrators: the one entry-point signature, the return codes and the helpers
    every driver shares (defined in common.c).  flexlab/sim/native.py reads the return codes and the
-   signature from this file: they are written here only.
+   signature from this file: they are written here only.  Which drivers exist is not written here:
+   each driver's .c declares its own entry point (FLEXLAB_EXPORT flexlab_driver flexlab_<name>;) and
+   its Python class names that file and symbol (C_FILE, ENTRY: flexlab/sim/native.py).
 
    A library is one closed loop: the CasADi-generated functions of the loop (right-hand side, its
-   Jacobian if the driver asks for it, the logged signals), one driver (dopri5.c, multistep.c, rk4.c)
-   and common.c, compiled with the loop's sizes and names as definitions (-DNATIVE_NX=... : NATIVE_NX,
-   NATIVE_NSIG, NATIVE_SZ_ARG/RES/IW/W, NATIVE_RHS, NATIVE_SIGNALS [, NATIVE_JAC]; model_defines() in
+   Jacobian if the driver asks for it, the logged signals), one driver file and common.c, compiled
+   with the loop's sizes and names as definitions (-DNATIVE_NX=... : NATIVE_NX, NATIVE_NSIG,
+   NATIVE_SZ_ARG/RES/IW/W, NATIVE_RHS, NATIVE_SIGNALS [, NATIVE_JAC]; model_defines() in
    flexlab/sim/native.py). */
 #ifndef FLEXLAB_NATIVE_H
 #define FLEXLAB_NATIVE_H
@@ -35,12 +37,9 @@ typedef int flexlab_driver(const double *x0, const double *p, const double *grid
                            double atol, double bound, long long max_steps, double *out, double *signals,
                            long long *n_out, double *t_end, long long *stats);
 
+/* What a driver file marks its entry points with: FLEXLAB_EXPORT flexlab_driver flexlab_<name>; before
+   defining it, so the compiler checks the definition against the signature above. */
 #define FLEXLAB_EXPORT __attribute__((visibility("default")))
-FLEXLAB_EXPORT flexlab_driver flexlab_dopri5, flexlab_adams, flexlab_bdf, flexlab_rk4;
-
-/* BDF's Newton solve on its own, to verify it (multistep.c): b <- (I - gamma J)^-1 b, J column-major.
-   Returns 0 if the matrix is singular. */
-FLEXLAB_EXPORT int flexlab_newton_solve(const double *J, double gamma, double *b);
 
 /* The CasADi-generated functions (model.c): arg = {&t, x, p}, res = {the one dense output}. */
 int NATIVE_RHS(const double **arg, double **res, long long *iw, double *w, int mem);

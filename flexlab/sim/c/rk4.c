@@ -9,6 +9,8 @@
 #error "compile with -DRK4_SUBSTEPS=<steps per output interval>"
 #endif
 
+FLEXLAB_EXPORT flexlab_driver flexlab_rk4;
+
 int flexlab_rk4(const double *x0, const double *p, const double *grid, long long n_grid, double rtol, double atol,
                 double bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
                 long long *stats) {
