@@ -12,17 +12,17 @@ parameters, the operating box) has the plant's size.  Each refusal is one
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from flexlab.config.schema import FlexlabConfig, MismatchScenario, SampledScenario
+from flexlab.config.schema import FlexlabConfig
 from flexlab.control.base import LUENBERGER, Controller
 from flexlab.model.observer import per_block
 from flexlab.model.plant import PlantModel
 from flexlab.model.rbf import per_joint_centres
-from flexlab.model.reference import highest_frequency, make_reference, reference_kind
+from flexlab.model.reference import make_reference, reference_kind
+from flexlab.model.scenario import scenario_kind
 from flexlab.registry import CONTROLLERS, PLANTS
 from flexlab.registry.rules import ConfigError, apply_rules, numbers
 
@@ -39,66 +39,14 @@ class System:
 
 
 def plant_model(cfg: FlexlabConfig) -> PlantModel:
-    """The registered plant model of ``plant.kind``, built from the plant config (and the mismatch scenario)."""
+    """The registered plant model of ``plant.kind``, built from the plant config as the scenario makes it
+    the true plant (the mismatch scenario scales its parameters)."""
     cls = PLANTS.lookup(cfg.plant.kind, "plant.kind")
     if type(cfg.plant) is not cls.schema:
         raise ConfigError("plant.kind", cfg.plant.kind, f"the plant option's schema is {type(cfg.plant).__name__}, "
                           f"but kind {cfg.plant.kind!r} needs {cls.schema.__name__}")
-    scenario = getattr(cfg, "scenario", None)
-    if isinstance(scenario, MismatchScenario):
-        return cls(mismatched(cfg.plant, scenario, cls.param_names))
-    return cls(cfg.plant)
-
-
-def mismatched(plant_cfg, scenario: MismatchScenario, names):
-    """The plant config of the mismatch scenario: true value = the option's value × scale, and the design
-    model (``nominal``) keeps the option's value wherever it was null ("equal to the true value")."""
-    for name, factor in scenario.scale.items():
-        if name not in names:
-            raise ConfigError(f"scenario.scale.{name}", factor, f"must name a parameter of plant "
-                              f"'{plant_cfg.name}': {list(names)}")
-        if not factor > 0:
-            raise ConfigError(f"scenario.scale.{name}", factor, "must be > 0 (true = nominal × scale)")
-    nominal = getattr(plant_cfg, "nominal", None)
-    if nominal is None:
-        raise ConfigError("scenario", scenario.name, f"plant '{plant_cfg.name}' has no design model "
-                          "(plant.nominal) to keep while its true parameters change")
-
-    def scaled(value, factor):
-        return [v * factor for v in value] if isinstance(value, (list, tuple)) else value * factor
-
-    keep = {n: getattr(plant_cfg, n) for n in scenario.scale if getattr(nominal, n) is None}
-    true = {n: scaled(getattr(plant_cfg, n), f) for n, f in scenario.scale.items()}
-    out = dataclasses.replace(plant_cfg, **true, nominal=dataclasses.replace(nominal, **keep))
-    try:
-        apply_rules(out, "plant", list(true))
-    except ConfigError as err:
-        raise ConfigError(f"scenario.scale.{err.key.split('.')[-1]}", scenario.scale[err.key.split('.')[-1]],
-                          f"gives {err.key} = {err.value!r}, which {err.allowed}") from None
-    return out
-
-
-def _check_sampling(cfg: FlexlabConfig) -> None:
-    """A digital implementation samples faster than twice the reference's highest frequency (Nyquist), and
-    every output sample is a sample instant or lies on a whole number of output steps per sample."""
-    scenario = cfg.scenario
-    omega, source = highest_frequency(cfg.reference)
-    f_hz = omega / (2 * math.pi)
-    if not scenario.rate_hz > 2 * f_hz:
-        raise ConfigError("scenario.rate_hz", scenario.rate_hz,
-                          f"must be > 2 × the reference's highest frequency {f_hz:.4g} Hz ({source} rad/s): "
-                          f"a digital controller sampling below {2 * f_hz:.4g} Hz (Nyquist) cannot see the "
-                          "reference it tracks")
-    per_output = scenario.rate_hz * cfg.sim.dt
-    if not (_whole(per_output) or _whole(1 / per_output)):
-        raise ConfigError("scenario.rate_hz", scenario.rate_hz,
-                          f"must make rate_hz · sim.dt (= {per_output:.6g}) or its inverse a whole number, so "
-                          f"that the output grid (sim.dt = {cfg.sim.dt:g} s) falls on sample instants or on "
-                          "whole output steps between them")
-
-
-def _whole(value: float) -> bool:
-    return value >= 1 - 1e-9 and abs(value - round(value)) <= 1e-9 * max(1.0, value)
+    scenario = scenario_kind(cfg)
+    return cls(cfg.plant if scenario is None else scenario.true_plant(cfg.plant, cls.param_names))
 
 
 def _check_tuned_for(key: str, tuned_for: str | None, plant: PlantModel) -> None:
@@ -192,8 +140,6 @@ def resolve(cfg: FlexlabConfig) -> System:
                           f"'{cls.name}' needs order {cls.reference_order}")
     if controller.estimator() == LUENBERGER or cfg.run.mode == "certify":
         _check_observer(cfg, plant)
-    if isinstance(getattr(cfg, "scenario", None), SampledScenario):
-        _check_sampling(cfg)
     return System(cfg, plant, controller)
 
 

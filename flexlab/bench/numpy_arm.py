@@ -14,10 +14,11 @@ from math import comb
 
 import numpy as np
 
-from flexlab.config.schema import FlexlabConfig, NominalScenario
+from flexlab.config.schema import FlexlabConfig
 from flexlab.control.eso import ESOConfig
 from flexlab.model.planar_arm import PlanarArmConfig
 from flexlab.model.reference import SineReferenceConfig
+from flexlab.model.scenario import NominalScenario
 
 ORDER = 5
 

@@ -1,17 +1,19 @@
 """A run folder's ``config.yaml`` back into the validated config it was written from.
 
-``config.yaml`` is the typed config as YAML; its ``plant``, ``controller`` and
-``reference`` sections are typed by the option that was chosen, which the
-file names (``plant.kind``, ``controller.name``, ``reference.kind``).  Each
-is merged onto the schema registered for that name in Hydra's ConfigStore
-(``<group>/<name>_schema``, as the YAML options do), so the same checks run
-as at composition: an unknown key or a wrong type names the key.  A
-``scenario`` section names its option (``sampled_1khz``), not its schema, and
-the scenario schemas differ in their keys: it takes the schema with its keys.
+``config.yaml`` is the typed config as YAML; each section a group option
+chose (plant, scenario, observer, controller, reference) is typed by the kind
+that option had.  A section that names its kind (``plant.kind``,
+``observer.name``, ``controller.name``, ``reference.kind``: the registry's
+``key_field``) is merged onto that kind's schema, as the YAML options are, so
+the same checks run as at composition: an unknown key or a wrong type names
+the key.  A ``scenario`` section names its option (``sampled_1khz``), not its
+kind, and the scenario schemas differ in their keys: it takes the schema with
+its keys.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -19,45 +21,43 @@ from omegaconf.errors import OmegaConfBaseException
 
 from flexlab.config import to_typed
 from flexlab.config.schema import FlexlabConfig
-from flexlab.config.validate import ConfigError
+from flexlab.registry import PLUGINS_ENV, SECTIONS, Registry
+from flexlab.registry.rules import ConfigError
 
-TYPED_BY = {"plant": "kind", "observer": "name", "controller": "name", "reference": "kind"}  # group -> the key naming its schema
 
-
-def _schema(group: str, section) -> DictConfig:
-    from hydra.core.config_store import ConfigStore
-
-    key = TYPED_BY[group]
+def _named_schema(registry: Registry, section) -> DictConfig:
+    """The schema of the kind the section names in its ``key_field``."""
+    key = registry.key_field
     name = section.get(key) if isinstance(section, DictConfig) else None
     if not isinstance(name, str):
-        raise ConfigError(f"{group}.{key}", name, "must name the section's schema; the file does not say which it has")
-    try:
-        return ConfigStore.instance().load(f"{group}/{name}_schema.yaml").node
-    except Exception:  # noqa: BLE001 - Hydra raises its own ConfigLoadError
-        raise ConfigError(f"{group}.{key}", name, "no schema is registered under this name (a plugin's? name its "
-                          "module in FLEXLAB_PLUGINS, or import it first)") from None
+        raise ConfigError(f"{registry.group}.{key}", name,
+                          "must name the section's schema; the file does not say which it has")
+    if name not in registry:
+        raise ConfigError(f"{registry.group}.{key}", name, f"no schema is registered under this name (a plugin's? "
+                          f"name its module in {PLUGINS_ENV}, or import it first)")
+    return OmegaConf.structured(registry[name].schema)
 
 
-def _scenario_schema(section) -> DictConfig:
-    """The scenario schema whose fields are exactly the section's keys."""
-    import dataclasses
-
-    from flexlab.config.store import GROUP_SCHEMAS
-
+def _schema_with_keys(registry: Registry, section) -> DictConfig:
+    """The registered schema whose fields are exactly the section's keys."""
     keys = set(section.keys()) if isinstance(section, DictConfig) else set()
-    for (group, _), node in GROUP_SCHEMAS.items():
-        if group == "scenario" and {f.name for f in dataclasses.fields(node)} == keys:
-            return OmegaConf.structured(node)
-    raise ConfigError("scenario", sorted(keys), "matches no scenario schema (keys of another flexlab version?)")
+    for cls in registry.values():
+        if {f.name for f in dataclasses.fields(cls.schema)} == keys:
+            return OmegaConf.structured(cls.schema)
+    raise ConfigError(registry.group, sorted(keys),
+                      f"matches no {registry.group} schema (keys of another flexlab version?)")
 
 
 def read_config(path: Path) -> FlexlabConfig:
     """The validated config in ``path`` (a ``config.yaml`` written by :func:`flexlab.report.run_report.config_yaml`)."""
     try:
         data = OmegaConf.load(Path(path))
-        schemas = {group: _schema(group, data.get(group)) for group in TYPED_BY}
-        if "scenario" in data:
-            schemas["scenario"] = _scenario_schema(data.get("scenario"))
+        schemas = {}
+        for registry in SECTIONS:
+            if registry.key_field:
+                schemas[registry.group] = _named_schema(registry, data.get(registry.group))
+            elif registry.group in data:
+                schemas[registry.group] = _schema_with_keys(registry, data.get(registry.group))
         merged = OmegaConf.merge(OmegaConf.structured(FlexlabConfig), schemas, data)
     except OmegaConfBaseException as err:
         key = getattr(err, "full_key", None) or "config"

@@ -1,15 +1,18 @@
-"""Structured-config schemas: the typed shape of every Hydra config group.
+"""Structured-config schemas of the run-level sections: sim, metrics, claims, run and the job sections.
 
-Each dataclass backs one group in ``conf/``; the YAML options of a group list
-their schema first in their defaults list, so a misspelled key or a value of
-the wrong type fails when Hydra composes the config, before any work starts.
-Physical ranges (positivity, lengths, finiteness) are checked separately by
-:func:`flexlab.config.validate.validate`, which names the key and the range.
+Each dataclass types one section of the composed config; a YAML option lists
+its schema first in its defaults list (``- sim_schema``), so a misspelled key
+or a value of the wrong type fails when Hydra composes the config, before any
+work starts.  Physical ranges (positivity, lengths, finiteness) are checked
+separately by :func:`flexlab.config.validate.validate`, which names the key
+and the range.
 
-The numbers of a plant, observer or controller live in its YAML option
-(``conf/<group>/<option>.yaml``), so a schema field without a meaningful
-default is ``MISSING``.  Every **[choice]** the paper leaves open
-(docs/model.md) is an option here, with the reading flexlab takes as default.
+The sections a group option chooses (plant, scenario, observer, controller,
+reference) are typed by the kind the option chose: each kind's schema is
+defined next to its class, in its own module, and registered by
+:mod:`flexlab.registry`.  Every **[choice]** the paper leaves open
+(docs/model.md) is a field of one of these schemas, with the reading flexlab
+takes as default.
 """
 
 from __future__ import annotations
@@ -20,121 +23,16 @@ from typing import Any, Dict, List, Optional
 
 from omegaconf import MISSING
 
+# The parts of the scenario sections that flexlab.sim.closed_loop imports from here; they are defined with
+# their scenario kinds.  Remove once closed_loop imports them from those modules.
+from flexlab.model.actuator import ActuatorConfig  # noqa: F401
+from flexlab.model.disturbance import DisturbanceConfig  # noqa: F401
+from flexlab.model.sampling import SampledScenario  # noqa: F401
+from flexlab.model.sensor import MeasurementNoiseConfig  # noqa: F401
+
 
 def _list(*values: float):
     return field(default_factory=lambda: list(values))
-
-
-@dataclass
-class DisturbanceConfig:
-    """Bounded torque d(t) = constant + amplitude sin(omega t + phase), unknown to the controllers.
-
-    ``channel: motor`` adds d to the input torque (J q2'' - K(q1 - q2) = u + d);
-    ``channel: link`` acts on the link (I q1'' + MgL sin q1 + K(q1 - q2) = d).
-    """
-
-    constant: float = 0.0  # [N m]
-    amplitude: float = 0.0  # [N m]
-    omega: float = 1.0  # [rad/s]
-    phase: float = 0.0
-    channel: str = "motor"  # motor | link
-
-
-@dataclass
-class MeasurementNoiseConfig:
-    """Seeded noise on y = q1: Gaussian samples every ``sample_s``, linearly interpolated.
-
-    A fixed function of t (drawn once from ``seed``), so the closed loop stays
-    a deterministic ODE; ``std: 0`` turns it off.
-    """
-
-    std: float = 0.0  # [rad]
-    seed: int = 0
-    sample_s: float = 0.01  # [s]
-
-
-@dataclass
-class ActuatorConfig:
-    """Optional torque limit: u_applied = sat(u_cmd); ``limit: null`` = no saturation.
-
-    ``hard``: clip to [-limit, limit]; ``smooth``: limit * tanh(u_cmd / limit).
-    """
-
-    limit: Optional[float] = None  # [N m]
-    kind: str = "hard"  # hard | smooth
-
-
-# -- scenarios: what a real rig adds to the designed loop (conf/scenario/, docs/model.md §9) ------------------
-# One option of the ``scenario`` group per run; each has its own schema, so a key of another scenario
-# (``scenario=noise scenario.rate_hz=1000``) fails at composition, naming the key.
-
-
-@dataclass
-class NominalScenario:
-    """The loop as designed: exact measurement, no disturbance, no torque limit, continuous time."""
-
-    name: str = "nominal"
-
-
-@dataclass
-class NoiseScenario:
-    """Seeded measurement noise on every output (``noise``: see MeasurementNoiseConfig)."""
-
-    name: str = "noise"
-    noise: MeasurementNoiseConfig = field(default_factory=MeasurementNoiseConfig)
-
-
-@dataclass
-class DisturbanceScenario:
-    """A bounded torque d(t) on the true plant, unknown to every controller."""
-
-    name: str = "disturbance"
-    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
-
-
-@dataclass
-class SaturationScenario:
-    """A torque limit between the controller and the plant."""
-
-    name: str = "saturation"
-    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
-
-
-@dataclass
-class MismatchScenario:
-    """True plant ≠ design model: true parameter = the plant option's value × ``scale[name]``.
-
-    The observer and the controllers keep the option's values (unless ``plant.nominal`` says otherwise);
-    names are the plant's parameter names (single link: I, J, K, MgL; arm: m, l, lc, I, J, k, g0).
-    """
-
-    name: str = "mismatch"
-    scale: Dict[str, float] = field(default_factory=dict)
-
-
-@dataclass
-class SampledScenario:
-    """A digital implementation: observer and controller run at ``rate_hz`` on the sampled, quantised
-    output, u is held between samples (zero-order hold); the plant stays continuous.
-
-    The estimator and controller states advance by forward Euler at the sample rate (docs/model.md §9).
-    ``counts_per_rev``: encoder counts per revolution (the output is rounded to 2π/counts; null: exact);
-    ``delay``: u computed from sample k is applied from sample k+1 on (one-sample computation delay).
-    Structure, not runtime parameters: they decide the simulation's grid and its rounding.
-    """
-
-    name: str = "sampled"
-    rate_hz: float = 1000.0
-    counts_per_rev: Optional[int] = 4096
-    delay: bool = False
-    # The method that integrates the plant between samples (null: sim.integrator).  A one-step method keeps
-    # its order from the first step; a multistep one (cvodes, bdf, adams) restarts at order 1 at every
-    # sample, and its error then accumulates over rate_hz * T restarts.
-    segment_integrator: Optional[str] = "dopri5"
-
-
-SCENARIOS = (NominalScenario, NoiseScenario, DisturbanceScenario, SaturationScenario, MismatchScenario,
-             SampledScenario)
 
 
 @dataclass
@@ -354,7 +252,7 @@ class FlexlabConfig:
     """The whole composed configuration of one run."""
 
     plant: Any = MISSING
-    scenario: Any = MISSING  # what a real rig adds: nominal | noise | disturbance | saturation | mismatch | sampled
+    scenario: Any = MISSING  # what a real rig adds: a registered scenario kind (flexlab.model.scenario)
     observer: Any = MISSING
     controller: Any = MISSING
     reference: Any = MISSING

@@ -1,30 +1,22 @@
-"""Registration of the schemas in Hydra's ConfigStore.
+"""Registration of the run-level schemas in Hydra's ConfigStore.
 
-A group's YAML option names its schema first in its defaults list
-(``- nn_dsc_schema``), the pattern of Hydra's structured-config tutorial, so
-the YAML is merged onto the dataclass and typos fail at composition.
+``config.yaml`` lists ``flexlab_schema`` first in its defaults and the ``sim``
+options list ``sim_schema``, the pattern of Hydra's structured-config tutorial,
+so the YAML is merged onto the dataclass and typos fail at composition.  The
+schemas of the group options (plant, scenario, observer, controller,
+reference) are stored by the registry when their kinds register
+(:mod:`flexlab.registry`).
 """
 
 from __future__ import annotations
 
 from hydra.core.config_store import ConfigStore
 
-from flexlab.config import schema
-
-GROUP_SCHEMAS = {
-    ("sim", "sim_schema"): schema.SimConfig,
-    ("scenario", "nominal_schema"): schema.NominalScenario,
-    ("scenario", "noise_schema"): schema.NoiseScenario,
-    ("scenario", "disturbance_schema"): schema.DisturbanceScenario,
-    ("scenario", "saturation_schema"): schema.SaturationScenario,
-    ("scenario", "mismatch_schema"): schema.MismatchScenario,
-    ("scenario", "sampled_schema"): schema.SampledScenario,
-}
+from flexlab.config.schema import FlexlabConfig, SimConfig
 
 
 def register() -> None:
-    """Store the top-level and every group schema (idempotent)."""
+    """Store the whole config's schema and the ``sim`` group's (idempotent)."""
     cs = ConfigStore.instance()
-    cs.store(name="flexlab_schema", node=schema.FlexlabConfig)
-    for (group, name), node in GROUP_SCHEMAS.items():
-        cs.store(group=group, name=name, node=node)
+    cs.store(name="flexlab_schema", node=FlexlabConfig)
+    cs.store(group="sim", name="sim_schema", node=SimConfig)

@@ -20,9 +20,9 @@ import re
 from typing import Any
 
 from flexlab.config import schema as S
-from flexlab.registry import INTEGRATORS
+from flexlab.registry import INTEGRATORS, SCENARIOS
 from flexlab.registry.rules import (
-    ConfigError, Rule, add_rules, apply_rules, nonnegative, numbers, one_of, positive, positive_or_null)
+    ConfigError, Rule, add_rules, apply_rules, nonnegative, numbers, one_of, positive)
 
 
 def _words(names: list[str], conjunction: str) -> str:
@@ -31,15 +31,6 @@ def _words(names: list[str], conjunction: str) -> str:
 
 
 _RULES: dict[type, list[Rule]] = {
-    S.DisturbanceConfig: [nonnegative("omega"), one_of("channel", ["motor", "link"])],
-    S.MeasurementNoiseConfig: [nonnegative("std"), positive("sample_s"),
-                               Rule("seed", lambda v, _: v >= 0, "must be >= 0")],
-    S.ActuatorConfig: [positive_or_null("limit"), one_of("kind", ["hard", "smooth"])],
-    S.SampledScenario: [positive("rate_hz"),
-                        Rule("segment_integrator", lambda v, _: v is None or v in INTEGRATORS.selectable(),
-                             lambda: f"must be one of {INTEGRATORS.selectable()} or null (sim.integrator)"),
-                        Rule("counts_per_rev", lambda v, _: v is None or v >= 2,
-                             "must be an integer >= 2 (encoder counts per revolution), or null (no quantisation)")],
     S.ComparisonVariant: [Rule("label", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None,
                                "must be a non-empty name of letters, digits, '_', '.' or '-' (it names a folder)")],
     S.ComparisonConfig: [
@@ -171,13 +162,19 @@ def check_search(node: Any, prefix: str) -> None:
 
 
 def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
-    """Raise :class:`ConfigError` on the first invalid value; return ``cfg``."""
+    """Raise :class:`ConfigError` on the first invalid value; return ``cfg``.
+
+    Every number finite, every section's rules (its kind's, from the registry), the controller's search
+    space, what the scenario kind asks of the rest of the config, then the checks across sections."""
     for key, number in _walk_numbers(cfg, ""):
         if not math.isfinite(number):
             raise ConfigError(key, number, "must be a finite number")
     for prefix, node in _walk_nodes(cfg, ""):
         apply_rules(node, prefix)
     check_search(cfg.controller, "controller")
+    scenario = getattr(cfg, "scenario", None)
+    if dataclasses.is_dataclass(scenario):  # what the scenario kind asks of the rest (the plant, the grid)
+        SCENARIOS.for_schema(scenario)(scenario).check(cfg)
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
     if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:

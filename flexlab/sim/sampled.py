@@ -1,6 +1,6 @@
 """A digital implementation of the loop: a continuous plant, and an estimator + controller run at a sample rate.
 
-``scenario=sampled`` (:class:`~flexlab.config.schema.SampledScenario`).  At each sample instant
+``scenario=sampled`` (:class:`~flexlab.model.sampling.SampledScenario`).  At each sample instant
 t_k = k h (h = 1/rate_hz):
 
 1. the encoder reads y_k = Q(y(t_k)), Q rounding to the nearest multiple of 2π/counts_per_rev
@@ -44,7 +44,8 @@ from typing import Iterator
 import casadi as ca
 import numpy as np
 
-from flexlab.config.schema import SampledScenario, SimConfig
+from flexlab.config.schema import SimConfig
+from flexlab.model.sampling import SampledScenario
 from flexlab.sim.fastcall import BufferedCall
 from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
 from flexlab.sim.result import Status, beyond_bound_message, first_divergence
