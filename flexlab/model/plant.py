@@ -11,7 +11,8 @@ Monte Carlo and comparison read names, sizes, units and signal groups from
 here.
 
 A plant kind is one subclass registered with :func:`flexlab.registry.register_plant`
-under its ``kind`` (the ``plant.kind`` config value) with its config schema.
+under its ``kind`` (the ``plant.kind`` config value), with its config schema and
+rules in its own module.
 """
 
 from __future__ import annotations
@@ -60,10 +61,16 @@ class CanonicalForm:
 
 
 class PlantModel:
-    """A plant kind: declarations plus CasADi expressions.  Subclasses fill in the class attributes."""
+    """A plant kind: declarations plus CasADi expressions.  Subclasses fill in the class attributes.
+
+    ``kind``, ``schema`` and ``rules`` are what :func:`flexlab.registry.register_plant` registers.
+    ``disturbance_channels``: where a disturbance torque may act, the keys :meth:`rhs` reads from its
+    ``disturbance`` mapping; ``scenario.disturbance.channel`` must be one of them.
+    """
 
     kind: ClassVar[str] = ""
     schema: ClassVar[type] = object
+    rules: ClassVar[list] = []
     disturbance_channels: ClassVar[tuple[str, ...]] = ("input",)
 
     def __init__(self, cfg):
