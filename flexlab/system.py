@@ -29,12 +29,15 @@ from flexlab.registry.rules import ConfigError, apply_rules, numbers
 
 @dataclass(frozen=True)
 class System:
+    """A config's plant model and controller, checked to fit together (what the closed loop is built from)."""
+
     cfg: FlexlabConfig
     plant: PlantModel
     controller: Controller
 
     @property
     def estimator(self) -> str | None:
+        """The estimator in the loop, as the controller declares it (``luenberger``, ``eso`` or None)."""
         return self.controller.estimator()
 
 

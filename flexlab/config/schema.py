@@ -83,6 +83,8 @@ LOOSEST_RTOL, LOOSEST_ATOL = 1e-4, 1e-6
 
 @dataclass
 class MetricsConfig:
+    """The window the "..._final" metrics are measured over: where the loop should have settled."""
+
     final_window_s: float = 5.0  # metrics "..._final" are over [T - window, T]
 
 
@@ -133,6 +135,8 @@ class ClaimsConfig:
 
 @dataclass
 class RunConfig:
+    """What the run is called, what it does (simulate or certify) and where its results go."""
+
     name: str = "default"
     # "simulate": the full run; "certify": observer design claims P1, P2a, P2b only,
     # from the model alone (no simulation, no figures).

@@ -90,14 +90,17 @@ class Backstepping(Controller):
 
     @classmethod
     def supports(cls, plant):
+        """Flexible-joint arms only: the steps are written with D(q), C(q, q'), g(q), K and J."""
         if not isinstance(plant, FlexibleJointArm):
             return "it needs a flexible-joint arm's D(q), C(q, q'), g(q), K and J"
         return None
 
     def estimator(self):
+        """The Luenberger observer with ``feedback: observer``; none (the true state) with ``feedback: state``."""
         return LUENBERGER if self.cfg.feedback == "observer" else None
 
     def describe(self) -> str:
+        """'backstepping, k = [..], feedback = ..'."""
         c = self.cfg
         return f"backstepping, k = [{c.k1}, {c.k2}, {c.k3}, {c.k4}], feedback = {c.feedback}"
 

@@ -99,14 +99,17 @@ class ESOControl(Controller):
 
     @classmethod
     def supports(cls, plant):
+        """Flexible-joint arms only: the ESO's chain of integrators is the relative degree four of such an arm."""
         if not isinstance(plant, FlexibleJointArm):
             return "it needs a flexible-joint arm (relative degree four from u to each y)"
         return None
 
     def estimator(self):
+        """Its own extended state observer (the ESO states are among the controller's)."""
         return ESO
 
     def describe(self) -> str:
+        """'ESO, ω0 = .., ωc = .., ẑ(0) = ..' (or the explicit gains)."""
         c = self.cfg
         gains = f"β = {c.beta}" if c.beta is not None else f"ω0 = {c.omega0}"
         gains += f", k = {c.k}" if c.k is not None else f", ωc = {c.omegac}"

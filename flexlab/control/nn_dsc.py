@@ -133,14 +133,17 @@ class NNDSC(Controller):
 
     @classmethod
     def supports(cls, plant):
+        """Flexible-joint arms only: the four steps are the paper's canonical form, four states per joint."""
         if not isinstance(plant, FlexibleJointArm):
             return "it is designed for flexible-joint arms (four states per joint, the paper's canonical form)"
         return None
 
     def estimator(self):
+        """The Luenberger observer: the law is output feedback on its estimate."""
         return LUENBERGER
 
     def describe(self) -> str:
+        """'NN-DSC, c = [..], τ = [..], N RBF centres, nn_target = ..'."""
         c = self.cfg
         return (f"NN-DSC, c = [{c.c1}, {c.c2}, {c.c3}, {c.c4}], τ = [{c.tau2}, {c.tau3}, {c.tau4}], "
                 f"{rbf.size(c.rbf)} RBF centres, nn_target = {c.nn_target}")

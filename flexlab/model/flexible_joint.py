@@ -128,10 +128,12 @@ class FlexibleJointArm(PlantModel):
         return ca.vertcat(*ddq), ca.vertcat(*ddth)
 
     def rhs(self, x, u, p, disturbance=None):
+        """x' per joint block: (q', q'', θ', θ'') from :meth:`accelerations`."""
         ddq, ddth = self.accelerations(x, u, p, disturbance)
         return self.stack(self.coordinate(x, 1), ddq, self.coordinate(x, 3), ddth)
 
     def output(self, x):
+        """y = q: every link angle."""
         return self.coordinate(x, 0)
 
     def canonical_form(self, coupling: str = "full") -> CanonicalForm:
@@ -209,18 +211,23 @@ class SingleLink(FlexibleJointArm):
     param_units = {"I": "kg m^2", "J": "kg m^2", "K": "N m/rad", "MgL": "N m"}
 
     def inertia(self, q, p):
+        """D = I, the link inertia."""
         return p.I
 
     def coriolis(self, q, dq, p):
+        """No Coriolis term on one link."""
         return ca.DM.zeros(1, 1)
 
     def gravity(self, q, p):
+        """g(q) = MgL sin q."""
         return p.MgL * ca.sin(q)
 
     def stiffness(self, p):
+        """K."""
         return p.K
 
     def motor_inertia(self, p):
+        """J."""
         return p.J
 
     def rhs(self, x, u, p, disturbance=None):

@@ -126,9 +126,11 @@ class PlanarArm(FlexibleJointArm):
     # -- the model pieces of FlexibleJointArm -------------------------------------------------------------
 
     def inertia(self, q, p):
+        """D(q) from the centre-of-mass Jacobians."""
         return _symbolic(q, lambda qs: self._inertia(qs, p))
 
     def coriolis(self, q, dq, p):
+        """C(q, q') from the Christoffel symbols of D."""
         n = self.joints
         qs, dqs = ca.SX.sym("q", n), ca.SX.sym("dq", n)
         D = self._inertia(qs, p)
@@ -140,12 +142,15 @@ class PlanarArm(FlexibleJointArm):
         return ca.substitute(C, ca.vertcat(qs, dqs), ca.vertcat(ca.SX(q), ca.SX(dq)))
 
     def gravity(self, q, p):
+        """g(q) = ∂P/∂q of the potential energy."""
         return _symbolic(q, lambda qs: ca.gradient(self.potential(qs, p), qs))
 
     def stiffness(self, p):
+        """k, one stiffness per joint."""
         return p.k
 
     def motor_inertia(self, p):
+        """J, one motor inertia per joint."""
         return p.J
 
     def energy(self, x, p):

@@ -91,14 +91,17 @@ class PlantModel:
 
     @property
     def n_states(self) -> int:
+        """How many states the plant has (what every later layer sizes by, never a literal)."""
         return len(self.states)
 
     @property
     def n_inputs(self) -> int:
+        """How many inputs u has."""
         return len(self.inputs)
 
     @property
     def n_outputs(self) -> int:
+        """How many outputs y has (one reference per output)."""
         return len(self.outputs)
 
     # -- parameters ------------------------------------------------------------------------------------------
@@ -143,6 +146,7 @@ class PlantModel:
         return None
 
     def state_signal(self, name: str) -> Signal:
+        """The declared state called ``name``."""
         return next(s for s in self.states if s.name == name)
 
 

@@ -109,6 +109,7 @@ class Sine(ReferenceKind):
     per_joint = ("amplitude", "omega", "phase", "offset")
 
     def reference(self, outputs: int) -> Reference:
+        """One sine per output; a scalar setting serves every output."""
         cfg = self.cfg
 
         def sine(t):
@@ -149,6 +150,7 @@ class Multisine(ReferenceKind):
     ]
 
     def reference(self, outputs: int) -> Reference:
+        """The same sum of sines on every output."""
         cfg = self.cfg
         amplitudes, omegas = elements(cfg.amplitudes), elements(cfg.omegas)
         phases = elements(cfg.phases) if cfg.phases is not None else [0.0] * len(amplitudes)
@@ -192,6 +194,7 @@ class SmoothStep(ReferenceKind):
              Rule("continuity", lambda v, _: 1 <= v <= 12, "must be an integer in [1, 12]")]
 
     def reference(self, outputs: int) -> Reference:
+        """The smoothstep polynomial of degree 2 n + 1 per output: derivatives up to n = ``continuity``."""
         cfg = self.cfg
         n = cfg.continuity
         coeffs = smoothstep_coefficients(n)

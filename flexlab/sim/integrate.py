@@ -71,6 +71,7 @@ class Simulator:
 
     @property
     def compiled(self) -> Compiled:
+        """How the solver's code came to be: backend, library, cache hit, build time."""
         return self.solver.compiled
 
     def run(self, p: np.ndarray | None = None, x0: np.ndarray | None = None) -> SimResult:

@@ -1,11 +1,11 @@
 """CVODE's two linear multistep methods, as one C call per simulation: Adams–Moulton and BDF (``c/multistep.c``).
 
-Why: on the paper's loop an explicit Runge–Kutta method needs ~15,000
-right-hand-side evaluations at rtol 1e-7; Adams ~5,000 (two per step, no
-linear algebra); BDF ~1,650 plus ~160 Jacobians and 27 x 27 LU factorisations
-(the 0.01-s DSC filter makes the loop mildly stiff).  SUNDIALS does the same
-work but spends ~3 µs of its own per step; here a step is a few vector
-operations around the generated right-hand side.  The algorithms are CVODE's
+Why: on the paper's loop an explicit Runge–Kutta method needs several times
+the right-hand-side evaluations of Adams (two per step, no linear algebra)
+and BDF (fewer still, plus Jacobians and LU factorisations: the 0.01-s DSC
+filter makes the loop mildly stiff); ``reports/bench`` has the work per run.
+SUNDIALS does the same work but adds its own cost per step; here a step is a
+few vector operations around the generated right-hand side.  The algorithms are CVODE's
 (Hindmarsh et al., "SUNDIALS", ACM TOMS 31 (2005); the variable-coefficient
 Nordsieck formulation of Jackson & Sacks-Davis, ACM TOMS 6 (1980) and Byrne &
 Hindmarsh, ACM TOMS 1 (1975)), reimplemented in C:
@@ -104,9 +104,11 @@ class Multistep(NativeIntegrator):
     JACOBIAN = True
 
     def defines(self, functions: list[ca.Function]) -> dict[str, str]:
+        """The state partition of the Jacobian (BDF's Newton solve works on the dense core only)."""
         return partition_defines(functions[0].sparsity_jac(1, 0))
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> MultistepSolver:
+        """The library of both methods for ``loop``, with BDF's Newton solve exposed."""
         return MultistepSolver(self, loop, sim_cfg, grid)
 
 

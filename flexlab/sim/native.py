@@ -130,6 +130,7 @@ class NativeIntegrator(Integrator):
                   for path in (C_DIR / "native.h", C_DIR / "common.c", driver))]
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> NativeSolver:
+        """The driver's library for ``loop`` (built and cached on first use) on the output ``grid``."""
         return NativeSolver(self, loop, sim_cfg, grid)
 
 
@@ -206,6 +207,7 @@ class NativeSolver(LoopSolver):
         return states, Status.FAILED, f"{name}: {self.integrator.STEP_FAILED} at t = {t_end:.6g} s", t_end
 
     def run(self, p: np.ndarray, x0: np.ndarray) -> Trajectory:
+        """One C call: the states and every logged signal on the grid, judged as the SUNDIALS route judges."""
         start = time.perf_counter()
         out, signals = self._buffers()
         return self._trajectory(out, signals, *self.integrate(p, x0, out, signals)[:3], start)

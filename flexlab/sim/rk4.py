@@ -47,9 +47,11 @@ class RK4(NativeIntegrator):
         self.substeps = substeps
 
     def defines(self, functions: list[ca.Function]) -> dict[str, str]:
+        """The substeps per output interval, a compile-time constant of rk4.c."""
         return {"RK4_SUBSTEPS": str(self.substeps)}
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> RK4Solver:
+        """The compiled RK4 for ``loop``, checking each run's step against its stability region."""
         return RK4Solver(self, loop, sim_cfg, grid)
 
 
@@ -64,10 +66,12 @@ class RK4Solver(NativeSolver):
         self._jacobians: dict[int, BufferedCall] = {}  # by map size
 
     def run(self, p: np.ndarray, x0: np.ndarray) -> Trajectory:
+        """One run, after its step is checked to be stable at the start point."""
         self.check_step(np.atleast_2d(p), np.atleast_2d(x0))
         return super().run(p, x0)
 
     def batch(self, P: np.ndarray, X0: np.ndarray, workers: int, block: int) -> Iterator[Trajectory]:
+        """The runs of every sample, after each sample's step is checked."""
         self.check_step(P, X0)
         yield from super().batch(P, X0, workers, block)
 

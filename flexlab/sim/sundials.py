@@ -43,6 +43,7 @@ class Sundials(Integrator):
     """A SUNDIALS integrator of CasADi (``NAME`` is its plugin name)."""
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> SundialsSolver:
+        """CasADi's integrator of this plugin for ``loop`` (its functions compiled when a compiler is found)."""
         return SundialsSolver(self.NAME, loop, sim_cfg, grid)
 
 
@@ -86,6 +87,7 @@ class SundialsSolver(LoopSolver):
         self.build_time_s = time.perf_counter() - start
 
     def run(self, p: np.ndarray, x0: np.ndarray) -> Trajectory:
+        """The whole horizon in one call; if the solver stops, again in chunks to find where and why."""
         start = time.perf_counter()
         try:
             rows = np.vstack([x0[None, :], self._integrate(len(self.grid) - 1, x0, p, 0.0)])

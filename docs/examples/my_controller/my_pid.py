@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import casadi as ca
 from omegaconf import MISSING
 
-from flexlab.config.validate import nonnegative, one_of, positive
 from flexlab.control.base import LUENBERGER, Controller, ControllerLaw
 from flexlab.model.flexible_joint import FlexibleJointArm
 from flexlab.model.plant import Signal
 from flexlab.registry import register_controller
+from flexlab.registry.rules import nonnegative, one_of, positive
 
 
 @dataclass
