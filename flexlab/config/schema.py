@@ -253,7 +253,11 @@ class ComparisonConfig:
 
 @dataclass
 class FlexlabConfig:
-    """The whole composed configuration of one run."""
+    """The whole composed configuration of one run.
+
+    ``plant``, ``scenario``, ``observer``, ``controller`` and ``reference`` are typed by the schema of the
+    kind their option chose (:mod:`flexlab.registry`); the other sections are this module's.
+    """
 
     plant: Any = MISSING
     scenario: Any = MISSING  # what a real rig adds: a registered scenario kind (flexlab.model.scenario)
