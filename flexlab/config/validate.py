@@ -30,6 +30,7 @@ def _words(names: list[str], conjunction: str) -> str:
     return f" {conjunction} ".join(filter(None, [", ".join(names[:-1]), names[-1]])) if names else "(none)"
 
 
+# The run-level sections' rules (each kind's come with its class, from the registry).
 _RULES: dict[type, list[Rule]] = {
     S.ComparisonVariant: [Rule("label", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None,
                                "must be a non-empty name of letters, digits, '_', '.' or '-' (it names a folder)")],
@@ -132,7 +133,7 @@ def _walk_numbers(value: Any, key: str):
 
 def _walk_nodes(value: Any, key: str):
     """Yield (key, dataclass) for every dataclass inside ``value``, children before parents
-    (a parent's rule may rely on a child being valid, e.g. W0's length on the centres)."""
+    (a parent's rule may rely on a child being valid, e.g. a comparison's variants on their labels)."""
     if dataclasses.is_dataclass(value):
         for f in dataclasses.fields(value):
             yield from _walk_nodes(getattr(value, f.name), f"{key}.{f.name}" if key else f.name)

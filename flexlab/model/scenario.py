@@ -14,6 +14,7 @@ option's name (``sampled_1khz``); its kind is its schema.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -47,7 +48,7 @@ class Scenario:
 def scenario_kind(cfg) -> Scenario | None:
     """The registered kind of the config's scenario section, holding it (None: the config has no scenario)."""
     scenario = getattr(cfg, "scenario", None)
-    return None if scenario is None else SCENARIOS.for_schema(scenario)(scenario)
+    return SCENARIOS.for_schema(scenario)(scenario) if dataclasses.is_dataclass(scenario) else None
 
 
 @dataclass
