@@ -26,8 +26,6 @@ from tests.support import ROOT
 # Cycles being broken elsewhere in the same piece of work (issue 22); each entry goes once its cycle is
 # gone, and this test says so when an entry is stale.
 KNOWN_CYCLES = [
-    # config's error messages name the registry's plugin variable; the registry adds rules to config's validation
-    {"flexlab.config", "flexlab.registry"},
     # sim's batch engine measures each run with metrics; metrics reads sim's layout and result
     {"flexlab.metrics", "flexlab.sim"},
 ]
@@ -35,7 +33,7 @@ KNOWN_CYCLES = [
 # work (issue 22); an entry goes when its module is done, and this test says so when an entry is stale.
 UNEXPLAINED_IMPORTS_ALLOWED = {
     "flexlab/claims/observer.py", "flexlab/config/__init__.py", "flexlab/config/errors.py",
-    "flexlab/config/readback.py", "flexlab/sim/result.py",
+    "flexlab/sim/result.py",
 }
 COMMANDS = {"flexlab.__main__", "flexlab.publish", "flexlab.rerender"}
 

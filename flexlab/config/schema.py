@@ -1,15 +1,18 @@
-"""Structured-config schemas: the typed shape of every Hydra config group.
+"""Structured-config schemas of the run-level sections: sim, metrics, claims, run and the job sections.
 
-Each dataclass backs one group in ``conf/``; the YAML options of a group list
-their schema first in their defaults list, so a misspelled key or a value of
-the wrong type fails when Hydra composes the config, before any work starts.
-Physical ranges (positivity, lengths, finiteness) are checked separately by
-:func:`flexlab.config.validate.validate`, which names the key and the range.
+Each dataclass types one section of the composed config; a YAML option lists
+its schema first in its defaults list (``- sim_schema``), so a misspelled key
+or a value of the wrong type fails when Hydra composes the config, before any
+work starts.  Physical ranges (positivity, lengths, finiteness) are checked
+separately by :func:`flexlab.config.validate.validate`, which names the key
+and the range.
 
-The numbers of a plant, observer or controller live in its YAML option
-(``conf/<group>/<option>.yaml``), so a schema field without a meaningful
-default is ``MISSING``.  Every **[choice]** the paper leaves open
-(docs/model.md) is an option here, with the reading flexlab takes as default.
+The sections a group option chooses (plant, scenario, observer, controller,
+reference) are typed by the kind the option chose: each kind's schema is
+defined next to its class, in its own module, and registered by
+:mod:`flexlab.registry`.  Every **[choice]** the paper leaves open
+(docs/model.md) is a field of one of these schemas, with the reading flexlab
+takes as default.
 """
 
 from __future__ import annotations
@@ -20,207 +23,16 @@ from typing import Any, Dict, List, Optional
 
 from omegaconf import MISSING
 
+# The parts of the scenario sections that flexlab.sim.closed_loop imports from here; they are defined with
+# their scenario kinds.  Remove once closed_loop imports them from those modules.
+from flexlab.model.actuator import ActuatorConfig  # noqa: F401
+from flexlab.model.disturbance import DisturbanceConfig  # noqa: F401
+from flexlab.model.sampling import SampledScenario  # noqa: F401
+from flexlab.model.sensor import MeasurementNoiseConfig  # noqa: F401
+
 
 def _list(*values: float):
     return field(default_factory=lambda: list(values))
-
-
-@dataclass
-class NominalParams:
-    """Model the observer and controllers believe in; ``null`` = the true value."""
-
-    I: Optional[float] = None
-    J: Optional[float] = None
-    K: Optional[float] = None
-    MgL: Optional[float] = None
-
-
-@dataclass
-class DisturbanceConfig:
-    """Bounded torque d(t) = constant + amplitude sin(omega t + phase), unknown to the controllers.
-
-    ``channel: motor`` adds d to the input torque (J q2'' - K(q1 - q2) = u + d);
-    ``channel: link`` acts on the link (I q1'' + MgL sin q1 + K(q1 - q2) = d).
-    """
-
-    constant: float = 0.0  # [N m]
-    amplitude: float = 0.0  # [N m]
-    omega: float = 1.0  # [rad/s]
-    phase: float = 0.0
-    channel: str = "motor"  # motor | link
-
-
-@dataclass
-class MeasurementNoiseConfig:
-    """Seeded noise on y = q1: Gaussian samples every ``sample_s``, linearly interpolated.
-
-    A fixed function of t (drawn once from ``seed``), so the closed loop stays
-    a deterministic ODE; ``std: 0`` turns it off.
-    """
-
-    std: float = 0.0  # [rad]
-    seed: int = 0
-    sample_s: float = 0.01  # [s]
-
-
-@dataclass
-class ActuatorConfig:
-    """Optional torque limit: u_applied = sat(u_cmd); ``limit: null`` = no saturation.
-
-    ``hard``: clip to [-limit, limit]; ``smooth``: limit * tanh(u_cmd / limit).
-    """
-
-    limit: Optional[float] = None  # [N m]
-    kind: str = "hard"  # hard | smooth
-
-
-# -- scenarios: what a real rig adds to the designed loop (conf/scenario/, docs/model.md §9) ------------------
-# One option of the ``scenario`` group per run; each has its own schema, so a key of another scenario
-# (``scenario=noise scenario.rate_hz=1000``) fails at composition, naming the key.
-
-
-@dataclass
-class NominalScenario:
-    """The loop as designed: exact measurement, no disturbance, no torque limit, continuous time."""
-
-    name: str = "nominal"
-
-
-@dataclass
-class NoiseScenario:
-    """Seeded measurement noise on every output (``noise``: see MeasurementNoiseConfig)."""
-
-    name: str = "noise"
-    noise: MeasurementNoiseConfig = field(default_factory=MeasurementNoiseConfig)
-
-
-@dataclass
-class DisturbanceScenario:
-    """A bounded torque d(t) on the true plant, unknown to every controller."""
-
-    name: str = "disturbance"
-    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
-
-
-@dataclass
-class SaturationScenario:
-    """A torque limit between the controller and the plant."""
-
-    name: str = "saturation"
-    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
-
-
-@dataclass
-class MismatchScenario:
-    """True plant ≠ design model: true parameter = the plant option's value × ``scale[name]``.
-
-    The observer and the controllers keep the option's values (unless ``plant.nominal`` says otherwise);
-    names are the plant's parameter names (single link: I, J, K, MgL; arm: m, l, lc, I, J, k, g0).
-    """
-
-    name: str = "mismatch"
-    scale: Dict[str, float] = field(default_factory=dict)
-
-
-@dataclass
-class SampledScenario:
-    """A digital implementation: observer and controller run at ``rate_hz`` on the sampled, quantised
-    output, u is held between samples (zero-order hold); the plant stays continuous.
-
-    The estimator and controller states advance by forward Euler at the sample rate (docs/model.md §9).
-    ``counts_per_rev``: encoder counts per revolution (the output is rounded to 2π/counts; null: exact);
-    ``delay``: u computed from sample k is applied from sample k+1 on (one-sample computation delay).
-    Structure, not runtime parameters: they decide the simulation's grid and its rounding.
-    """
-
-    name: str = "sampled"
-    rate_hz: float = 1000.0
-    counts_per_rev: Optional[int] = 4096
-    delay: bool = False
-    # The method that integrates the plant between samples (null: sim.integrator).  A one-step method keeps
-    # its order from the first step; a multistep one (cvodes, bdf, adams) restarts at order 1 at every
-    # sample, and its error then accumulates over rate_hz * T restarts.
-    segment_integrator: Optional[str] = "dopri5"
-
-
-SCENARIOS = (NominalScenario, NoiseScenario, DisturbanceScenario, SaturationScenario, MismatchScenario,
-             SampledScenario)
-
-
-@dataclass
-class SingleLinkConfig:
-    """Single-link flexible joint (Spong model), true parameters (docs/model.md §1).
-
-    The values live in the plant options (``conf/plant/*.yaml``), not here.
-    """
-
-    kind: str = "single_link"
-    name: str = MISSING  # the preset (the option's name)
-    I: float = MISSING  # link inertia [kg m^2]
-    J: float = MISSING  # motor inertia [kg m^2]
-    K: float = MISSING  # joint stiffness [N m/rad]
-    MgL: float = MISSING  # gravity torque coefficient [N m]
-    x0: List[float] = _list(0.0, 0.0, 0.0, 0.0)  # [q1, q1', q2, q2']
-    nominal: NominalParams = field(default_factory=NominalParams)
-    source: str = ""  # where the numbers come from
-
-
-@dataclass
-class PlanarArmNominal:
-    """The model the observer and controllers believe in; ``null`` = the true value (per key)."""
-
-    m: Optional[List[float]] = None
-    l: Optional[List[float]] = None
-    lc: Optional[List[float]] = None
-    I: Optional[List[float]] = None
-    J: Optional[List[float]] = None
-    k: Optional[List[float]] = None
-    g0: Optional[float] = None
-
-
-@dataclass
-class PlanarArmConfig:
-    """An n-link planar arm in a vertical plane with flexible joints (Spong's model, docs/model.md §7).
-
-    One entry per link/joint in each list; angles from the downward vertical.
-    """
-
-    kind: str = "planar_arm"
-    name: str = MISSING
-    m: List[float] = MISSING  # link masses [kg]
-    l: List[float] = MISSING  # link lengths [m]
-    lc: List[float] = MISSING  # joint to the link's centre of mass [m]
-    I: List[float] = MISSING  # link inertias about their centres of mass [kg m^2]
-    J: List[float] = MISSING  # motor inertias [kg m^2]
-    k: List[float] = MISSING  # joint stiffnesses [N m/rad]
-    g0: float = 9.81  # gravity [m/s^2]
-    x0: List[float] = MISSING  # per joint (q, q', θ, θ'), joint after joint
-    nominal: PlanarArmNominal = field(default_factory=PlanarArmNominal)
-    source: str = ""
-
-
-@dataclass
-class ObserverConfig:
-    """Luenberger observer in the plant's canonical form (docs/model.md §2)."""
-
-    name: str = "luenberger"
-    L: Any = MISSING  # [l1, l2, l3, l4], used for every joint, or one such list per joint
-    # [choice] "minus_L_in_A": A = [-L | shift], observer adds +L y (the default);
-    # "plus_L_in_A": A = [L3 I3; l4 0], observer adds -L y (every result with L negated).
-    sign_convention: str = "minus_L_in_A"
-    xhat0: Any = MISSING  # [x̂1, x̂2, x̂3, x̂4](0), for every joint, or one such list per joint
-    # "paper": use L above; "placed": python-control `place` on the linearisation
-    # (A0 + dF/dX(0), C) with `poles` (L above is then ignored).
-    gain: str = "paper"
-    # Distinct real poles of A0 + dF/dX(0) - L C for gain=placed.  Fast enough that
-    # A itself is also Hurwitz (slower poles leave A unstable: see the P1 claim).
-    poles: List[float] = _list(-16.0, -17.0, -18.0, -19.0)
-    # [choice] on an arm, the known nonlinearity F of each joint's block: "full" (the whole nominal
-    # model, D(x̂1)^-1 (K (x̂3 - x̂1) - C x̂2 - g) - x̂3) | "decentralised" (the joint's own states only,
-    # with D_ii(0), the other joints' terms dropped).
-    coupling: str = "full"
-    # The plant option these values were designed for (null: any plant); another plant is refused.
-    tuned_for: Optional[str] = None
 
 
 @dataclass
@@ -232,158 +44,20 @@ class SearchRange:
     log: bool = False
 
 
-def _search():
-    return field(default_factory=dict)
-
-
-@dataclass
-class RBFConfig:
-    """Gaussian RBF network phi_j(Z) = exp(-||Z - c_j||^2 / den), Z = [xhat1, xhat3]."""
-
-    # Explicit centres (N x 2); null = `nodes` centres evenly on the diagonal
-    # c_j = [v_j, v_j], v_j spanning `span` (the paper's printed [-3 ... 3]).
-    # On an arm: the same centres for every joint, or one list of centres per joint.
-    centres: Optional[Any] = None
-    nodes: int = 7
-    span: List[float] = _list(-3.0, 3.0)
-    width: Any = 0.5  # b: one number, or one per joint
-    # [choice] "2b2": den = 2 b^2 (the default); "b2": den = b^2.
-    denominator: str = "2b2"
-
-
-@dataclass
-class NNDSCConfig:
-    """The paper's adaptive neural dynamic-surface controller (docs/model.md §3)."""
-
-    name: str = "nn_dsc"
-    # Gains, filter constants and robust terms: one number (every joint) or one per joint.
-    c1: Any = MISSING
-    c2: Any = MISSING
-    c3: Any = MISSING
-    c4: Any = MISSING
-    # [choice] the printed r2 = r4 = 0.2 read as both adaptation gains gamma and eta.
-    gamma2: Any = MISSING
-    gamma4: Any = MISSING
-    eta2: Any = MISSING
-    eta4: Any = MISSING
-    sigma2: Any = MISSING
-    sigma4: Any = MISSING
-    delta2: Any = MISSING
-    delta4: Any = MISSING  # not printed: taken equal to delta2
-    # [choice] printed tau1, tau2, tau3 = 0.01, 3, 2 shifted by one index onto
-    # the filters of alpha1, alpha2, alpha3 (tau2, tau3, tau4).
-    tau2: Any = MISSING
-    tau3: Any = MISSING
-    tau4: Any = MISSING
-    rbf: RBFConfig = field(default_factory=RBFConfig)
-    # Initial weights; null = `weight_init` in every entry (the paper: ones).
-    W0: Optional[List[float]] = None
-    theta0: Optional[List[float]] = None
-    weight_init: float = 1.0
-    eps2_0: Any = MISSING
-    eps4_0: Any = MISSING
-    # [choice] "full": the networks stand in for all of f2, f4 (the default);
-    # "residual": nominal f2, f4 are compensated, the networks learn the mismatch.
-    nn_target: str = "full"
-    # [choice] RBF inputs on an arm: "own" (x̂1, x̂3 of the joint, as in the paper) | "all" (every joint's).
-    rbf_inputs: str = "own"
-    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
-    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
-    search: Dict[str, SearchRange] = _search()
-
-
-@dataclass
-class BacksteppingConfig:
-    """Backstepping on the nominal model (docs/model.md §5); every alpha_i' by CasADi, exactly."""
-
-    name: str = "backstepping"
-    k1: Any = MISSING  # one number, or one per joint
-    k2: Any = MISSING
-    k3: Any = MISSING
-    k4: Any = MISSING
-    # "state": the true x (all four states measured); "observer": the Luenberger x̂.
-    feedback: str = "state"
-    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
-    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
-    search: Dict[str, SearchRange] = _search()
-
-
-@dataclass
-class ESOConfig:
-    """Extended-state-observer based control (docs/model.md §6, Talole et al. 2010)."""
-
-    name: str = "eso"
-    omega0: Any = MISSING  # observer bandwidth: beta from (s + omega0)^5 (one number, or one per joint)
-    omegac: Any = MISSING  # controller bandwidth: k from (s + omegac)^4 (one number, or one per joint)
-    # Explicit gains; null = the bandwidth placement above.
-    beta: Optional[List[float]] = None  # [beta1 .. beta5]
-    k: Optional[List[float]] = None  # [k1 .. k4], k1 multiplies (ẑ1 - yr)
-    zhat0: List[float] = _list(0.0, 0.0, 0.0, 0.0, 0.0)  # ẑ1..ẑ5(0): five (every joint) or five per joint
-    # [choice] on an arm: "matrix" B0 = D(0)^-1 K J^-1 | "diagonal" K_i / (D_ii(0) J_i) per joint.
-    b0: str = "matrix"
-    tuned_for: Optional[str] = None  # the plant option these gains were tuned for (null: any)
-    # The gains +experiment=tune searches: key of this controller -> its range (empty: not tunable).
-    search: Dict[str, SearchRange] = _search()
-
-
-@dataclass
-class SineReferenceConfig:
-    """yr(t) = offset + amplitude sin(omega t + phase)."""
-
-    kind: str = "sine"
-    # Each: one number (every output), or one per output (joint).
-    amplitude: Any = 1.0
-    omega: Any = 1.0  # [rad/s]
-    phase: Any = 0.0
-    offset: Any = 0.0
-
-
-@dataclass
-class MultisineReferenceConfig:
-    """yr(t) = offset + sum_k amplitudes[k] sin(omegas[k] t + phases[k]): smooth, all derivatives bounded."""
-
-    kind: str = "multisine"
-    amplitudes: List[float] = _list(0.6, 0.3, 0.1)
-    omegas: List[float] = _list(0.5, 1.3, 2.1)  # [rad/s]
-    phases: Optional[List[float]] = None  # null = zeros
-    offset: float = 0.0
-
-
-@dataclass
-class SmoothStepReferenceConfig:
-    """A step from ``initial`` to ``final`` over [t_start, t_start + duration].
-
-    The transition is the smoothstep polynomial of degree 2 n + 1 with
-    n = ``continuity``: yr and its first n derivatives are continuous and
-    bounded, the (n+1)-th jumps, so the reference provides order n exactly.
-    """
-
-    kind: str = "smooth_step"
-    initial: float = 0.0
-    final: float = 1.0
-    t_start: float = 1.0  # [s]
-    duration: float = 2.0  # [s]
-    continuity: int = 4
-
-
-SUNDIALS_INTEGRATORS = ("cvodes", "idas")  # through CasADi; no compiler needed
-COMPILED_INTEGRATORS = ("dopri5", "adams", "bdf")  # flexlab's own C drivers (flexlab.sim.native)
-
-
 @dataclass
 class SimConfig:
     """Integration of the closed loop and the output grid."""
 
     T: float = 20.0  # [choice] horizon not printed in the paper [s]
     dt: float = 0.01  # output grid step [s]
-    # cvodes | idas (SUNDIALS via CasADi) | dopri5 | adams | bdf (compiled C drivers, need a C compiler)
+    # A registered integrator with error control (flexlab.registry.INTEGRATORS; the compiled C ones need
+    # a C compiler); the validation lists them.
     integrator: str = "cvodes"
-    # Linear solver of the integrator's Newton iterations (a CasADi linsol plugin):
-    # "lapacklu" (dense LU, fastest on this 27-state loop), "csparse", "qr".
+    # Linear solver of the SUNDIALS integrators' Newton iterations (a CasADi linsol plugin):
+    # "lapacklu" (dense LU), "csparse", "qr".
     linear_solver: str = "lapacklu"
     # Tolerances of the adaptive integrators, at most LOOSEST_RTOL / LOOSEST_ATOL: looser
-    # ones move the reported metrics in their third significant digit (rtol 1e-3 shifts the
-    # paper run's final-window max|s1| by 0.8 %, 1e-4 by 0.3 %, 1e-5 by 0.04 %).
+    # ones move the reported metrics in their third significant digit.
     rtol: float = 1e-9
     atol: float = 1e-11
     # Step attempts per chunk_s of the horizon, for every integrator (SUNDIALS: per chunk call).
@@ -409,6 +83,8 @@ LOOSEST_RTOL, LOOSEST_ATOL = 1e-4, 1e-6
 
 @dataclass
 class MetricsConfig:
+    """The window the "..._final" metrics are measured over: where the loop should have settled."""
+
     final_window_s: float = 5.0  # metrics "..._final" are over [T - window, T]
 
 
@@ -459,6 +135,8 @@ class ClaimsConfig:
 
 @dataclass
 class RunConfig:
+    """What the run is called, what it does (simulate or certify) and where its results go."""
+
     name: str = "default"
     # "simulate": the full run; "certify": observer design claims P1, P2a, P2b only,
     # from the model alone (no simulation, no figures).
@@ -575,11 +253,15 @@ class ComparisonConfig:
 
 @dataclass
 class FlexlabConfig:
-    """The whole composed configuration of one run."""
+    """The whole composed configuration of one run.
+
+    ``plant``, ``scenario``, ``observer``, ``controller`` and ``reference`` are typed by the schema of the
+    kind their option chose (:mod:`flexlab.registry`); the other sections are this module's.
+    """
 
     plant: Any = MISSING
-    scenario: Any = MISSING  # what a real rig adds: nominal | noise | disturbance | saturation | mismatch | sampled
-    observer: ObserverConfig = MISSING
+    scenario: Any = MISSING  # what a real rig adds: a registered scenario kind (flexlab.model.scenario)
+    observer: Any = MISSING
     controller: Any = MISSING
     reference: Any = MISSING
     sim: SimConfig = MISSING

@@ -11,7 +11,8 @@ Monte Carlo and comparison read names, sizes, units and signal groups from
 here.
 
 A plant kind is one subclass registered with :func:`flexlab.registry.register_plant`
-under its ``kind`` (the ``plant.kind`` config value) with its config schema.
+under its ``kind`` (the ``plant.kind`` config value), with its config schema and
+rules in its own module.
 """
 
 from __future__ import annotations
@@ -60,10 +61,16 @@ class CanonicalForm:
 
 
 class PlantModel:
-    """A plant kind: declarations plus CasADi expressions.  Subclasses fill in the class attributes."""
+    """A plant kind: declarations plus CasADi expressions.  Subclasses fill in the class attributes.
+
+    ``kind``, ``schema`` and ``rules`` are what :func:`flexlab.registry.register_plant` registers.
+    ``disturbance_channels``: where a disturbance torque may act, the keys :meth:`rhs` reads from its
+    ``disturbance`` mapping; ``scenario.disturbance.channel`` must be one of them.
+    """
 
     kind: ClassVar[str] = ""
     schema: ClassVar[type] = object
+    rules: ClassVar[list] = []
     disturbance_channels: ClassVar[tuple[str, ...]] = ("input",)
 
     def __init__(self, cfg):
@@ -84,14 +91,17 @@ class PlantModel:
 
     @property
     def n_states(self) -> int:
+        """How many states the plant has (what every later layer sizes by, never a literal)."""
         return len(self.states)
 
     @property
     def n_inputs(self) -> int:
+        """How many inputs u has."""
         return len(self.inputs)
 
     @property
     def n_outputs(self) -> int:
+        """How many outputs y has (one reference per output)."""
         return len(self.outputs)
 
     # -- parameters ------------------------------------------------------------------------------------------
@@ -136,6 +146,7 @@ class PlantModel:
         return None
 
     def state_signal(self, name: str) -> Signal:
+        """The declared state called ``name``."""
         return next(s for s in self.states if s.name == name)
 
 

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import SimConfig
+from flexlab.registry import register_integrator
 from flexlab.sim.compile import compile_functions
 from flexlab.sim.fastcall import BufferedCall, pad_rows
 from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
@@ -42,15 +43,18 @@ class Sundials(Integrator):
     """A SUNDIALS integrator of CasADi (``NAME`` is its plugin name)."""
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> SundialsSolver:
+        """CasADi's integrator of this plugin for ``loop`` (its functions compiled when a compiler is found)."""
         return SundialsSolver(self.NAME, loop, sim_cfg, grid)
 
 
+@register_integrator
 class CVODES(Sundials):
     """CVODES: BDF with Newton iterations (the default and the reference of every report)."""
 
     NAME = "cvodes"
 
 
+@register_integrator
 class IDAS(Sundials):
     """IDAS: the DAE solver, here on the ODE."""
 
@@ -83,6 +87,7 @@ class SundialsSolver(LoopSolver):
         self.build_time_s = time.perf_counter() - start
 
     def run(self, p: np.ndarray, x0: np.ndarray) -> Trajectory:
+        """The whole horizon in one call; if the solver stops, again in chunks to find where and why."""
         start = time.perf_counter()
         try:
             rows = np.vstack([x0[None, :], self._integrate(len(self.grid) - 1, x0, p, 0.0)])

@@ -5,9 +5,8 @@ import pytest
 
 from flexlab import config
 from flexlab.jobs.run import simulate as pipeline
-from flexlab.config.schema import ESOConfig
 from flexlab.config.validate import ConfigError
-from flexlab.control.eso import controller_gains, observer_gains
+from flexlab.control.eso import ESOConfig, controller_gains, observer_gains
 
 
 def run(*overrides):

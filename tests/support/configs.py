@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from flexlab.config import compose, to_typed
-from flexlab.config.schema import FlexlabConfig, SingleLinkConfig
-from flexlab.model.flexible_joint import SingleLink
+from flexlab.config.schema import FlexlabConfig
+from flexlab.model.flexible_joint import SingleLink, SingleLinkConfig
 
 
 def paper_config(*overrides: str) -> FlexlabConfig:
