@@ -20,6 +20,7 @@ the continuous loop closes them, a digital implementation
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -167,6 +168,29 @@ def _derived(outputs, prefix: str) -> tuple[str, ...]:
     return tuple(f"{prefix}{o[1:]}" for o in outputs)
 
 
+@dataclass(frozen=True)
+class _Symbols:
+    """The loop's time, plant state, the symbols the controller sees and is told, and the plant's parameters."""
+
+    t: ca.SX
+    x: ca.SX
+    y_true: ca.SX  # y = h(x), the true output
+    y_meas: ca.SX  # symbol: what the estimator and controller see
+    u_in: ca.SX  # symbol: the applied input
+    true: Any  # the plant's true parameters
+    nominal: Any  # the nominal model the observer and controller use
+
+
+@dataclass(frozen=True)
+class _Observer:
+    """The Luenberger observer in the loop, or none (an empty estimate and no states)."""
+
+    xhat: ca.SX
+    form: Any  # the canonical form it is built on (None: no observer)
+    L: Any  # its gain, as runtime parameters (None: no observer)
+    states: list[Signal]
+
+
 def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> ClosedLoop:
     """Build the symbolic closed loop of a validated config.
 
@@ -178,119 +202,195 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     (tracking metrics use it), ``u`` the applied torque.  ``runtime_params=False``
     folds every number into the expressions instead (the same loop, for
     measuring law sizes and for cross-checks); ``p`` is then empty.
+
+    The steps run in this order because the runtime parameters ``p`` are numbered as they are
+    first used: plant, reference, actuator, observer gain, controller, disturbance.
     """
     system = resolve(cfg)
     plant, controller = system.plant, system.controller
     P = Parameters(symbolic=runtime_params)
-    t = ca.SX.sym("t")
-    x = ca.SX.sym("x", plant.n_states)
-    true, nominal = plant.params(P, nominal=False), plant.params(P, nominal=True)
-    y_true = plant.output(x)
     noise, actuation, disturbed = realism(cfg)
+    sym = _symbols(plant, P)
     if noise.std != 0:
         _check_memory(cfg, "scenario.noise.sample_s", noise.sample_s,
                       (cfg.sim.T / noise.sample_s + 2) * plant.n_outputs * 3, "sensor-noise samples")
-    y_meas = ca.SX.sym("y_meas", plant.n_outputs)
-    u_in = ca.SX.sym("u_in", plant.n_inputs)
-    reference = make_reference(P.view(cfg.reference, "reference"), plant.n_outputs)
-    yr = reference.derivatives(t, controller.reference_order)
+    yr = make_reference(P.view(cfg.reference, "reference"), plant.n_outputs).derivatives(
+        sym.t, controller.reference_order)
     actuator = saturation(P.view(actuation, "scenario.actuator"))
-
     estimator = controller.estimator()
-    xhat = ca.SX.sym("xhat", 0)
-    L = form = None
-    observer_states: list[Signal] = []
-    if estimator == LUENBERGER:
-        form = plant.canonical_form(cfg.observer.coupling)
-        xhat = ca.SX.sym("xhat", len(form.names))
-        L = P.vector("observer.L_used", observer_gain(cfg.observer, form, plant.params(None, nominal=True)).ravel())
-        observer_states = [Signal(s.name.replace("x", "xhat", 1), s.unit, f"estimate of {s.label}", "estimates")
-                           for s in plant.states]
-    sig = LoopSignals(t=t, y=y_meas, x=x, xhat=xhat if estimator == LUENBERGER else None,
-                      yr=yr, plant=plant, nominal=nominal, form=form if estimator == LUENBERGER else None,
-                      L=L, actuator=actuator, u_in=u_in)
-    law = controller.build(P.view(cfg.controller, f"controller"), sig)
-    if ca.depends_on(law.u, u_in):
-        raise ValueError(f"controller '{controller.name}': its command u depends on the applied input u_in "
-                         "(an algebraic loop); only its states' derivatives may use it")
+    observer = _observer(cfg, plant, P, estimator)
+    law = _law(cfg, plant, controller, P, sym, yr, observer, actuator)
     u_applied = actuator(law.u)
-    forces = {}
-    if disturbance.active(disturbed):
-        d = disturbance.torque(t, P.view(disturbed, "scenario.disturbance"))
-        forces[disturbed.channel] = d
-    else:
-        d = ca.SX(0)
+    forces, d = _disturbance(disturbed, sym.t, P)
 
-    xi = ca.vertcat(xhat, law.state)
-    X = ca.vertcat(x, xi)
-    plant_rhs = plant.rhs(x, u_in, true, forces)
-    parts_rhs = [observer_rhs(form, xhat, y_meas, u_in, gain_matrix(L, form), nominal)] \
+    xi = ca.vertcat(observer.xhat, law.state)
+    X = ca.vertcat(sym.x, xi)
+    plant_rhs = plant.rhs(sym.x, sym.u_in, sym.true, forces)
+    observer_rhs_ = [observer_rhs(observer.form, observer.xhat, sym.y_meas, sym.u_in,
+                                  gain_matrix(observer.L, observer.form), sym.nominal)] \
         if estimator == LUENBERGER else []
-    controller_rhs = ca.vertcat(*parts_rhs, law.rhs)
-
-    outputs = tuple(o.name for o in plant.outputs)
-    inputs = tuple(i.name for i in plant.inputs)
-    logged: dict[str, ca.SX] = {s.name: x[i] for i, s in enumerate(plant.states)}
-    estimates: list[EstimatePair] = []
-    if estimator == LUENBERGER:
-        logged.update({s.name: xhat[i] for i, s in enumerate(observer_states)})
-        for i, (s, h) in enumerate(zip(plant.states, observer_states)):
-            error = f"e{s.name[1:]}"
-            logged[error] = x[i] - xhat[i]
-            estimates.append(EstimatePair(h.name, s.name, error, s.unit, s.label))
-    elif estimator == ESO:
-        estimates = list(law.estimates)
-        for pair in estimates:  # along the plant: y depends on x alone, and x' is the plant's
-            logged[pair.true] = _output_derivative(y_true[pair.output], pair.derivative, x, plant_rhs, t)
-        for pair in estimates:
-            logged[pair.error] = logged[pair.true] - law.internals[pair.estimate]
-    logged.update({o: y_true[j] for j, o in enumerate(outputs)})
-    logged.update({m: y_meas[j] for j, m in enumerate(_derived(outputs, "y_meas"))})
-    logged.update({r: yr[0][j] for j, r in enumerate(_derived(outputs, "yr"))})
-    logged.update({name: u_in[j] for j, name in enumerate(inputs)})
-    logged.update({f"{name}_cmd": law.u[j] for j, name in enumerate(inputs)})
-    logged["d"] = d
-    logged.update(law.internals)
+    controller_rhs = ca.vertcat(*observer_rhs_, law.rhs)
+    logged, estimates = _logged_signals(plant, sym, yr, observer, law, estimator, plant_rhs, d)
     p = P.symbols
-    parts = LoopParts(t=t, x=x, xi=xi, y_meas=y_meas, u_in=u_in, p=p, plant_rhs=plant_rhs, output=y_true,
-                      controller_rhs=controller_rhs, u_cmd=law.u, u_applied=u_applied, logged=dict(logged))
-
-    # The continuous loop: the controller sees y + n(t) and the plant (and the estimator) get sat(u_cmd).
-    y_cont = y_true + sensor.noise(t, noise, cfg.sim.T, plant.n_outputs)
-    u_cont = ca.substitute(u_applied, y_meas, y_cont)
-    ctrl_start = law.initial_state if law.initial_state is not None else ca.SX.zeros(law.state.numel())
-    closed = ca.substitute([ca.vertcat(plant_rhs, controller_rhs), ca.SX(ctrl_start), *logged.values(),
-                            *law.steps.values()],
-                           [ca.vertcat(y_meas, u_in)], [ca.vertcat(y_cont, u_cont)])
-    rhs, ctrl_start = closed[0], closed[1]
-    logged = dict(zip(logged, closed[2:2 + len(logged)]))
-    steps = dict(zip(law.steps, closed[2 + len(logged):]))
-    signals_fn = ca.Function("signals", [t, X, p], [ca.vertcat(*logged.values())])
-
-    x_start, xhat_start = ca.SX.sym("x_start", x.numel()), ca.SX.sym("xhat_start", xhat.numel())
-    ctrl_start = ca.substitute(ca.substitute(ctrl_start, ca.vertcat(x, xhat), ca.vertcat(x_start, xhat_start)), t, 0)
-    start = ca.Function("start", [x_start, xhat_start, p], [ca.vertcat(x_start, xhat_start, ctrl_start)])
-
-    layout = LoopLayout(
-        plant=plant.name, plant_kind=plant.kind, controller=controller.name, estimator=estimator,
-        outputs=outputs, references=_derived(outputs, "yr"), measured=_derived(outputs, "y_meas"),
-        inputs=inputs, commands=tuple(f"{i}_cmd" for i in inputs),
-        states=(*plant.states, *observer_states, *law.states), estimates=tuple(estimates),
-        plant_states=tuple(plant.states), input_signals=tuple(plant.inputs), output_signals=tuple(plant.outputs),
-        steps=tuple(law.steps))
+    parts = LoopParts(t=sym.t, x=sym.x, xi=xi, y_meas=sym.y_meas, u_in=sym.u_in, p=p, plant_rhs=plant_rhs,
+                      output=sym.y_true, controller_rhs=controller_rhs, u_cmd=law.u, u_applied=u_applied,
+                      logged=dict(logged))
+    rhs, ctrl_start, logged, steps, u_cont = _close(cfg, plant, sym, noise, u_applied, plant_rhs, controller_rhs,
+                                                    law, logged)
+    signals_fn = ca.Function("signals", [sym.t, X, p], [ca.vertcat(*logged.values())])
+    start = _start_function(sym, observer.xhat, ctrl_start, p)
+    layout = _layout(plant, controller, estimator, observer, law, estimates)
     check_signal_bounds(cfg, layout)
     _check_memory(cfg, "sim.dt", cfg.sim.dt, (cfg.sim.T / cfg.sim.dt + 1) * (X.numel() + len(logged)) * 2,
                   f"numbers on the output grid ({X.numel()} states and {len(logged)} logged signals per sample)")
-    xhat0 = per_block(cfg.observer.xhat0, form.blocks, form.block_size, "observer.xhat0").ravel() \
+    xhat0 = per_block(cfg.observer.xhat0, observer.form.blocks, observer.form.block_size, "observer.xhat0").ravel() \
         if estimator == LUENBERGER else np.zeros(0)
     loop = ClosedLoop(
-        t=t, X=X, p=p, rhs=rhs, state_names=[s.name for s in layout.states], signal_names=list(logged),
+        t=sym.t, X=X, p=p, rhs=rhs, state_names=[s.name for s in layout.states], signal_names=list(logged),
         signals=signals_fn, x0=np.zeros(X.numel()), p0=P.values, param_names=P.names, param_slices=P.slices(),
         u=u_cont, logged=logged, start=start, layout=layout, system=system, steps=steps,
         error_matrix=law.error_matrix, parts=parts, sampling=sampling(cfg),
         plant_x0=plant.x0(), xhat0=xhat0)
     loop.x0 = loop.start_for(loop.p0)
     return loop
+
+
+def _symbols(plant, P: Parameters) -> _Symbols:
+    """Time, the plant's state and output, the measured-output and applied-input symbols, the plant's parameters.
+
+    Why symbols for y_meas and u_in: the estimator and controller are built once on them, and each
+    implementation closes them its own way (the continuous loop here, a sampled one in sim.sampled).
+    """
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", plant.n_states)
+    true, nominal = plant.params(P, nominal=False), plant.params(P, nominal=True)
+    y_true = plant.output(x)
+    y_meas = ca.SX.sym("y_meas", plant.n_outputs)
+    u_in = ca.SX.sym("u_in", plant.n_inputs)
+    return _Symbols(t, x, y_true, y_meas, u_in, true, nominal)
+
+
+def _observer(cfg: FlexlabConfig, plant, P: Parameters, estimator: str | None) -> _Observer:
+    """The Luenberger observer when the controller asks for it: its states (group ``estimates``) and its gain.
+
+    The gain is designed from the nominal model (``observer.*``) and enters the loop as runtime
+    parameters, so a swept or sampled gain reuses the built loop.
+    """
+    if estimator != LUENBERGER:
+        return _Observer(ca.SX.sym("xhat", 0), None, None, [])
+    form = plant.canonical_form(cfg.observer.coupling)
+    xhat = ca.SX.sym("xhat", len(form.names))
+    L = P.vector("observer.L_used", observer_gain(cfg.observer, form, plant.params(None, nominal=True)).ravel())
+    states = [Signal(s.name.replace("x", "xhat", 1), s.unit, f"estimate of {s.label}", "estimates")
+              for s in plant.states]
+    return _Observer(xhat, form, L, states)
+
+
+def _law(cfg: FlexlabConfig, plant, controller, P: Parameters, sym: _Symbols, yr, observer: _Observer,
+         actuator):
+    """The controller's law built on the loop's symbols; refused if its command depends on the applied input.
+
+    Why the refusal: u = f(u_in) with u_in = sat(u) is an algebraic loop that neither the continuous
+    nor the sampled implementation can close; only the law's state derivatives may use u_in.
+    """
+    uses_observer = controller.estimator() == LUENBERGER
+    sig = LoopSignals(t=sym.t, y=sym.y_meas, x=sym.x, xhat=observer.xhat if uses_observer else None,
+                      yr=yr, plant=plant, nominal=sym.nominal,
+                      form=observer.form if uses_observer else None, L=observer.L, actuator=actuator, u_in=sym.u_in)
+    law = controller.build(P.view(cfg.controller, "controller"), sig)
+    if ca.depends_on(law.u, sym.u_in):
+        raise ValueError(f"controller '{controller.name}': its command u depends on the applied input u_in "
+                         "(an algebraic loop); only its states' derivatives may use it")
+    return law
+
+
+def _disturbance(disturbed: DisturbanceConfig, t: ca.SX, P: Parameters) -> tuple[dict[str, ca.SX], ca.SX]:
+    """The scenario's disturbance torque on its channel (``forces`` for the plant) and the logged ``d`` (0 if off)."""
+    if not disturbance.active(disturbed):
+        return {}, ca.SX(0)
+    d = disturbance.torque(t, P.view(disturbed, "scenario.disturbance"))
+    return {disturbed.channel: d}, d
+
+
+def _logged_signals(plant, sym: _Symbols, yr, observer: _Observer, law, estimator: str | None, plant_rhs: ca.SX,
+                    d: ca.SX) -> tuple[dict[str, ca.SX], list[EstimatePair]]:
+    """Every logged signal by name, as an expression of (t, x, xi, y_meas, u_in, p), and the estimator's pairs.
+
+    Plant states, the observer's estimates and errors (or the ESO's true quantities and errors, the
+    true ones derived along the plant), outputs, measured outputs, references, applied and commanded
+    inputs, the disturbance, then the law's internals: what metrics, claims and figures read by name.
+    """
+    x, y_true = sym.x, sym.y_true
+    outputs = tuple(o.name for o in plant.outputs)
+    inputs = tuple(i.name for i in plant.inputs)
+    logged: dict[str, ca.SX] = {s.name: x[i] for i, s in enumerate(plant.states)}
+    estimates: list[EstimatePair] = []
+    if estimator == LUENBERGER:
+        xhat = observer.xhat
+        logged.update({s.name: xhat[i] for i, s in enumerate(observer.states)})
+        for i, (s, h) in enumerate(zip(plant.states, observer.states)):
+            error = f"e{s.name[1:]}"
+            logged[error] = x[i] - xhat[i]
+            estimates.append(EstimatePair(h.name, s.name, error, s.unit, s.label))
+    elif estimator == ESO:
+        estimates = list(law.estimates)
+        for pair in estimates:  # along the plant: y depends on x alone, and x' is the plant's
+            logged[pair.true] = _output_derivative(y_true[pair.output], pair.derivative, x, plant_rhs, sym.t)
+        for pair in estimates:
+            logged[pair.error] = logged[pair.true] - law.internals[pair.estimate]
+    logged.update({o: y_true[j] for j, o in enumerate(outputs)})
+    logged.update({m: sym.y_meas[j] for j, m in enumerate(_derived(outputs, "y_meas"))})
+    logged.update({r: yr[0][j] for j, r in enumerate(_derived(outputs, "yr"))})
+    logged.update({name: sym.u_in[j] for j, name in enumerate(inputs)})
+    logged.update({f"{name}_cmd": law.u[j] for j, name in enumerate(inputs)})
+    logged["d"] = d
+    logged.update(law.internals)
+    return logged, estimates
+
+
+def _close(cfg: FlexlabConfig, plant, sym: _Symbols, noise: MeasurementNoiseConfig, u_applied: ca.SX,
+           plant_rhs: ca.SX, controller_rhs: ca.SX, law, logged: dict[str, ca.SX]):
+    """The continuous loop: y_meas = y + n(t) and u_in = sat(u_cmd) substituted into every expression.
+
+    Returns (X', the controller's start expression, the logged signals, the design steps, the applied
+    input), each now an expression of (t, X, p).  One substitution for all of them, so they share
+    one expression graph.
+    """
+    y_cont = sym.y_true + sensor.noise(sym.t, noise, cfg.sim.T, plant.n_outputs)
+    u_cont = ca.substitute(u_applied, sym.y_meas, y_cont)
+    ctrl_start = law.initial_state if law.initial_state is not None else ca.SX.zeros(law.state.numel())
+    closed = ca.substitute([ca.vertcat(plant_rhs, controller_rhs), ca.SX(ctrl_start), *logged.values(),
+                            *law.steps.values()],
+                           [ca.vertcat(sym.y_meas, sym.u_in)], [ca.vertcat(y_cont, u_cont)])
+    rhs, ctrl_start = closed[0], closed[1]
+    closed_logged = dict(zip(logged, closed[2:2 + len(logged)]))
+    steps = dict(zip(law.steps, closed[2 + len(logged):]))
+    return rhs, ctrl_start, closed_logged, steps, u_cont
+
+
+def _start_function(sym: _Symbols, xhat: ca.SX, ctrl_start: ca.SX, p: ca.SX) -> ca.Function:
+    """(x(0), x̂(0), p) -> the whole closed-loop start, the controller states started as its law says at t = 0.
+
+    A function of p because a filter starts on its input, which depends on the gains.
+    """
+    x_start, xhat_start = ca.SX.sym("x_start", sym.x.numel()), ca.SX.sym("xhat_start", xhat.numel())
+    ctrl_start = ca.substitute(ca.substitute(ctrl_start, ca.vertcat(sym.x, xhat), ca.vertcat(x_start, xhat_start)),
+                               sym.t, 0)
+    return ca.Function("start", [x_start, xhat_start, p], [ca.vertcat(x_start, xhat_start, ctrl_start)])
+
+
+def _layout(plant, controller, estimator: str | None, observer: _Observer, law,
+            estimates: list[EstimatePair]) -> LoopLayout:
+    """The loop's :class:`LoopLayout`: every name the later layers read, with each state's P3 group."""
+    outputs = tuple(o.name for o in plant.outputs)
+    inputs = tuple(i.name for i in plant.inputs)
+    return LoopLayout(
+        plant=plant.name, plant_kind=plant.kind, controller=controller.name, estimator=estimator,
+        outputs=outputs, references=_derived(outputs, "yr"), measured=_derived(outputs, "y_meas"),
+        inputs=inputs, commands=tuple(f"{i}_cmd" for i in inputs),
+        states=(*plant.states, *observer.states, *law.states), estimates=tuple(estimates),
+        plant_states=tuple(plant.states), input_signals=tuple(plant.inputs), output_signals=tuple(plant.outputs),
+        steps=tuple(law.steps))
 
 
 def _check_memory(cfg: FlexlabConfig, key: str, value: float, numbers: float, what: str) -> None:
