@@ -153,3 +153,36 @@ def test_same_verdicts_as_cvodes_across_the_experiments(case):
             assert results[name][2] == pytest.approx(tracking, rel=1e-4, abs=1e-8), name
         else:  # a run that did not finish has no final-window metric, whichever integrator ran it
             assert results[name][2] is None or not np.isfinite(results[name][2]), name
+
+
+OTHER_LOOPS = {"eso": ["+experiment=paper", "controller=eso"],
+               "twolink_eso": ["+experiment=twolink", "controller=eso_twolink"]}
+
+
+@pytest.mark.parametrize("case", sorted(OTHER_LOOPS))
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_as_accurate_as_cvodes_with_the_same_method_beyond_the_paper_loop(name, case):
+    """Every phase of the driver (prediction, corrector, error test, order and step selection) does what
+    CVODE's does on loops of other shapes than the paper's (the ESO's 7 states, the two-link arm's 22):
+    the states as close as CVODES's same method at the same tolerances to CVODES at rtol 1e-12 (within
+    2x its error, relative to each state's range), with steps and f evaluations within 15 % of its."""
+    cfg = to_typed(compose(OTHER_LOOPS[case]))
+    loop, grid = build_closed_loop(cfg), output_grid(cfg.sim)
+    dae = {"t": loop.t, "x": loop.X, "p": loop.p, "ode": loop.rhs}
+
+    def cvodes(options):
+        integrator = ca.integrator("cvodes", "cvodes", dae, 0.0, grid[1:], {"max_num_steps": 10**7, **options})
+        states = np.vstack([loop.x0, np.array(integrator(x0=loop.x0, p=loop.p0)["xf"]).T])
+        return states, integrator.stats()
+
+    reference, _ = cvodes({"reltol": 1e-12, "abstol": 1e-14})
+    theirs, stats = cvodes({"reltol": cfg.sim.rtol, "abstol": cfg.sim.atol, **CVODES_OPTIONS[name]})
+    out = np.empty((len(grid), loop.X.numel()))
+    code, n_out, _, (steps, _, evaluations) = METHODS[name]().build(loop, cfg.sim, grid).integrate(loop.p0, loop.x0, out)
+    assert code == 0 and n_out == len(grid)
+    scale = np.abs(reference).max(axis=0) + 1.0
+    ours_error = np.max(np.abs(out - reference) / scale)
+    cvodes_error = np.max(np.abs(theirs - reference) / scale)
+    assert ours_error <= 2.0 * cvodes_error
+    assert abs(steps / stats["nsteps"] - 1) < 0.15
+    assert abs(evaluations / stats["nfevals"] - 1) < 0.15

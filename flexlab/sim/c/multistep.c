@@ -335,216 +335,327 @@ static int corrector_test(double del, double *delp, int *m, double *crate, doubl
   return 0;
 }
 
-/* One body for both methods; not inlined into the two entry points (halves the compile time). */
+/* The step controller's constants (CVODE's): biases of the order q - 1, q, q + 1 step estimates, the
+   addend that keeps eta finite, and the least gain eta worth changing the step for. */
+static const double BIAS1 = 6.0, BIAS2 = 6.0, BIAS3 = 10.0, ADDON = 1e-6, THRESH = 1.5;
+#define GO_ON (-1) /* a phase's "the run goes on"; anything else is the enum flexlab_status that ends it */
+
+/* One run of either method: the Nordsieck state, BDF's Newton matrix, the run's outputs, the work
+   vectors and the step controller's memory. */
+typedef struct {
+  ms_state s;
+  newton nw;
+  flexlab_run r;
+  double y[NX], fy[NX], acor[NX], tempv[NX]; /* corrector iterate, f(y), accumulated correction, scratch */
+  double rtol, atol, hmax;
+  double etamax;         /* the largest step ratio the next step may take (1 after a failure) */
+  double dsm, acnrm;     /* the last converged step's error-test norm and correction norm */
+  double keep_below[QMAX + 1]; /* keep_below[q]: BIAS2 dsm below it means eta >= THRESH at order q */
+  long long nst, nfail, attempts, max_steps;
+  int qmax, last_failure, last_nonfinite; /* last_nonfinite: the last failure was a non-finite corrector */
+} ms_run;
+
+/* The start: history zn[0] = x0, zn[1] = h0 f(t0, x0) at order 1, with LSODE's initial step
+   h0 = 1 / sqrt(1 / (tol w0^2) + tol |f0|^2).  Returns GO_ON, or FLEXLAB_NONFINITE if f(t0, x0) is. */
+static int start_history(ms_run *m, const double *x0, double t0, double T) {
+  ms_state *s = &m->s;
+  m->nw.jcur = 0; m->nw.nst_lu = m->nw.nst_j = 0; m->nw.gamma = 0; m->nw.crate = 1.0;
+  s->tn = t0;
+  memcpy(s->zn[0], x0, sizeof m->y);
+  set_weights(s, x0, m->rtol, m->atol);
+  flexlab_rhs(&m->r, s->tn, x0, m->fy);
+  if (!flexlab_all_finite(m->fy)) return FLEXLAB_NONFINITE;
+  {
+    double w0 = fmax(fabs(s->tn), fabs(T)), f0 = wrms(m->fy, s->ewt);
+    s->h = fmin(1.0 / sqrt(1.0 / (m->rtol * w0 * w0) + m->rtol * f0 * f0), m->hmax);
+  }
+  for (int i = 0; i < NX; ++i) s->zn[1][i] = s->h * m->fy[i];
+  s->q = 1; s->qwait = 2;
+  return GO_ON;
+}
+
+/* The order and step the last accepted step chose (q', h'), applied to the history. */
+static void apply_order_and_step(ms_state *s, int qprime, double hprime) {
+  if (qprime != s->q) { adjust_order(s, qprime - s->q); s->qwait = s->q + 1; }
+  rescale(s, hprime / s->h);
+}
+
+/* Adams' corrector: functional iteration y = zn0 + (h f(y) - zn1) / l1 from the prediction.  Returns 1
+   if it converged (m->acnrm set); 0 if not, *nonfinite saying whether f(y) was non-finite. */
+static int functional_corrector(ms_run *m, double rl1, int *nonfinite) {
+  ms_state *s = &m->s;
+  double delp = 0, crate = 1.0;
+  int it = 0, test;
+  memcpy(m->y, s->zn[0], sizeof m->y);
+  memset(m->acor, 0, sizeof m->acor);
+  flexlab_rhs(&m->r, s->tn, m->y, m->fy);
+  for (;;) {
+    double del;
+    for (int i = 0; i < NX; ++i) {
+      m->tempv[i] = rl1 * (s->h * m->fy[i] - s->zn[1][i]);
+      m->y[i] = s->zn[0][i] + m->tempv[i];
+      m->acor[i] = m->tempv[i] - m->acor[i];
+    }
+    del = wrms(m->acor, s->ewt); /* non-finite exactly when f(y) had a non-finite entry */
+    *nonfinite = !isfinite(del);
+    if (*nonfinite) return 0;
+    memcpy(m->acor, m->tempv, sizeof m->acor);
+    test = corrector_test(del, &delp, &it, &crate, s->tq[4]);
+    if (test > 0) { m->acnrm = it == 0 ? del : wrms(m->acor, s->ewt); return 1; }
+    if (test) return 0;
+    flexlab_rhs(&m->r, s->tn, m->y, m->fy);
+  }
+}
+
+/* BDF's Newton setup: a fresh Jacobian at the prediction if asked, then M = I - gamma J factored.
+   Returns 0 if M is singular or non-finite. */
+static int newton_setup(ms_run *m, double gamma, int fresh_j) {
+  newton *nw = &m->nw;
+  if (fresh_j) { flexlab_jacobian(&m->r, m->s.tn, m->s.zn[0], nw->J); nw->jcur = 1; nw->nst_j = m->nst; }
+  if (!factor(nw, gamma)) return 0;
+  nw->nst_lu = m->nst;
+  nw->crate = 1.0;
+  return 1;
+}
+
+/* BDF's Newton iteration (I - gamma J) delta = -(acor - gamma f(y) + zn1 / l1) from the prediction, with
+   the factored M of gamma_M (the correction scaled by 2 / (1 + gamrat), gamrat = gamma / gamma_M).
+   Returns 1 if it converged (m->acnrm set); 0 if not, *nonfinite saying whether f(y) was non-finite. */
+static int newton_iteration(ms_run *m, double rl1, double gamma, double gamrat, int *nonfinite) {
+  ms_state *s = &m->s;
+  double delp = 0;
+  int it = 0, test;
+  memcpy(m->y, s->zn[0], sizeof m->y);
+  memset(m->acor, 0, sizeof m->acor);
+  flexlab_rhs(&m->r, s->tn, m->y, m->fy);
+  for (;;) {
+    double del;
+    for (int i = 0; i < NX; ++i) m->tempv[i] = -(rl1 * s->zn[1][i] + m->acor[i] - gamma * m->fy[i]);
+    solve(&m->nw, m->tempv);
+    if (gamrat != 1.0)
+      for (int i = 0; i < NX; ++i) m->tempv[i] *= 2.0 / (1.0 + gamrat);
+    del = wrms(m->tempv, s->ewt);
+    *nonfinite = !isfinite(del);
+    if (*nonfinite) return 0;
+    for (int i = 0; i < NX; ++i) { m->acor[i] += m->tempv[i]; m->y[i] = s->zn[0][i] + m->acor[i]; }
+    test = corrector_test(del, &delp, &it, &m->nw.crate, s->tq[4]);
+    if (test > 0) { m->acnrm = it == 0 ? del : wrms(m->acor, s->ewt); return 1; }
+    if (test) return 0;
+    flexlab_rhs(&m->r, s->tn, m->y, m->fy);
+  }
+}
+
+/* BDF's corrector: M refactored after a failure, on the first step, MSBP steps after the last factorisation
+   or when gamma moved by more than DGMAX; J re-evaluated after a convergence failure, on the first step or
+   MSBJ steps after the last; once more with a fresh Jacobian if an old one failed to converge. */
+static int newton_corrector(ms_run *m, double rl1, double gamma, int *nonfinite) {
+  newton *nw = &m->nw;
+  double gamrat = nw->gamma > 0 ? gamma / nw->gamma : 1.0;
+  int setup = m->last_failure != NO_FAILURE || m->nst == 0 || m->nst >= nw->nst_lu + MSBP ||
+              fabs(gamrat - 1.0) > DGMAX;
+  int fresh_j = m->last_failure == PREV_CONV_FAIL || m->nst == 0 || m->nst >= nw->nst_j + MSBJ;
+  int converged = 0;
+  for (;;) {
+    if (setup) {
+      if (!newton_setup(m, gamma, fresh_j)) break;
+      gamrat = 1.0;
+    }
+    converged = newton_iteration(m, rl1, gamma, gamrat, nonfinite);
+    if (converged || nw->jcur) break;
+    setup = fresh_j = 1;
+  }
+  nw->jcur = 0;
+  return converged;
+}
+
+/* A corrector that did not converge: the step undone and retried at a quarter of its size.  Returns
+   GO_ON, or after MAX_CONV_FAILS the status that ends the run. */
+static int convergence_failure(ms_run *m, double saved_t, int *ncf, int nonfinite) {
+  m->nfail++;
+  m->etamax = 1.0;
+  m->last_failure = PREV_CONV_FAIL;
+  m->s.tn = saved_t;
+  restore(&m->s);
+  if (++*ncf == MAX_CONV_FAILS) return nonfinite ? FLEXLAB_NONFINITE : FLEXLAB_STEP_FAILED;
+  rescale(&m->s, 0.25);
+  return GO_ON;
+}
+
+/* A step that failed the local error test: undone and retried smaller (by the error estimate, at most
+   x 0.1..0.2), from the fourth failure on one order lower at a tenth of the step, at order 1 with the
+   history restarted from f.  Returns GO_ON, or after MAX_ERR_FAILS FLEXLAB_STEP_FAILED. */
+static int error_test_failure(ms_run *m, double saved_t, int *nef) {
+  ms_state *s = &m->s;
+  m->nfail++;
+  m->etamax = 1.0;
+  m->last_failure = PREV_ERR_FAIL;
+  s->tn = saved_t;
+  restore(s);
+  if (++*nef == MAX_ERR_FAILS) return FLEXLAB_STEP_FAILED;
+  if (*nef <= 3) {
+    double eta = isfinite(m->dsm) ? 1.0 / (pow(BIAS2 * m->dsm, 1.0 / (s->q + 1)) + ADDON) : 0.1;
+    eta = fmax(0.1, eta);
+    if (*nef >= 2) eta = fmin(eta, 0.2);
+    rescale(s, eta);
+  } else if (s->q > 1) {
+    adjust_order(s, -1);
+    s->qwait = s->q + 1;
+    rescale(s, 0.1);
+  } else { /* order 1 already: restart the history from f at the current point */
+    s->h *= 0.1;
+    flexlab_rhs(&m->r, s->tn, s->zn[0], m->fy);
+    for (int i = 0; i < NX; ++i) s->zn[1][i] = s->h * m->fy[i];
+    s->qwait = 10;
+  }
+  return GO_ON;
+}
+
+/* One step: predict, correct, test the local error; retried until it passes.  Returns GO_ON once a step
+   passed (m->acor its correction, m->dsm its error), else the status that ends the run (s->tn where the
+   history stands). */
+static int attempt_step(ms_run *m) {
+  ms_state *s = &m->s;
+  int nef = 0, ncf = 0, nonfinite = 0; /* nonfinite: of the last corrector of this step that ran */
+  for (;;) {
+    double saved_t = s->tn, rl1, gamma;
+    int converged, status;
+    if (m->attempts >= m->max_steps) return FLEXLAB_MAX_STEPS;
+    if (0.1 * fabs(s->h) <= fabs(s->tn) * DBL_EPSILON) return m->last_nonfinite ? FLEXLAB_NONFINITE : FLEXLAB_UNDERFLOW;
+    m->attempts++;
+    s->tn += s->h;
+    predict(s);
+    set_coefficients(s);
+    rl1 = 1.0 / s->l[1];
+    gamma = s->h * rl1;
+    converged = s->bdf ? newton_corrector(m, rl1, gamma, &nonfinite) : functional_corrector(m, rl1, &nonfinite);
+    m->last_nonfinite = !converged && nonfinite;
+    if (!converged) {
+      status = convergence_failure(m, saved_t, &ncf, nonfinite);
+      if (status != GO_ON) return status;
+      continue;
+    }
+    m->dsm = m->acnrm * s->tq[2];
+    if (isfinite(m->dsm) && m->dsm <= 1.0) return GO_ON;
+    status = error_test_failure(m, saved_t, &nef);
+    if (status != GO_ON) return status;
+  }
+}
+
+/* The step is accepted: the step history tau, the Nordsieck array corrected by l acor, and (one step
+   before an order decision) the correction kept for the order q + 1 estimate. */
+static void accept_step(ms_run *m) {
+  ms_state *s = &m->s;
+  m->last_failure = NO_FAILURE;
+  m->nst++;
+  for (int i = s->q; i >= 2; --i) s->tau[i] = s->tau[i - 1];
+  if (s->q == 1 && m->nst > 1) s->tau[2] = s->tau[1];
+  s->tau[1] = s->h;
+  for (int j = 0; j <= s->q; ++j)
+    for (int i = 0; i < NX; ++i) s->zn[j][i] += s->l[j] * m->acor[i];
+  s->qwait--;
+  if (s->qwait == 1 && s->q != m->qmax) { memcpy(s->zn[QMAX], m->acor, sizeof m->acor); s->saved_tq5 = s->tq[5]; }
+}
+
+/* The output samples the step passed, from the Nordsieck polynomial of order q; *k the next sample.
+   Returns 0 if a sample ended the run (non-finite or beyond the bound: flexlab_keep_row). */
+static int write_samples(ms_run *m, const double *grid, long long n_grid, long long *k, double *out) {
+  ms_state *s = &m->s;
+  while (*k < n_grid && grid[*k] <= s->tn) {
+    double *row = out + *k * NX, x = (grid[*k] - s->tn) / s->h;
+    memcpy(row, s->zn[s->q], sizeof m->y);
+    for (int j = s->q - 1; j >= 0; --j)
+      for (int i = 0; i < NX; ++i) row[i] = row[i] * x + s->zn[j][i];
+    if (!flexlab_keep_row(&m->r, *k)) return 0;
+    ++*k;
+  }
+  return 1;
+}
+
+/* The next step's order and size (q', h'): after a failure the same ones; otherwise every q + 1 steps
+   the best of the orders q - 1, q, q + 1 by their biased step ratios, at order q in between, the step
+   changed only when it grows by THRESH or more, at most by etamax and up to hmax. */
+static void select_order_and_step(ms_run *m, int *qprime, double *hprime) {
+  ms_state *s = &m->s;
+  *qprime = s->q; *hprime = s->h;
+  if (m->etamax == 1.0) {
+    if (s->qwait < 2) s->qwait = 2;
+    return;
+  }
+  /* same order: eta >= THRESH exactly when BIAS2 dsm <= keep_below[q] (up to rounding); pow only then */
+  double eta = (s->qwait == 0 || BIAS2 * m->dsm <= m->keep_below[s->q])
+                   ? 1.0 / (pow(BIAS2 * m->dsm, 1.0 / (s->q + 1)) + ADDON) : 1.0;
+  if (s->qwait == 0) {
+    double etaqm1 = 0, etaqp1 = 0, etaq = eta;
+    s->qwait = 2;
+    if (s->q > 1) {
+      double ddn = wrms(s->zn[s->q], s->ewt) * s->tq[1];
+      etaqm1 = 1.0 / (pow(BIAS1 * ddn, 1.0 / s->q) + ADDON);
+    }
+    if (s->q != m->qmax && s->saved_tq5 != 0.0) {
+      double cquot = (s->tq[5] / s->saved_tq5) * pow(s->h / s->tau[2], s->q + 1), dup;
+      for (int i = 0; i < NX; ++i) m->tempv[i] = m->acor[i] - cquot * s->zn[QMAX][i];
+      dup = wrms(m->tempv, s->ewt) * s->tq[3];
+      etaqp1 = 1.0 / (pow(BIAS3 * dup, 1.0 / (s->q + 2)) + ADDON);
+    }
+    eta = fmax(etaqm1, fmax(etaq, etaqp1));
+    if (eta >= THRESH) {
+      if (eta == etaqm1 && eta != etaq) *qprime = s->q - 1;
+      else if (eta == etaqp1 && eta != etaq) {
+        *qprime = s->q + 1;
+        if (s->bdf) memcpy(s->zn[QMAX], m->acor, sizeof m->acor); /* the correction the BDF order increase uses */
+      }
+    }
+  }
+  if (eta < THRESH) {
+    *qprime = s->q;
+  } else {
+    eta = fmin(eta, m->etamax);
+    eta /= fmax(1.0, fabs(s->h) * eta / m->hmax);
+    *hprime = s->h * eta;
+  }
+}
+
+/* One body for both methods: start, then step by step (the order and step the last step chose, one
+   accepted step, its output samples, new weights, the next order and step).  Not inlined into the two
+   entry points (halves the compile time). */
 __attribute__((noinline))
 static int multistep(int bdf, const double *x0, const double *p, const double *grid, long long n_grid,
                      double rtol, double atol, double bound, long long max_steps, double *out, double *signals,
                      long long *n_out, double *t_end, long long *stats) {
-  static const double BIAS1 = 6.0, BIAS2 = 6.0, BIAS3 = 10.0, ADDON = 1e-6, THRESH = 1.5;
-  const int qmax = bdf ? 5 : QMAX;
-  ms_state s;
-  newton nw;
-  flexlab_run r;
-  double y[NX], fy[NX], acor[NX], tempv[NX], T = grid[n_grid - 1], hmax = T - grid[0];
-  double etamax = 1e4, hprime, dsm = 0, acnrm = 0, keep_below[QMAX + 1];
-  long long k = 1, nst = 0, nfail = 0, attempts = 0;
-  int qprime, status = FLEXLAB_OK, last_failure = NO_FAILURE, last_nonfinite = 0; /* last failure non-finite */
-  for (int q = 1; q <= QMAX; ++q) keep_below[q] = pow(1.0 / THRESH - ADDON, q + 1);
-  memset(&s, 0, sizeof s);
-  const int ended = flexlab_start(&r, x0, p, grid, n_grid, bound, out, signals, n_out, t_end, stats);
+  ms_run m;
+  long long k = 1;
+  double hprime;
+  int qprime, status;
+  memset(&m.s, 0, sizeof m.s);
+  const int ended = flexlab_start(&m.r, x0, p, grid, n_grid, bound, out, signals, n_out, t_end, stats);
   if (ended >= 0) return ended;
-  nw.jcur = 0; nw.nst_lu = nw.nst_j = 0; nw.gamma = 0; nw.crate = 1.0;
-  s.bdf = bdf;
-  s.tn = grid[0];
-  memcpy(s.zn[0], x0, sizeof y);
-  set_weights(&s, x0, rtol, atol);
-  flexlab_rhs(&r, s.tn, x0, fy);
-  if (!flexlab_all_finite(fy)) { flexlab_stats(&r, stats, 0, 0); return FLEXLAB_NONFINITE; }
-  { /* LSODE's initial step: h0 = 1 / sqrt(1 / (tol w0^2) + tol |f0|^2) */
-    double w0 = fmax(fabs(s.tn), fabs(T)), f0 = wrms(fy, s.ewt);
-    s.h = fmin(1.0 / sqrt(1.0 / (rtol * w0 * w0) + rtol * f0 * f0), hmax);
-  }
-  for (int i = 0; i < NX; ++i) s.zn[1][i] = s.h * fy[i];
-  s.q = 1; s.qwait = 2; hprime = s.h; qprime = 1;
+  m.rtol = rtol; m.atol = atol; m.hmax = grid[n_grid - 1] - grid[0]; m.max_steps = max_steps;
+  m.qmax = bdf ? 5 : QMAX;
+  m.etamax = 1e4; m.dsm = 0; m.acnrm = 0;
+  m.nst = m.nfail = m.attempts = 0;
+  m.last_failure = NO_FAILURE; m.last_nonfinite = 0;
+  for (int q = 1; q <= QMAX; ++q) m.keep_below[q] = pow(1.0 / THRESH - ADDON, q + 1);
+  m.s.bdf = bdf;
+  status = start_history(&m, x0, grid[0], grid[n_grid - 1]);
+  if (status != GO_ON) { flexlab_stats(&m.r, stats, 0, 0); return status; }
+  hprime = m.s.h; qprime = 1;
   while (k < n_grid) {
-    int nef = 0, ncf = 0, nonfinite = 0;
-    if (nst > 0 && (hprime != s.h || qprime != s.q)) {
-      if (qprime != s.q) { adjust_order(&s, qprime - s.q); s.qwait = s.q + 1; }
-      rescale(&s, hprime / s.h);
+    if (m.nst > 0 && (hprime != m.s.h || qprime != m.s.q)) apply_order_and_step(&m.s, qprime, hprime);
+    status = attempt_step(&m);
+    if (status != GO_ON) break;
+    accept_step(&m);
+    if (!write_samples(&m, grid, n_grid, &k, out)) {
+      *t_end = grid[k];
+      flexlab_stats(&m.r, stats, m.nst, m.nfail);
+      return FLEXLAB_DIVERGED;
     }
-    for (;;) { /* attempt the step until it passes the error test */
-      double saved_t = s.tn, rl1, gamma;
-      int converged = 0;
-      if (attempts >= max_steps) { status = FLEXLAB_MAX_STEPS; goto done; }
-      if (0.1 * fabs(s.h) <= fabs(s.tn) * DBL_EPSILON) { status = last_nonfinite ? FLEXLAB_NONFINITE : FLEXLAB_UNDERFLOW; goto done; }
-      attempts++;
-      s.tn += s.h;
-      predict(&s);
-      set_coefficients(&s);
-      rl1 = 1.0 / s.l[1];
-      gamma = s.h * rl1;
-      if (!bdf) { /* functional iteration: y = zn0 + (h f(y) - zn1) / l1 */
-        double delp = 0, crate = 1.0;
-        int m = 0, test;
-        memcpy(y, s.zn[0], sizeof y);
-        memset(acor, 0, sizeof acor);
-        flexlab_rhs(&r, s.tn, y, fy);
-        for (;;) {
-          double del;
-          for (int i = 0; i < NX; ++i) {
-            tempv[i] = rl1 * (s.h * fy[i] - s.zn[1][i]);
-            y[i] = s.zn[0][i] + tempv[i];
-            acor[i] = tempv[i] - acor[i];
-          }
-          del = wrms(acor, s.ewt); /* non-finite exactly when f(y) had a non-finite entry */
-          nonfinite = !isfinite(del);
-          if (nonfinite) break;
-          memcpy(acor, tempv, sizeof acor);
-          test = corrector_test(del, &delp, &m, &crate, s.tq[4]);
-          if (test > 0) { acnrm = m == 0 ? del : wrms(acor, s.ewt); converged = 1; }
-          if (test) break;
-          flexlab_rhs(&r, s.tn, y, fy);
-        }
-      } else { /* Newton: (I - gamma J) delta = -(acor - gamma f(y) + zn1 / l1) */
-        double gamrat = nw.gamma > 0 ? gamma / nw.gamma : 1.0;
-        int setup = last_failure != NO_FAILURE || nst == 0 || nst >= nw.nst_lu + MSBP ||
-                    fabs(gamrat - 1.0) > DGMAX;
-        int fresh_j = last_failure == PREV_CONV_FAIL || nst == 0 || nst >= nw.nst_j + MSBJ;
-        for (;;) { /* once more with a fresh Jacobian if an old one failed to converge */
-          double delp = 0;
-          int m = 0, test;
-          if (setup) {
-            if (fresh_j) { flexlab_jacobian(&r, s.tn, s.zn[0], nw.J); nw.jcur = 1; nw.nst_j = nst; }
-            if (!factor(&nw, gamma)) break;
-            nw.nst_lu = nst;
-            nw.crate = 1.0;
-            gamrat = 1.0;
-          }
-          memcpy(y, s.zn[0], sizeof y);
-          memset(acor, 0, sizeof acor);
-          flexlab_rhs(&r, s.tn, y, fy);
-          for (;;) {
-            double del;
-            for (int i = 0; i < NX; ++i) tempv[i] = -(rl1 * s.zn[1][i] + acor[i] - gamma * fy[i]);
-            solve(&nw, tempv);
-            if (gamrat != 1.0)
-              for (int i = 0; i < NX; ++i) tempv[i] *= 2.0 / (1.0 + gamrat);
-            del = wrms(tempv, s.ewt);
-            nonfinite = !isfinite(del);
-            if (nonfinite) break;
-            for (int i = 0; i < NX; ++i) { acor[i] += tempv[i]; y[i] = s.zn[0][i] + acor[i]; }
-            test = corrector_test(del, &delp, &m, &nw.crate, s.tq[4]);
-            if (test > 0) { acnrm = m == 0 ? del : wrms(acor, s.ewt); converged = 1; }
-            if (test) break;
-            flexlab_rhs(&r, s.tn, y, fy);
-          }
-          if (converged || nw.jcur) break;
-          setup = fresh_j = 1;
-        }
-        nw.jcur = 0;
-      }
-      last_nonfinite = !converged && nonfinite;
-      if (!converged) {
-        nfail++;
-        etamax = 1.0;
-        last_failure = PREV_CONV_FAIL;
-        s.tn = saved_t;
-        restore(&s);
-        if (++ncf == MAX_CONV_FAILS) { status = nonfinite ? FLEXLAB_NONFINITE : FLEXLAB_STEP_FAILED; goto done; }
-        rescale(&s, 0.25);
-        continue;
-      }
-      dsm = acnrm * s.tq[2];
-      if (isfinite(dsm) && dsm <= 1.0) break;
-      nfail++;
-      etamax = 1.0;
-      last_failure = PREV_ERR_FAIL;
-      s.tn = saved_t;
-      restore(&s);
-      if (++nef == MAX_ERR_FAILS) { status = FLEXLAB_STEP_FAILED; goto done; }
-      if (nef <= 3) {
-        double eta = isfinite(dsm) ? 1.0 / (pow(BIAS2 * dsm, 1.0 / (s.q + 1)) + ADDON) : 0.1;
-        eta = fmax(0.1, eta);
-        if (nef >= 2) eta = fmin(eta, 0.2);
-        rescale(&s, eta);
-      } else if (s.q > 1) {
-        adjust_order(&s, -1);
-        s.qwait = s.q + 1;
-        rescale(&s, 0.1);
-      } else { /* order 1 already: restart the history from f at the current point */
-        s.h *= 0.1;
-        flexlab_rhs(&r, s.tn, s.zn[0], fy);
-        for (int i = 0; i < NX; ++i) s.zn[1][i] = s.h * fy[i];
-        s.qwait = 10;
-      }
-    }
-    /* the step is accepted: update the history */
-    last_failure = NO_FAILURE;
-    nst++;
-    for (int i = s.q; i >= 2; --i) s.tau[i] = s.tau[i - 1];
-    if (s.q == 1 && nst > 1) s.tau[2] = s.tau[1];
-    s.tau[1] = s.h;
-    for (int j = 0; j <= s.q; ++j)
-      for (int i = 0; i < NX; ++i) s.zn[j][i] += s.l[j] * acor[i];
-    s.qwait--;
-    if (s.qwait == 1 && s.q != qmax) { memcpy(s.zn[QMAX], acor, sizeof acor); s.saved_tq5 = s.tq[5]; }
-    /* output samples the step passed: the Nordsieck polynomial of order q */
-    while (k < n_grid && grid[k] <= s.tn) {
-      double *row = out + k * NX, x = (grid[k] - s.tn) / s.h;
-      memcpy(row, s.zn[s.q], sizeof y);
-      for (int j = s.q - 1; j >= 0; --j)
-        for (int i = 0; i < NX; ++i) row[i] = row[i] * x + s.zn[j][i];
-      if (!flexlab_keep_row(&r, k)) {
-        *t_end = grid[k];
-        flexlab_stats(&r, stats, nst, nfail);
-        return FLEXLAB_DIVERGED;
-      }
-      k++;
-    }
-    set_weights(&s, s.zn[0], rtol, atol);
-    /* the next step's order and size */
-    qprime = s.q; hprime = s.h;
-    if (etamax == 1.0) {
-      if (s.qwait < 2) s.qwait = 2;
-    } else {
-      /* same order: eta >= THRESH exactly when BIAS2 dsm <= keep_below[q] (up to rounding); pow only then */
-      double eta = (s.qwait == 0 || BIAS2 * dsm <= keep_below[s.q])
-                       ? 1.0 / (pow(BIAS2 * dsm, 1.0 / (s.q + 1)) + ADDON) : 1.0;
-      if (s.qwait == 0) {
-        double etaqm1 = 0, etaqp1 = 0, etaq = eta;
-        s.qwait = 2;
-        if (s.q > 1) {
-          double ddn = wrms(s.zn[s.q], s.ewt) * s.tq[1];
-          etaqm1 = 1.0 / (pow(BIAS1 * ddn, 1.0 / s.q) + ADDON);
-        }
-        if (s.q != qmax && s.saved_tq5 != 0.0) {
-          double cquot = (s.tq[5] / s.saved_tq5) * pow(s.h / s.tau[2], s.q + 1), dup;
-          for (int i = 0; i < NX; ++i) tempv[i] = acor[i] - cquot * s.zn[QMAX][i];
-          dup = wrms(tempv, s.ewt) * s.tq[3];
-          etaqp1 = 1.0 / (pow(BIAS3 * dup, 1.0 / (s.q + 2)) + ADDON);
-        }
-        eta = fmax(etaqm1, fmax(etaq, etaqp1));
-        if (eta >= THRESH) {
-          if (eta == etaqm1 && eta != etaq) qprime = s.q - 1;
-          else if (eta == etaqp1 && eta != etaq) {
-            qprime = s.q + 1;
-            if (bdf) memcpy(s.zn[QMAX], acor, sizeof acor); /* the correction the BDF order increase uses */
-          }
-        }
-      }
-      if (eta < THRESH) {
-        qprime = s.q;
-      } else {
-        eta = fmin(eta, etamax);
-        eta /= fmax(1.0, fabs(s.h) * eta / hmax);
-        hprime = s.h * eta;
-      }
-    }
-    etamax = 10.0;
+    set_weights(&m.s, m.s.zn[0], rtol, atol);
+    select_order_and_step(&m, &qprime, &hprime);
+    m.etamax = 10.0;
   }
-done:
-  *t_end = s.tn;
-  flexlab_stats(&r, stats, nst, nfail);
+  if (status == GO_ON) status = FLEXLAB_OK;
+  *t_end = m.s.tn;
+  flexlab_stats(&m.r, stats, m.nst, m.nfail);
   return status;
 }
 
