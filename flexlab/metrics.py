@@ -12,10 +12,12 @@ number measured elsewhere.
 from __future__ import annotations
 
 import math
+from typing import Iterator
 
 import numpy as np
 
 from flexlab.config.schema import FlexlabConfig
+from flexlab.sim.batch import Batch
 from flexlab.sim.closed_loop import LoopLayout
 from flexlab.sim.result import SimResult
 
@@ -72,3 +74,9 @@ def compute_metrics(result: SimResult, cfg: FlexlabConfig, layout: LoopLayout) -
         metrics[f"max_abs_{name}_final"] = _max_abs(result.signals[name][final])
     metrics["sim_wall_time_s"] = result.wall_time_s
     return metrics
+
+
+def batch_metrics(batch: Batch, P: np.ndarray, X0: np.ndarray | None = None) -> Iterator[dict]:
+    """:func:`compute_metrics` of every run of ``batch`` (rows of P and X0), streamed in order."""
+    for result in batch.results(P, X0):
+        yield compute_metrics(result, batch.cfg, batch.loop.layout)

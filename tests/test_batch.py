@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 from flexlab.bench.numpy_loop import NumpyLoop
 from flexlab.config import compose, to_typed
-from flexlab.metrics import compute_metrics
+from flexlab.metrics import batch_metrics, compute_metrics
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
 from flexlab.sim.integrate import Simulator, output_grid
@@ -42,7 +42,7 @@ def paper():
 def test_rk4_engine_agrees_with_the_adaptive_integrator(paper):
     cfg, loop, reference = paper
     batch = Batch(loop, cfg, engine="rk4", block=4)  # 5 samples: one full block and a padded one
-    got = list(batch.metrics(plant_rows(loop, PLANTS)))
+    got = list(batch_metrics(batch, plant_rows(loop, PLANTS)))
     assert [m["status"] for m in got] == [m["status"] for m in reference] == ["ok"] * 4 + ["diverged"]
     for m, ref in zip(got[:4], reference[:4]):
         for key in ("max_abs_s1_final", "rms_s1_final", "max_abs_u", "max_abs_s1", "max_abs_e1_final"):
@@ -68,7 +68,7 @@ def test_rk4_engine_finds_the_bound_crossing_of_an_independent_integrator(paper)
                     rtol=1e-9, atol=1e-11)
     assert sol.status == 1  # stopped at the crossing
     first_sample_beyond = grid[np.searchsorted(grid, sol.t_events[0][0])]
-    got = next(Batch(loop, cfg, engine="rk4").metrics(plant_rows(loop, PLANTS[4:])))
+    got = next(batch_metrics(Batch(loop, cfg, engine="rk4"), plant_rows(loop, PLANTS[4:])))
     assert got["status"] == "diverged" and got["t_stop"] == pytest.approx(first_sample_beyond, abs=1e-9)
     assert reference[4]["status"] == "diverged" and reference[4]["t_stop"] == got["t_stop"]
 
@@ -76,7 +76,7 @@ def test_rk4_engine_finds_the_bound_crossing_of_an_independent_integrator(paper)
 def test_cvodes_engine_is_simulator_run_in_order(paper):
     cfg, loop, reference = paper
     batch = Batch(loop, cfg, engine="cvodes", workers=2, block=2)
-    stream = batch.metrics(plant_rows(loop, PLANTS))
+    stream = batch_metrics(batch, plant_rows(loop, PLANTS))
     assert isinstance(stream, types.GeneratorType)  # results stream out, nothing is held
     for m, ref in zip(stream, reference):
         assert m["status"] == ref["status"] and m["t_stop"] == ref["t_stop"]
@@ -89,7 +89,8 @@ def test_an_integrator_serves_simulator_and_batch_alike(paper, engine):
     cfg, loop, _ = paper
     single = Simulator(loop, dataclasses.replace(cfg.sim, integrator=engine))
     expected = [compute_metrics(single.run(p), cfg, loop.layout) for p in plant_rows(loop, PLANTS[[0, 4]])]
-    streamed = list(Batch(loop, cfg, engine=engine, block=2).metrics(plant_rows(loop, PLANTS[[0, 4]])))
+    batch = Batch(loop, cfg, engine=engine, block=2)
+    streamed = list(batch_metrics(batch, plant_rows(loop, PLANTS[[0, 4]])))
     assert [m["status"] for m in streamed] == ["ok", "diverged"]
     for got, want in zip(streamed, expected):
         del got["sim_wall_time_s"], want["sim_wall_time_s"]
@@ -106,7 +107,8 @@ def test_start_states_are_per_sample(paper):
     cfg, loop, _ = paper
     X0 = np.tile(loop.x0, (2, 1))
     X0[1, :8] = 0.0  # observer started on the state: no estimation error ever
-    got = list(Batch(loop, cfg, engine="rk4", block=2).metrics(plant_rows(loop, PLANTS[[0, 0]]), X0))  # nominal = true plant
+    batch = Batch(loop, cfg, engine="rk4", block=2)
+    got = list(batch_metrics(batch, plant_rows(loop, PLANTS[[0, 0]]), X0))  # nominal = true plant
     assert got[1]["max_abs_e1_final"] < 1e-12 < got[0]["max_abs_e1_final"]
 
 
@@ -114,7 +116,7 @@ def test_unstable_fixed_step_is_refused_before_any_work():
     cfg, loop = setup("controller.tau2=0.001")  # filter eigenvalue near -1000
     batch = Batch(loop, cfg, engine=RK4(substeps=1))
     with pytest.raises(ValueError, match="unstable.*raise substeps"):
-        next(batch.metrics(plant_rows(loop, PLANTS[:1])))
+        next(batch_metrics(batch, plant_rows(loop, PLANTS[:1])))
     assert rk4_amplification(np.array([-2.7])) < 1 < rk4_amplification(np.array([-2.9]))
 
 
@@ -124,6 +126,6 @@ def test_bad_samples_and_options_are_rejected(paper):
         Batch(loop, cfg, engine="euler")
     batch = Batch(loop, cfg, engine="cvodes")
     with pytest.raises(ValueError, match=f"{loop.p.numel()} columns"):
-        next(batch.metrics(np.ones((3, 3))))
+        next(batch_metrics(batch, np.ones((3, 3))))
     with pytest.raises(ValueError, match="X0 must have shape"):
-        next(batch.metrics(plant_rows(loop, PLANTS[:2]), np.zeros((2, 5))))
+        next(batch_metrics(batch, plant_rows(loop, PLANTS[:2]), np.zeros((2, 5))))

@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 from flexlab.config import compose, to_typed
 from flexlab.config.schema import COMPILED_INTEGRATORS, SUNDIALS_INTEGRATORS
 from flexlab.config.validate import ConfigError, validate
-from flexlab.metrics import compute_metrics
+from flexlab.metrics import batch_metrics, compute_metrics
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
 from flexlab.sim.integrate import INTEGRATORS as REGISTRY
@@ -175,7 +175,7 @@ def test_the_driver_call_writes_the_signals_with_casadis_numbers(name, overrides
 def test_batch_engine_streams_simulator_metrics_in_order(name):
     cfg, loop = setup(f"sim.integrator={name}")
     batch = Batch(loop, cfg, engine=name, workers=2, block=3)
-    streamed = list(batch.metrics(plant_rows(loop, PLANTS)))
+    streamed = list(batch_metrics(batch, plant_rows(loop, PLANTS)))
     single = Simulator(loop, cfg.sim)
     expected = [compute_metrics(single.run(p), cfg, loop.layout) for p in plant_rows(loop, PLANTS)]
     assert [m["status"] for m in streamed] == [m["status"] for m in expected] == ["ok"] * 3 + ["diverged"]

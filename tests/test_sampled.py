@@ -142,12 +142,14 @@ def test_a_200_hz_loop_with_an_encoder_is_measurably_different(continuous):
 
 
 def test_a_batch_of_digital_loops_gives_what_one_run_gives(user_conf):
+    from flexlab.metrics import batch_metrics
     from flexlab.sim.batch import Batch
 
     cfg = linear_config(user_conf, "scenario=sampled", "scenario.rate_hz=100", "scenario.counts_per_rev=64")
     loop = build_closed_loop(cfg)
     p = np.vstack([loop.p0, loop.with_params({"controller.kp": 3.0})])
-    rows = list(Batch(loop, cfg, engine="cvodes", workers=1).metrics(p, np.vstack([loop.x0, loop.start_for(p[1])])))
+    batch = Batch(loop, cfg, engine="cvodes", workers=1)
+    rows = list(batch_metrics(batch, p, np.vstack([loop.x0, loop.start_for(p[1])])))
     single = Simulator(loop, cfg.sim).run(p[1], loop.start_for(p[1]))
     assert rows[0]["max_abs_u"] != rows[1]["max_abs_u"]
     assert rows[1]["max_abs_u"] == np.max(np.abs(single.signals["u"]))

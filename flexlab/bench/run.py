@@ -27,7 +27,7 @@ import numpy as np
 from flexlab import provenance
 from flexlab.config import compose, to_typed
 from flexlab.config.schema import COMPILED_INTEGRATORS, FlexlabConfig
-from flexlab.metrics import compute_metrics
+from flexlab.metrics import batch_metrics, compute_metrics
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
 from flexlab.sim.cache import CACHE_ENV
@@ -135,8 +135,8 @@ def flexlab_runs(cfg: FlexlabConfig, repeat: int) -> dict:
             loop, _with(cfg, integrator=name, rtol=ALT_RTOL, atol=ALT_ATOL), repeat)
     rk4 = Batch(loop, cfg, engine="rk4", workers=1, block=1)
     one = np.atleast_2d(loop.p0)
-    next(rk4.metrics(one))
-    median, times, metrics, cpu = timed(lambda: next(rk4.metrics(one)), repeat)
+    next(batch_metrics(rk4, one))
+    median, times, metrics, cpu = timed(lambda: next(batch_metrics(rk4, one)), repeat)
     out["rk4"] = {"median_s": median, "min_s": min(times), "cpu_median_s": cpu, "runs": repeat,
                   "backend": rk4.compiled.backend, "step_s": rk4.solver.step_s, "status": metrics["status"],
                   "max_abs_s1_final": metrics["max_abs_s1_final"]}
@@ -202,9 +202,9 @@ def batch_runs(cfg: FlexlabConfig, n: int, workers: int) -> dict:
     out, finals = {}, {}
     for engine in BATCH_ENGINES:
         batch = Batch(loop, cfg, engine=engine, workers=workers)
-        list(batch.metrics(P[:2]))  # warm up (threads, first calls)
+        list(batch_metrics(batch, P[:2]))  # warm up (threads, first calls)
         start = time.perf_counter()
-        metrics = list(batch.metrics(P))
+        metrics = list(batch_metrics(batch, P))
         wall = time.perf_counter() - start
         finals[engine] = np.array([m["max_abs_s1_final"] if m["max_abs_s1_final"] is not None else np.nan
                                    for m in metrics], float)
@@ -232,7 +232,7 @@ def monte_carlo_memory(cfg: FlexlabConfig, n: int, workers: int, engine: str = "
     tracemalloc.start()
     start = time.perf_counter()
     ok, worst = 0, 0.0
-    for m in batch.metrics(P):
+    for m in batch_metrics(batch, P):
         ok += m["status"] == "ok"
         worst = max(worst, m["max_abs_s1_final"] or 0.0)
     wall = time.perf_counter() - start

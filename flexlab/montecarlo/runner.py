@@ -95,13 +95,13 @@ IN_FLIGHT = 4  # trajectories per thread held at once (each ~1 MB on the paper's
 
 
 def _batch(cfg: FlexlabConfig) -> Batch:
-    """This worker's batch engine for ``cfg``, built on its first block (the trajectory itself is the record)."""
+    """This worker's batch engine for ``cfg``, built on its first block."""
     key = config_hash(cfg)
     if getattr(_LOCAL, "key", None) != key:
         threads = cfg.montecarlo.threads
         _LOCAL.key = key
         _LOCAL.batch = Batch(build_closed_loop(cfg), cfg, engine=cfg.sim.integrator, workers=threads,
-                             block=IN_FLIGHT * threads, measure=lambda result: result)
+                             block=IN_FLIGHT * threads)
     return _LOCAL.batch
 
 
@@ -110,7 +110,7 @@ def simulate_block(cfg: FlexlabConfig, samples: Sequence[Sample]) -> list[dict]:
     batch = _batch(cfg)
     loop = batch.loop
     P, X0 = block_inputs(loop, samples)
-    return [sample_row(loop, cfg, s, result) for s, result in zip(samples, batch.metrics(P, X0))]
+    return [sample_row(loop, cfg, s, result) for s, result in zip(samples, batch.results(P, X0))]
 
 
 def _local_block(cfg: FlexlabConfig, samples: Sequence[Sample], job_pid: int) -> list[dict]:
