@@ -6,7 +6,11 @@ has its own ``..._s1_<j>...`` entries.  "_final" metrics are over the final
 window [T - final_window_s, T].  Estimation metrics are those of the
 estimator in the loop (its declared error signals; none for state feedback).
 A run that stopped before the window has NaN there (written as null), never a
-number measured elsewhere.
+number measured elsewhere.  A run stopped by a state beyond its divergence bound
+(or non-finite) also has that crossing: ``crossing_group`` (the state's P3 group:
+``states`` for the plant, ``estimates``, ``lumped``, ``filters``, ...),
+``crossing_signal``, ``crossing_value``, ``crossing_bound`` and ``crossing_t``;
+a run that was not stopped that way has none of these keys.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ def compute_metrics(result: SimResult, cfg: FlexlabConfig, layout: LoopLayout) -
         "message": result.message,
         "t_stop": result.t_stop,
         "t_end": float(result.t[-1]) if result.t.size else 0.0,
+        **(result.crossing.record() if result.crossing is not None else {}),
         "final_window_s": window,
         "max_abs_s1": _worst([_max_abs(s) for s in s1]),
         "max_abs_s1_final": _worst([_max_abs(s[final]) for s in s1]),

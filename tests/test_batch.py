@@ -15,6 +15,7 @@ from flexlab.config import compose, to_typed
 from flexlab.metrics import batch_metrics, compute_metrics
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
+from flexlab.sim.divergence import state_bounds
 from flexlab.sim.integrate import Simulator, output_grid
 from flexlab.sim.rk4 import RK4, rk4_amplification
 
@@ -60,8 +61,10 @@ def test_rk4_engine_finds_the_bound_crossing_of_an_independent_integrator(paper)
     cfg, loop, reference = paper
     numpy_loop = NumpyLoop(cfg, PLANTS[4])
     grid = output_grid(cfg.sim)
+    bounds = state_bounds(loop, cfg.sim).values  # every state's own bound, as the engines use them
+
     def crossing(t, X):
-        return cfg.sim.divergence_bound - np.max(np.abs(X))
+        return np.min(bounds - np.abs(X))
 
     crossing.terminal = True
     sol = solve_ivp(numpy_loop.rhs, (0, cfg.sim.T), numpy_loop.x0, method="LSODA", events=crossing,

@@ -8,7 +8,6 @@ import pytest
 from flexlab.config import compose, to_typed
 from flexlab.sim import build_closed_loop
 from flexlab.sim.integrate import Simulator
-from flexlab.sim.integrator import largest_state
 
 
 def simulator(*overrides: str) -> Simulator:
@@ -19,7 +18,7 @@ def simulator(*overrides: str) -> Simulator:
 def test_whole_horizon_matches_chunks_on_the_paper_run():
     sim = simulator()
     fast = sim.run()
-    chunked, status, _, _ = sim.solver.chunked(sim.loop.x0, sim.loop.p0)
+    chunked, status, _, _, _ = sim.solver.chunked(sim.loop.x0, sim.loop.p0)
     assert fast.status.value == status.value == "ok"
     assert fast.states.shape == chunked.shape == (2001, len(sim.loop.x0))
     np.testing.assert_allclose(fast.states, chunked, atol=2e-6)
@@ -28,10 +27,10 @@ def test_whole_horizon_matches_chunks_on_the_paper_run():
 def test_bound_crossing_is_found_at_the_same_sample_by_both_routes():
     sim = simulator("sim.divergence_bound=2.0")
     fast = sim.run()
-    rows, status, message, t_stop = sim.solver.chunked(sim.loop.x0, sim.loop.p0)
+    rows, status, message, t_stop, crossed = sim.solver.chunked(sim.loop.x0, sim.loop.p0)
     assert fast.status.value == status.value == "diverged"
     assert fast.t_stop == pytest.approx(t_stop) and len(fast.t) == len(rows)
-    assert fast.message == f"{message}; {largest_state(rows[-1], sim.loop.state_names)}"  # the same sample
+    assert fast.message == message and fast.crossing == crossed  # the same sample, the same state named
     assert np.abs(fast.states[:-1]).max() <= 2.0 < np.abs(fast.states[-1]).max()
 
 
@@ -41,7 +40,7 @@ def test_runaway_plant_stops_early_with_finite_data():
     result = sim.run(sim.loop.with_params({"plant.K": 25.0}))
     assert result.status.value == "diverged"
     assert result.t_stop is not None and result.t_stop < 20.0 and result.t[-1] == result.t_stop
-    assert "sim.divergence_bound" in result.message
+    assert result.crossing.plant and result.message.startswith(f"plant state {result.crossing.signal} exceeded 1e4")
     assert np.isfinite(result.states).all()
     assert np.abs(result.states[:-1]).max() <= 1e4 < np.abs(result.states[-1]).max()
 

@@ -16,6 +16,7 @@ from flexlab.config.validate import ConfigError, validate
 from flexlab.metrics import batch_metrics, compute_metrics
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
+from flexlab.sim.divergence import state_bounds
 from flexlab.sim.integrate import INTEGRATORS as REGISTRY
 from flexlab.sim.integrate import Simulator, output_grid
 from flexlab.sim.native import NativeIntegrator
@@ -91,15 +92,18 @@ def test_exact_solution_of_a_linear_system_on_the_grid(name):
 def test_diverging_config_stops_in_the_output_step_the_bound_is_crossed(name):
     cfg, loop = setup(f"sim.integrator={name}", *ALL_TAU_FAST)
     result = Simulator(loop, cfg.sim).run()
-    crossed = lambda t, X: np.max(np.abs(X)) - cfg.sim.divergence_bound  # noqa: E731
+    bounds = state_bounds(loop, cfg.sim).values
+    crossed = lambda t, X: np.max(np.abs(X) - bounds)  # noqa: E731
     crossed.terminal = True
     sol = solve_ivp(lambda t, X: np.asarray(loop.ode(t, X, loop.p0)).ravel(), (0, 1), loop.x0,
                     method="LSODA", rtol=1e-10, atol=1e-12, events=crossed)
     t_cross = sol.t_events[0][0]
-    assert result.status.value == "diverged" and "sim.divergence_bound" in result.message
+    assert result.status.value == "diverged" and "sim.divergence_bounds" in result.message
     assert t_cross <= result.t_stop < t_cross + cfg.sim.dt + 1e-9
     assert result.t[-1] == result.t_stop and len(result.states) == len(result.t)
-    assert np.abs(result.states[:-1]).max() <= cfg.sim.divergence_bound < np.abs(result.states[-1]).max()
+    assert (np.abs(result.states[:-1]) <= bounds).all() and (np.abs(result.states[-1]) > bounds).any()
+    k = result.state_names.index(result.crossing.signal)  # the state named is one beyond its bound there
+    assert abs(result.states[-1][k]) > bounds[k] == result.crossing.bound
 
 
 @pytest.mark.parametrize("name", INTEGRATORS)
@@ -135,7 +139,7 @@ def test_blow_up_in_finite_time_is_a_step_size_underflow(name):
     grid = output_grid(cfg.sim)
     integrator = REGISTRY[name]().build(scalar_system(lambda t, X: X**2), cfg.sim, grid)
     out = np.empty((len(grid), 1))
-    states, status, message, t_stop = integrator.judge(out, *integrator.integrate(np.zeros(1), np.ones(1), out)[:3])
+    states, status, message, t_stop, _ = integrator.judge(out, *integrator.integrate(np.zeros(1), np.ones(1), out)[:3])
     assert status.value == "failed" and "underflow" in message
     assert t_stop == pytest.approx(1.0, abs=1e-6) and len(states) == 100  # samples 0 .. 0.99
     np.testing.assert_allclose(states[:, 0], 1 / (1 - grid[:100]), rtol=BLOW_UP_ERROR[name])
@@ -148,7 +152,7 @@ def test_right_hand_side_non_finite_past_a_point_is_diverged_there(name):
     grid = output_grid(cfg.sim)
     integrator = REGISTRY[name]().build(scalar_system(lambda t, X: ca.sqrt(0.5 - t) + 0 * X), cfg.sim, grid)
     out = np.empty((len(grid), 1))
-    states, status, message, t_stop = integrator.judge(out, *integrator.integrate(np.zeros(1), np.zeros(1), out)[:3])
+    states, status, message, t_stop, _ = integrator.judge(out, *integrator.integrate(np.zeros(1), np.zeros(1), out)[:3])
     assert status.value == "diverged" and "non-finite" in message
     assert t_stop == pytest.approx(0.5, abs=1e-6)
     assert len(states) == np.sum(grid <= t_stop) >= 50  # every sample up to where it stopped

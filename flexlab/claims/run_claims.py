@@ -5,6 +5,9 @@ left its bound, the error did not come down) but can only be *consistent*
 with them; a signal still growing at the end makes P3 ``inconclusive``, not
 ``holds``.  A run stopped by the solver (status ``failed``) proves nothing
 either way, so its claims are inconclusive; a ``diverged`` run refutes them.
+P3 says what was unbounded: a run stopped by an estimate (or a filter, a
+weight ...) crossing its divergence bound while the plant's states stayed within
+theirs fails P3 as "estimate unbounded", not as a plant that diverged.
 """
 
 from __future__ import annotations
@@ -16,11 +19,22 @@ import numpy as np
 from flexlab.claims.claim import Claim, Verdict, not_applicable
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import tracking_errors
+from flexlab.sim.divergence import PLANT_GROUP, group_label
 from flexlab.sim.result import SimResult, Status
 
 
 def _stopped(result: SimResult) -> str:
     return f"the run {result.status.value} at t = {result.t_stop:.4g} s ({result.message})"
+
+
+def unbounded_what(groups) -> str:
+    """"unbounded" when a plant state is among ``groups`` (or none is known), else e.g. "estimate unbounded
+    while the plant's states stayed within their bounds": the distinction P3's verdict states."""
+    groups = set(groups)
+    if not groups or PLANT_GROUP in groups:
+        return "unbounded"
+    labels = " and ".join(sorted(group_label(g) for g in groups))
+    return f"{labels} unbounded while the plant's states stayed within their bounds"
 
 
 def grouped_signals(result: SimResult, layout) -> dict[str, list[str]]:
@@ -131,11 +145,14 @@ def judge_boundedness(cfg: FlexlabConfig, result: SimResult, layout) -> Claim:
                 "groups": groups}
     growing = {n: g for n, g in rises.items() if g is not None and g > c.growth_tol}
     if result.status is Status.DIVERGED:
-        verdict, detail = Verdict.FAILS, f"unbounded: {_stopped(result)}"
+        crossed = [result.crossing.group] if result.crossing is not None else []
+        verdict, detail = Verdict.FAILS, f"{unbounded_what(crossed)}: {_stopped(result)}"
     elif worst is not None and value > 1:  # refuted by the data, even if the solver stopped later
         over = [n for n, r in checked.items() if r > 1]
         verdict = Verdict.FAILS
-        detail = "beyond their bounds: " + ", ".join(
+        over_groups = [g for g, names in groups.items() if set(names) & set(over)]
+        kind = unbounded_what(over_groups)
+        detail = ("" if kind == "unbounded" else f"{kind}: ") + "beyond their bounds: " + ", ".join(
             f"sup|{n}| = {sups[n]:.4g} > {sups[n] / ratios[n]:.4g}" for n in over)
         if result.status is Status.FAILED:
             detail += f"; then {_stopped(result)}"

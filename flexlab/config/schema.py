@@ -366,6 +366,10 @@ class SmoothStepReferenceConfig:
     continuity: int = 4
 
 
+# sim.divergence_bounds' defaults: the measurements behind them are in docs/model.md ("Divergence").
+DIVERGENCE_BOUNDS = {"states": 1.0e4, "estimates": 1.0e7, "filters": 1.0e4, "weights": 1.0e4, "robust_terms": 1.0e4,
+                     "lumped": 1.0e9}
+
 SUNDIALS_INTEGRATORS = ("cvodes", "idas")  # through CasADi; no compiler needed
 COMPILED_INTEGRATORS = ("dopri5", "adams", "bdf")  # flexlab's own C drivers (flexlab.sim.native)
 
@@ -388,8 +392,12 @@ class SimConfig:
     atol: float = 1e-11
     # Step attempts per chunk_s of the horizon, for every integrator (SUNDIALS: per chunk call).
     max_num_steps: int = 200000
-    # A run is `diverged` once any closed-loop state leaves |.| <= bound.
-    divergence_bound: float = 1e4
+    # A run is `diverged` once a closed-loop state leaves |.| <= its group's bound (the P3 group its
+    # owner declares; flexlab.sim.divergence): the plant's states at the plant's bound, the estimates
+    # and the ESO's lumped term at their own, larger ones (docs/model.md, "Divergence").
+    divergence_bounds: Dict[str, float] = field(default_factory=lambda: dict(DIVERGENCE_BOUNDS))
+    # null, or one bound for every group instead (what sim.divergence_bound meant before the groups).
+    divergence_bound: Optional[float] = None
     # Length of one integrator call; the bound is checked between calls, so a
     # runaway stops within one chunk instead of taking the solver to overflow.
     chunk_s: float = 1.0

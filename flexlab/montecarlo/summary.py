@@ -22,7 +22,10 @@ FIGURE = "fraction_bounded.png"
 def bounded_means(cfg: FlexlabConfig) -> str:
     """One line saying what 'bounded' meant in this job."""
     parts = ", ".join(f"{group} <= {bound:g}" for group, bound in cfg.claims.signal_bounds.items())
-    return (f"status `ok` (solver finished, every closed-loop state within |X| <= {cfg.sim.divergence_bound:g}) "
+    within = (f"|X| <= {cfg.sim.divergence_bound:g}" if cfg.sim.divergence_bound is not None else
+              "its group's bound in `sim.divergence_bounds`, "
+              + ", ".join(f"{group} <= {bound:g}" for group, bound in cfg.sim.divergence_bounds.items()))
+    return (f"status `ok` (solver finished, every closed-loop state within {within}) "
             f"and every signal within its group's bound, {parts} (`claims.signal_bounds`, "
             "the same check as a single run's P3)")
 

@@ -11,8 +11,8 @@ samples on ``workers`` threads inside CasADi; the compiled drivers (``dopri5``, 
 ``rk4``) run one C call per sample on ``workers`` threads (the call releases the GIL), ``block``
 samples in flight.
 
-Divergence is decided as in ``Simulator``: the first output sample that is non-finite or beyond
-``sim.divergence_bound`` stops the run there.
+Divergence is decided as in ``Simulator``: the first output sample with a state non-finite or beyond
+its group's bound (``sim.divergence_bounds``) stops the run there.
 """
 
 from __future__ import annotations
@@ -67,4 +67,4 @@ class Batch:
         if X0.shape != (len(P), self.loop.X.numel()):
             raise ValueError(f"X0 must have shape ({len(P)}, {self.loop.X.numel()}), got {X0.shape}")
         for trajectory in self.solver.batch(P, X0, self.workers, self.block):
-            yield sim_result(trajectory, self.loop, self.grid)
+            yield sim_result(trajectory, self.loop, self.grid, self.cfg.sim)

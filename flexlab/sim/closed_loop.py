@@ -26,7 +26,8 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import (
-    ActuatorConfig, ClaimsConfig, DisturbanceConfig, FlexlabConfig, MeasurementNoiseConfig, SampledScenario)
+    DIVERGENCE_BOUNDS, ActuatorConfig, ClaimsConfig, DisturbanceConfig, FlexlabConfig, MeasurementNoiseConfig,
+    SampledScenario)
 from flexlab.config.validate import ConfigError
 from flexlab.control.base import ESO, LUENBERGER, EstimatePair, LoopSignals
 from flexlab.model import disturbance, sensor
@@ -115,7 +116,13 @@ class ClosedLoop:
     xhat0: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the config's observer start (if any)
 
     @property
+    def state_groups(self) -> tuple[str, ...]:
+        """Each state's P3 group, in state order (what its divergence bound is looked up by)."""
+        return tuple(s.group for s in self.layout.states)
+
+    @property
     def ode(self) -> ca.Function:
+        """X' = f(t, X, p) as one CasADi function."""
         return ca.Function("closed_loop", [self.t, self.X, self.p], [self.rhs], ["t", "X", "p"], ["Xdot"])
 
     def start_state(self, x_start, xhat_start=None, p: np.ndarray | None = None) -> np.ndarray:
@@ -241,6 +248,7 @@ def build_closed_loop(cfg: FlexlabConfig, runtime_params: bool = True) -> Closed
     start = _start_function(sym, observer.xhat, ctrl_start, p)
     layout = _layout(plant, controller, estimator, observer, law, estimates)
     check_signal_bounds(cfg, layout)
+    check_divergence_bounds(cfg, layout)
     _check_memory(cfg, "sim.dt", cfg.sim.dt, (cfg.sim.T / cfg.sim.dt + 1) * (X.numel() + len(logged)) * 2,
                   f"numbers on the output grid ({X.numel()} states and {len(logged)} logged signals per sample)")
     xhat0 = per_block(cfg.observer.xhat0, observer.form.blocks, observer.form.block_size, "observer.xhat0").ravel() \
@@ -415,6 +423,27 @@ def check_signal_bounds(cfg: FlexlabConfig, layout: LoopLayout) -> None:
     if unknown:
         raise ConfigError(f"claims.signal_bounds.{unknown[0]}", bounds[unknown[0]],
                           f"is not a signal group; the groups are {sorted(known)}")
+
+
+def check_divergence_bounds(cfg: FlexlabConfig, layout: LoopLayout) -> None:
+    """Every group of the loop's states has a bound in ``sim.divergence_bounds`` (unless the one
+    ``sim.divergence_bound`` is set), and every bound there names a state group of this loop or the
+    default set; the input is no state (P3 bounds it, through ``claims.signal_bounds.input``)."""
+    if cfg.sim.divergence_bound is not None:
+        return
+    groups = {s.group for s in layout.states}
+    bounds = cfg.sim.divergence_bounds
+    missing = sorted(g for g in groups if g not in bounds)
+    if missing:
+        raise ConfigError("sim.divergence_bounds", dict(bounds),
+                          f"has no bound for the signal group(s) {missing} of this loop's states")
+    known = groups | set(DIVERGENCE_BOUNDS)
+    unknown = sorted(set(bounds) - known)
+    if unknown:
+        why = ("the input is not a state: the integration bounds states, P3 bounds the input "
+               "(claims.signal_bounds.input)") if unknown[0] == "input" else "is not a group of states"
+        raise ConfigError(f"sim.divergence_bounds.{unknown[0]}", bounds[unknown[0]],
+                          f"{why}; the groups are {sorted(known)}")
 
 
 def _output_derivative(y: ca.SX, order: int, X: ca.SX, rhs: ca.SX, t: ca.SX) -> ca.SX:

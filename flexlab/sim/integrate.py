@@ -84,7 +84,7 @@ class Simulator:
         """Simulate from x0 (default: the config's start) with the loop's runtime parameters p (default: its p0)."""
         p = self.loop.p0 if p is None else np.asarray(p, float)
         state = self.loop.x0 if x0 is None else np.asarray(x0, float)
-        return sim_result(self.solver.run(p, state), self.loop, self.grid)
+        return sim_result(self.solver.run(p, state), self.loop, self.grid, self.cfg)
 
 
 def simulate(loop: ClosedLoop, cfg: SimConfig, p: np.ndarray | None = None) -> SimResult:

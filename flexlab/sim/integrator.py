@@ -18,6 +18,7 @@ import numpy as np
 
 from flexlab.config.schema import SimConfig
 from flexlab.sim.compile import Compiled
+from flexlab.sim.divergence import Crossing, nearest_bound, state_bounds
 from flexlab.sim.result import SimResult, Status
 
 
@@ -30,6 +31,7 @@ class Trajectory(NamedTuple):
     t_stop: float | None  # time of divergence / failure
     signals: np.ndarray  # (n_signals, n): the loop's logged signals, in loop.signal_names order
     wall_time_s: float  # integration and signals
+    crossing: Crossing | None = None  # the state that stopped a diverged run beyond its bound (or non-finite)
 
 
 class LoopSolver(ABC):
@@ -57,24 +59,17 @@ class Integrator(ABC):
         """Prepare the method for ``loop`` on the output ``grid`` (code generation, compilation, solvers)."""
 
 
-def sim_result(trajectory: Trajectory, loop, grid: np.ndarray) -> SimResult:
-    """The SimResult of a trajectory of ``loop`` on ``grid``."""
+def sim_result(trajectory: Trajectory, loop, grid: np.ndarray, sim_cfg: SimConfig) -> SimResult:
+    """The SimResult of a trajectory of ``loop`` on ``grid``.
+
+    A run that diverged without a state crossing its bound (its right-hand side turned non-finite)
+    has the state nearest its bound at its last sample named in its message.
+    """
     n = len(trajectory.states)
     message = trajectory.message
-    if trajectory.status is Status.DIVERGED and n:
-        message = f"{message}; {largest_state(trajectory.states[-1], loop.state_names)}"
+    if trajectory.status is Status.DIVERGED and trajectory.crossing is None and n:
+        message = f"{message}; {nearest_bound(trajectory.states[-1], state_bounds(loop, sim_cfg))}"
     return SimResult(t=grid[:n], states=trajectory.states, state_names=loop.state_names,
                      signals=dict(zip(loop.signal_names, trajectory.signals)), status=trajectory.status,
-                     message=message, t_stop=trajectory.t_stop, wall_time_s=trajectory.wall_time_s)
-
-
-def largest_state(row: np.ndarray, names) -> str:
-    """Which state a diverged run stopped on: the non-finite ones, else the largest in absolute value.
-
-    Why: a bound on every closed-loop state stops a loop whose estimate of a large quantity (the ESO's
-    lumped term) crosses it as well as one whose plant runs away; the reader needs to know which."""
-    bad = [name for name, v in zip(names, row) if not np.isfinite(v)]
-    if bad:
-        return f"non-finite: {', '.join(bad[:4])}" + (f" and {len(bad) - 4} more" if len(bad) > 4 else "")
-    k = int(np.argmax(np.abs(row)))
-    return f"largest state there: {names[k]} = {row[k]:.4g}"
+                     message=message, t_stop=trajectory.t_stop, wall_time_s=trajectory.wall_time_s,
+                     crossing=trajectory.crossing)

@@ -10,8 +10,9 @@ verified and cached by :mod:`flexlab.sim.cache` and loaded with ``ctypes``, whic
 during the call: a batch runs samples on several threads.
 
 Every driver has the one C signature and the return codes of ``c/native.h``, which this module
-reads from there.  Divergence is judged as in ``Simulator``: the run stops at the first output sample
-that is non-finite or beyond ``sim.divergence_bound``.  A right-hand side that stays non-finite
+reads from there.  Divergence is judged as everywhere (:mod:`flexlab.sim.divergence`): the driver gets
+every state's bound and stops at the first output sample with a state non-finite or beyond it; the
+solver names that state from the sample the driver left in ``out``.  A right-hand side that stays non-finite
 however small the step (the loop left its domain) ends the run ``diverged`` too, as a SUNDIALS stop
 on a non-finite right-hand side does.  ``sim.max_num_steps`` bounds the attempted steps per ``sim.chunk_s``
 of the horizon, as it bounds one chunk of the SUNDIALS route (the whole run may take
@@ -39,8 +40,9 @@ from flexlab.config.schema import SimConfig
 from flexlab.config.validate import ConfigError
 from flexlab.sim.cache import BuildError, Source, find_compiler, load
 from flexlab.sim.compile import MODEL_FILE, Compiled, generate_source
+from flexlab.sim.divergence import Crossing, crossing, state_bounds
 from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
-from flexlab.sim.result import Status, beyond_bound_message
+from flexlab.sim.result import Status
 
 C_DIR = Path(__file__).with_name("c")
 RHS_NAME, SIGNALS_NAME, JAC_NAME = "flexlab_native_rhs", "flexlab_native_signals", "flexlab_native_jac"
@@ -119,6 +121,7 @@ class NativeIntegrator(Integrator):
                   for name in ("native.h", "common.c", self.C_FILE))]
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> NativeSolver:
+        """The driver's library for ``loop`` on ``grid``, built (or found in the cache) and loaded."""
         return NativeSolver(self, loop, sim_cfg, grid)
 
 
@@ -135,6 +138,8 @@ class NativeSolver(LoopSolver):
             raise ConfigError("sim.integrator", name, f"the {name} integrator runs only as compiled C, "
                               f"and {why}; use sim.integrator = cvodes (CasADi's evaluator works without a compiler)")
         self.integrator, self.cfg, self.grid = integrator, cfg, np.ascontiguousarray(grid, float)
+        self.bounds = state_bounds(loop, cfg)
+        self._bound_values = np.ascontiguousarray(self.bounds.values, float)
         functions = model_functions(loop, integrator.JACOBIAN)
         self.nx, self.n_p, self.n_signals = loop.X.numel(), loop.p.numel(), functions[1].nnz_out(0)
         try:
@@ -169,32 +174,35 @@ class NativeSolver(LoopSolver):
         n_out, t_end, stats = np.zeros(1, np.int64), np.zeros(1), np.zeros(3, np.int64)
         cfg = self.cfg
         values = {"x0": x0.ctypes.data, "p": p.ctypes.data, "grid": self.grid.ctypes.data, "n_grid": n_grid,
-                  "rtol": cfg.rtol, "atol": cfg.atol, "bound": cfg.divergence_bound, "max_steps": step_budget(cfg),
+                  "rtol": cfg.rtol, "atol": cfg.atol, "bound": self._bound_values.ctypes.data, "max_steps": step_budget(cfg),
                   "out": out.ctypes.data, "signals": None if signals is None else signals.ctypes.data,
                   "n_out": n_out.ctypes.data, "t_end": t_end.ctypes.data, "stats": stats.ctypes.data}
         code = self._call(*(values[name] for name, _ in SIGNATURE))
         return code, int(n_out[0]), float(t_end[0]), stats
 
     def judge(self, out: np.ndarray, code: int, n_out: int,
-              t_end: float) -> tuple[np.ndarray, Status, str, float | None]:
-        """States reached, status, message, stop time — as the SUNDIALS route reports them."""
+              t_end: float) -> tuple[np.ndarray, Status, str, float | None, Crossing | None]:
+        """States reached, status, message, stop time and the crossing — as the SUNDIALS route reports them."""
         states, name, cfg = out[:n_out], self.integrator.NAME, self.cfg
         if code == CODES["OK"]:
-            return states, Status.OK, "", None
-        if code == CODES["DIVERGED"]:
-            return states, Status.DIVERGED, beyond_bound_message(cfg.divergence_bound, t_end), t_end
+            return states, Status.OK, "", None, None
+        if code == CODES["DIVERGED"]:  # the sample that crossed: the last kept, or the non-finite one after them
+            row = int(np.searchsorted(self.grid, t_end))
+            crossed = crossing(out[row], t_end, self.bounds)
+            return states, Status.DIVERGED, crossed.message(), t_end, crossed
         if code == CODES["NONFINITE"]:
             return (states, Status.DIVERGED, f"closed-loop right-hand side became non-finite at t = {t_end:.6g} s "
-                    f"({name}: so did every retry with a smaller step)", t_end)
+                    f"({name}: so did every retry with a smaller step)", t_end, None)
         if code == CODES["MAX_STEPS"]:
             return (states, Status.FAILED, f"{name}: {step_budget(cfg)} steps (sim.max_num_steps = {cfg.max_num_steps} per "
-                    f"sim.chunk_s = {cfg.chunk_s:g} s) used up at t = {t_end:.6g} s (rtol {cfg.rtol:g})", t_end)
+                    f"sim.chunk_s = {cfg.chunk_s:g} s) used up at t = {t_end:.6g} s (rtol {cfg.rtol:g})", t_end, None)
         if code == CODES["UNDERFLOW"]:
             return (states, Status.FAILED, f"{name}: step size underflow at t = {t_end:.6g} s "
-                    "(the step fell below the rounding of t)", t_end)
-        return states, Status.FAILED, f"{name}: {self.integrator.STEP_FAILED} at t = {t_end:.6g} s", t_end
+                    "(the step fell below the rounding of t)", t_end, None)
+        return states, Status.FAILED, f"{name}: {self.integrator.STEP_FAILED} at t = {t_end:.6g} s", t_end, None
 
     def run(self, p: np.ndarray, x0: np.ndarray) -> Trajectory:
+        """One run: one C call, the signals written by the driver."""
         start = time.perf_counter()
         out, signals = self._buffers()
         return self._trajectory(out, signals, *self.integrate(p, x0, out, signals)[:3], start)
@@ -225,8 +233,8 @@ class NativeSolver(LoopSolver):
 
     def _trajectory(self, out: np.ndarray, signals: np.ndarray, code: int, n_out: int, t_end: float,
                     start: float) -> Trajectory:
-        states, status, message, t_stop = self.judge(out, code, n_out, t_end)
-        return Trajectory(states, status, message, t_stop, signals[:, :n_out], time.perf_counter() - start)
+        states, status, message, t_stop, crossed = self.judge(out, code, n_out, t_end)
+        return Trajectory(states, status, message, t_stop, signals[:, :n_out], time.perf_counter() - start, crossed)
 
 
 def _writable(array: np.ndarray, shape: tuple[int, int]) -> bool:

@@ -1,8 +1,13 @@
 """The result of one simulation: data on the output grid plus its own status.
 
 Like diffrax's solution object, a SimResult says how the run ended instead of
-raising: ``ok``, ``diverged`` (state non-finite or beyond the configured bound,
-with the time) or ``failed`` (the solver gave up, with its message).
+raising: ``ok``, ``diverged`` (a state non-finite or beyond its group's bound,
+with the time and, in ``crossing``, which state: :mod:`flexlab.sim.divergence`)
+or ``failed`` (the solver gave up, with its message).
+
+Why a run stopped by an estimate is ``diverged`` too, with the crossing saying which group: the status
+says how the run ended (before T: no final window, nothing measured after the stop), which every
+consumer reads the same way whatever crossed; the crossing says why, for the messages and for P3.
 """
 
 from __future__ import annotations
@@ -13,43 +18,24 @@ from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
+from flexlab.sim.divergence import Crossing
+
 if TYPE_CHECKING:
     import pandas as pd
 
 
 class Status(str, Enum):
+    """How a run ended: every grid point reached, stopped by a state beyond its bound, or given up by the solver."""
+
     OK = "ok"
     DIVERGED = "diverged"
     FAILED = "failed"
 
 
-def first_divergence(max_abs: np.ndarray, finite: np.ndarray, bound: float) -> tuple[int, int] | None:
-    """Where a run diverged, from per-sample max |X| and finiteness: (first bad sample, samples to keep).
-
-    The first output sample that is non-finite or beyond ``bound`` ends the run;
-    it is kept when it is finite (it shows the excursion).  None: no such sample.
-    Every engine decides divergence with this one rule.
-    """
-    with np.errstate(invalid="ignore"):
-        bad = ~(finite & (max_abs <= bound))
-    if not bad.any():
-        return None
-    first = int(np.argmax(bad))
-    return first, first + 1 if finite[first] else first
-
-
-def beyond_bound_message(bound: float, t_stop: float) -> str:
-    return f"closed-loop state left |X| <= {bound:g} (sim.divergence_bound) at t = {t_stop:.4g} s"
-
-
-def rows_divergence(rows: np.ndarray, bound: float) -> tuple[int, int] | None:
-    """:func:`first_divergence` of a (samples x states) array."""
-    with np.errstate(invalid="ignore"):
-        return first_divergence(np.abs(rows).max(axis=1, initial=0.0), np.isfinite(rows).all(axis=1), bound)
-
-
 @dataclass
 class SimResult:
+    """One run on the output grid up to where it stopped: times, states, logged signals, how it ended."""
+
     t: np.ndarray  # (n,) output times actually reached
     states: np.ndarray  # (n, nx)
     state_names: list[str]
@@ -58,6 +44,7 @@ class SimResult:
     message: str = ""
     t_stop: Optional[float] = None  # time of divergence / failure
     wall_time_s: float = 0.0  # integration only
+    crossing: Optional[Crossing] = None  # diverged: the state that crossed its bound (None: the rhs turned non-finite)
 
     def frame(self) -> pd.DataFrame:
         """Time series table: t, then every logged signal."""

@@ -28,8 +28,8 @@ the interval would describe no implementation.
 
 The output grid is either on sample instants (rate_hz · dt whole) or a whole number of output steps per
 sample; logged states at an output time are x(t) and the ξ of the last sample, the logged input the one
-held then.  Divergence is decided as everywhere (:func:`flexlab.sim.result.first_divergence` on the
-output rows); a plant segment that fails or diverges ends the run there.  One sample runs in Python,
+held then.  Divergence is decided as everywhere (:func:`flexlab.sim.divergence.first_divergence` on the
+output rows, each state against its group's bound); a plant segment that fails or diverges ends the run there.  One sample runs in Python,
 so a run costs about rate_hz · T segment calls: fine at 1 kHz over 20 s, meant for short horizons at 20 kHz.
 """
 
@@ -45,21 +45,25 @@ import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import SampledScenario, SimConfig
+from flexlab.sim.divergence import Crossing, crossing, first_divergence, state_bounds
 from flexlab.sim.fastcall import BufferedCall
 from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
-from flexlab.sim.result import Status, beyond_bound_message, first_divergence
+from flexlab.sim.result import Status
 
 
 @dataclass
 class PlantSegment:
     """The plant alone over one sample interval, shaped as a loop an integrator can build:
-    state x, parameters [p, u_held, t_k], time τ from the sample instant."""
+    state x, parameters [p, u_held, t_k], time τ from the sample instant; its states are the plant's
+    (names and groups, for their divergence bounds)."""
 
     t: ca.SX
     X: ca.SX
     p: ca.SX
     rhs: ca.SX
     signals: ca.Function
+    state_names: list[str]
+    state_groups: tuple[str, ...]
 
 
 def quantise(y: np.ndarray, counts_per_rev: int | None) -> np.ndarray:
@@ -79,6 +83,7 @@ class Sampled(Integrator):
         self.inner, self.scenario = inner, scenario
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> "SampledSolver":
+        """The digital loop of ``loop`` on ``grid``: the controller's sample step and the plant's segment solver."""
         return SampledSolver(self, loop, sim_cfg, grid)
 
 
@@ -89,6 +94,7 @@ class SampledSolver(LoopSolver):
         start = time.perf_counter()
         scenario, parts = method.scenario, loop.parts
         self.loop, self.cfg, self.grid, self.scenario = loop, cfg, grid, scenario
+        self.bounds = state_bounds(loop, cfg)
         self.h = 1.0 / scenario.rate_hz
         per_output = scenario.rate_hz * cfg.dt
         if abs(per_output - round(per_output)) <= 1e-9 * max(1.0, per_output) and round(per_output) >= 1:
@@ -103,8 +109,10 @@ class SampledSolver(LoopSolver):
         tau, t0, u_held = ca.SX.sym("tau"), ca.SX.sym("t_k"), ca.SX.sym("u_held", self.n_in)
         p_segment = ca.vertcat(parts.p, u_held, t0)
         rhs = ca.substitute(ca.substitute(parts.plant_rhs, parts.u_in, u_held), parts.t, tau + t0)
+        plant_states = loop.layout.plant_states
         segment = PlantSegment(tau, parts.x, p_segment, rhs,
-                               ca.Function("segment_signals", [tau, parts.x, p_segment], [parts.x]))
+                               ca.Function("segment_signals", [tau, parts.x, p_segment], [parts.x]),
+                               [s.name for s in plant_states], tuple(s.group for s in plant_states))
         step = self.h / substeps
         inner_cfg = dataclasses.replace(cfg, T=self.h, dt=step, chunk_s=self.h)
         self.segment = method.inner.build(segment, inner_cfg, np.arange(substeps + 1) * step)
@@ -124,12 +132,13 @@ class SampledSolver(LoopSolver):
         self.build_time_s = time.perf_counter() - start
 
     def run(self, p: np.ndarray, x0: np.ndarray) -> Trajectory:
+        """One run, sample by sample: read, compute, hold, advance the controller, integrate the plant."""
         start = time.perf_counter()
         p = np.asarray(p, float)
         x, xi = np.array(x0[:self.nx], float), np.array(x0[self.nx:], float)
         u_prev = np.zeros(self.n_in)
         rows: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # t, x, ξ, y_k, u_held
-        status, message, t_stop = Status.OK, "", None
+        status, message, t_stop, crossed = Status.OK, "", None, None
         n_in = self.n_in
         for k in range(self.n_samples + 1):
             t_k = k * self.h
@@ -140,7 +149,7 @@ class SampledSolver(LoopSolver):
                 rows.append((t_k, x, xi, y_k, u_held))
                 stop = self._diverged(rows)
                 if stop is not None:
-                    status, message, t_stop = stop
+                    status, message, t_stop, crossed = stop
                     break
             if k == self.n_samples:
                 break
@@ -150,28 +159,29 @@ class SampledSolver(LoopSolver):
                 rows += [(t_k + (j + 1) * self.h / self.substeps, s, xi, y_k, u_held) for j, s in enumerate(inside)]
                 t_stop = t_k + (segment.t_stop or 0.0)
                 status, message = segment.status, f"plant between samples at t = {t_k:.6g} s: {segment.message}"
+                if segment.crossing is not None:  # its time from the sample instant, as the loop's time
+                    crossed = dataclasses.replace(segment.crossing, t=t_stop)
+                    message = f"{crossed.message()} (the plant between samples)"
                 break
             if self.samples_per_output == 0:  # output times inside the interval
                 for j, s in enumerate(segment.states[1:-1]):
                     rows.append((t_k + (j + 1) * self.h / self.substeps, s, xi, y_k, u_held))
             x, xi, u_prev = segment.states[-1].copy(), xi_next, u_k
-        return self._trajectory(rows, p, status, message, t_stop, start)
+        return self._trajectory(rows, p, status, message, t_stop, crossed, start)
 
-    def _diverged(self, rows) -> tuple[Status, str, float] | None:
-        """The last recorded row beyond the bound or non-finite (the rule of every engine), else None."""
+    def _diverged(self, rows) -> tuple[Status, str, float, Crossing] | None:
+        """The last recorded row with a state beyond its bound or non-finite (the rule of every engine), else None;
+        a non-finite row is dropped (as every engine keeps only finite rows)."""
         t, x, xi = rows[-1][:3]
         state = np.concatenate([x, xi])
-        finite = np.isfinite(state).all()
-        found = first_divergence(np.array([np.abs(state).max(initial=0.0) if finite else np.inf]),
-                                 np.array([finite]), self.cfg.divergence_bound)
-        if found is None:
+        if first_divergence(state[None, :], self.bounds.values) is None:
             return None
-        if not finite:
+        crossed = crossing(state, t, self.bounds)
+        if not np.isfinite(state).all():
             rows.pop()
-            return Status.DIVERGED, f"closed-loop state became non-finite at t = {t:.6g} s (sampled)", t
-        return Status.DIVERGED, beyond_bound_message(self.cfg.divergence_bound, t), t
+        return Status.DIVERGED, crossed.message(), t, crossed
 
-    def _trajectory(self, rows, p, status, message, t_stop, start) -> Trajectory:
+    def _trajectory(self, rows, p, status, message, t_stop, crossed, start) -> Trajectory:
         n = len(rows)
         states = np.array([np.concatenate([r[1], r[2]]) for r in rows]).reshape(n, self.nx + self.nxi)
         if n:
@@ -181,7 +191,7 @@ class SampledSolver(LoopSolver):
             signals = np.asarray(mapped(*columns, p))
         else:
             signals = np.zeros((self._signals.nnz_out(0), 0))
-        return Trajectory(states, status, message, t_stop, signals, time.perf_counter() - start)
+        return Trajectory(states, status, message, t_stop, signals, time.perf_counter() - start, crossed)
 
     def batch(self, P: np.ndarray, X0: np.ndarray, workers: int, block: int) -> Iterator[Trajectory]:
         """One run after another: each sample step runs in Python, so threads would only take turns."""

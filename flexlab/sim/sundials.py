@@ -1,7 +1,7 @@
 """CasADi's SUNDIALS integrators (``cvodes``, ``idas``): the reference route, with or without a compiler.
 
-Fast path: one integrator call over the whole horizon, then the state bound is
-checked on every output sample.  If the solver stops (a runaway that reaches
+Fast path: one integrator call over the whole horizon, then every state's bound
+(:mod:`flexlab.sim.divergence`) is checked on every output sample.  If the solver stops (a runaway that reaches
 non-finite values, too much work), the run is redone in chunks of
 ``sim.chunk_s``: one integrator (built once, time-shifted by a parameter)
 integrates each chunk on the output grid and the bound is checked between
@@ -33,15 +33,19 @@ import numpy as np
 
 from flexlab.config.schema import SimConfig
 from flexlab.sim.compile import compile_functions
+from flexlab.sim.divergence import Crossing, crossing, first_divergence, state_bounds
 from flexlab.sim.fastcall import BufferedCall, pad_rows
 from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
-from flexlab.sim.result import Status, beyond_bound_message, rows_divergence
+from flexlab.sim.result import Status
+
+Judged = tuple[np.ndarray, Status, str, "float | None", "Crossing | None"]  # states, status, message, t_stop, crossing
 
 
 class Sundials(Integrator):
     """A SUNDIALS integrator of CasADi (``NAME`` is its plugin name)."""
 
     def build(self, loop, sim_cfg: SimConfig, grid: np.ndarray) -> SundialsSolver:
+        """CasADi integrators of ``loop`` on ``grid`` (the loop's functions compiled when a compiler is there)."""
         return SundialsSolver(self.NAME, loop, sim_cfg, grid)
 
 
@@ -63,6 +67,7 @@ class SundialsSolver(LoopSolver):
     def __init__(self, plugin: str, loop, cfg: SimConfig, grid: np.ndarray):
         start = time.perf_counter()
         self.plugin, self.loop, self.cfg, self.grid = plugin, loop, cfg, grid
+        self.bounds = state_bounds(loop, cfg)
         self.steps_per_chunk = max(1, int(round(cfg.chunk_s / cfg.dt)))
         tau, t0 = ca.SX.sym("tau"), ca.SX.sym("t0")
         empty = ca.SX(0, 1)
@@ -83,6 +88,7 @@ class SundialsSolver(LoopSolver):
         self.build_time_s = time.perf_counter() - start
 
     def run(self, p: np.ndarray, x0: np.ndarray) -> Trajectory:
+        """One run: the whole horizon in one call; if the solver stops, chunk by chunk to find where and why."""
         start = time.perf_counter()
         try:
             rows = np.vstack([x0[None, :], self._integrate(len(self.grid) - 1, x0, p, 0.0)])
@@ -112,20 +118,20 @@ class SundialsSolver(LoopSolver):
                 judged = self.judge(np.vstack([x_block[k][None, :], states[k]]))
                 yield self._trajectory(*judged, p_block[k], begin)
 
-    def judge(self, rows: np.ndarray) -> tuple[np.ndarray, Status, str, float | None]:
-        """Whole-horizon states (grid[0] first) cut at the first sample beyond the bound, if any."""
-        diverged = rows_divergence(rows, self.cfg.divergence_bound)
+    def judge(self, rows: np.ndarray) -> Judged:
+        """Whole-horizon states (grid[0] first) cut at the first sample beyond its bounds, if any."""
+        diverged = first_divergence(rows, self.bounds.values)
         if diverged is None:
-            return rows, Status.OK, "", None
+            return rows, Status.OK, "", None, None
         bad, keep = diverged
-        t_stop = float(self.grid[bad])
-        return rows[:keep], Status.DIVERGED, beyond_bound_message(self.cfg.divergence_bound, t_stop), t_stop
+        crossed = crossing(rows[bad], float(self.grid[bad]), self.bounds)
+        return rows[:keep], Status.DIVERGED, crossed.message(), crossed.t, crossed
 
-    def chunked(self, state: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, Status, str, float | None]:
-        """Chunk by chunk with the bound checked in between: the exact place a run stopped."""
+    def chunked(self, state: np.ndarray, p: np.ndarray) -> Judged:
+        """Chunk by chunk with the bounds checked in between: the exact place a run stopped."""
         grid, n_steps = self.grid, len(self.grid) - 1
         rows = [state[None, :]]
-        status, message, t_stop = Status.OK, "", None
+        status, message, t_stop, crossed = Status.OK, "", None, None
         k = 0
         while k < n_steps:
             steps = min(self.steps_per_chunk, n_steps - k)
@@ -134,12 +140,12 @@ class SundialsSolver(LoopSolver):
             except RuntimeError as err:
                 chunk, message = self._integrate_until_failure(steps, state, p, grid[k]), _solver_message(err)
                 status = Status.DIVERGED if _nonfinite_rhs(message) else Status.FAILED
-            diverged = rows_divergence(chunk, self.cfg.divergence_bound) if len(chunk) else None
+            diverged = first_divergence(chunk, self.bounds.values) if len(chunk) else None
             if diverged is not None:
                 bad, keep = diverged
                 rows.append(chunk[:keep])
-                status, t_stop = Status.DIVERGED, float(grid[k + bad + 1])
-                message = beyond_bound_message(self.cfg.divergence_bound, t_stop)
+                crossed = crossing(chunk[bad], float(grid[k + bad + 1]), self.bounds)
+                status, t_stop, message = Status.DIVERGED, crossed.t, crossed.message()
                 break
             rows.append(chunk)
             if status is not Status.OK:
@@ -150,7 +156,7 @@ class SundialsSolver(LoopSolver):
                 break
             state = chunk[-1]
             k += steps
-        return np.vstack(rows), status, message, t_stop
+        return np.vstack(rows), status, message, t_stop, crossed
 
     def _integrator(self, steps: int) -> BufferedCall:
         """Integrator over [0, steps*dt] returning every output sample (cached by length)."""
@@ -176,18 +182,18 @@ class SundialsSolver(LoopSolver):
             except RuntimeError:
                 break
             rows.append(state)
-            if rows_divergence(state[None, :], self.cfg.divergence_bound) is not None:
+            if first_divergence(state[None, :], self.bounds.values) is not None:
                 break
         return np.array(rows).reshape(-1, self.loop.X.numel())
 
     def _trajectory(self, states: np.ndarray, status: Status, message: str, t_stop: float | None,
-                    p: np.ndarray, start: float) -> Trajectory:
+                    crossed: Crossing | None, p: np.ndarray, start: float) -> Trajectory:
         """The trajectory with every logged signal, evaluated on the states; wall time since ``start``."""
         n = len(states)
         if n not in self._signal_maps:
             self._signal_maps[n] = BufferedCall(self._signal_fn.map("signals", "serial", n, [2], []), [0, 1, 2])
         signals = np.ascontiguousarray(self._signal_maps[n](self.grid[:n], states.T, p).T)
-        return Trajectory(states, status, message, t_stop, signals, time.perf_counter() - start)
+        return Trajectory(states, status, message, t_stop, signals, time.perf_counter() - start, crossed)
 
 
 def _solver_message(err: RuntimeError) -> str:

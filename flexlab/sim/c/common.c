@@ -5,7 +5,7 @@
 #include "native.h"
 
 int flexlab_start(flexlab_run *r, const double *x0, const double *p, const double *grid, long long n_grid,
-                  double bound, double *out, double *signals, long long *n_out, double *t_end, long long *stats) {
+                  const double *bound, double *out, double *signals, long long *n_out, double *t_end, long long *stats) {
   memset(r, 0, sizeof *r);
   r->p = p;
   r->grid = grid;
@@ -58,7 +58,7 @@ int flexlab_all_finite(const double *x) {
 int flexlab_keep_row(flexlab_run *r, long long k) {
   const double *row = r->out + k * NX;
   int within = 1, finite = flexlab_all_finite(row);
-  for (int i = 0; i < NX; ++i) within &= fabs(row[i]) <= r->bound; /* NaN fails the comparison */
+  for (int i = 0; i < NX; ++i) within &= fabs(row[i]) <= r->bound[i]; /* NaN fails the comparison */
   if (finite && r->signals) {
     double sig[NATIVE_NSIG + 1];
     evaluate(r, NATIVE_SIGNALS, r->grid[k], row, sig);

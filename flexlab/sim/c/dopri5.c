@@ -46,7 +46,7 @@ static double initial_step(flexlab_run *r, double t, const double *y, const doub
 /* The steps are not cut to hit the grid: samples come from the dense output, only the last step
    lands on T.  A step whose error estimate is non-finite is retried with a tenth of the step. */
 int flexlab_dopri5(const double *x0, const double *p, const double *grid, long long n_grid, double rtol, double atol,
-                   double bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
+                   const double *bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
                    long long *stats) {
   const double beta = 0.04, expo1 = 0.2 - beta * 0.75, safe = 0.9, facc1 = 1.0 / 0.2, facc2 = 1.0 / 10.0;
   double y[NX], y1[NX], ys[NX], k1[NX], k2[NX], k3[NX], k4[NX], k5[NX], k6[NX], k7[NX];

@@ -620,7 +620,7 @@ static void select_order_and_step(ms_run *m, int *qprime, double *hprime) {
    entry points (halves the compile time). */
 __attribute__((noinline))
 static int multistep(int bdf, const double *x0, const double *p, const double *grid, long long n_grid,
-                     double rtol, double atol, double bound, long long max_steps, double *out, double *signals,
+                     double rtol, double atol, const double *bound, long long max_steps, double *out, double *signals,
                      long long *n_out, double *t_end, long long *stats) {
   ms_run m;
   long long k = 1;
@@ -661,13 +661,13 @@ static int multistep(int bdf, const double *x0, const double *p, const double *g
 
 /* stats: accepted steps, failed step attempts (error test + convergence), right-hand-side evaluations. */
 int flexlab_adams(const double *x0, const double *p, const double *grid, long long n_grid, double rtol, double atol,
-                  double bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
+                  const double *bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
                   long long *stats) {
   return multistep(0, x0, p, grid, n_grid, rtol, atol, bound, max_steps, out, signals, n_out, t_end, stats);
 }
 
 int flexlab_bdf(const double *x0, const double *p, const double *grid, long long n_grid, double rtol, double atol,
-                double bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
+                const double *bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
                 long long *stats) {
   return multistep(1, x0, p, grid, n_grid, rtol, atol, bound, max_steps, out, signals, n_out, t_end, stats);
 }

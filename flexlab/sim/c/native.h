@@ -19,7 +19,7 @@
 /* How a run ended. */
 enum flexlab_status {
   FLEXLAB_OK = 0,         /* every grid point reached */
-  FLEXLAB_DIVERGED = 1,   /* an output sample non-finite or beyond the bound */
+  FLEXLAB_DIVERGED = 1,   /* an output sample with a state non-finite or beyond its bound */
   FLEXLAB_MAX_STEPS = 2,  /* max_steps step attempts used up */
   FLEXLAB_UNDERFLOW = 3,  /* the step fell below the rounding of t */
   FLEXLAB_NONFINITE = 4,  /* the right-hand side stayed non-finite however small the step */
@@ -27,12 +27,14 @@ enum flexlab_status {
 };
 
 /* The entry point flexlab_<name> of every driver.  Integrates x' = f(t, x, p) from x(grid[0]) = x0
-   over the n_grid output times.  out: the states there (n_grid x NX, row-major); signals: NULL, or
+   over the n_grid output times, each state i held within |x_i| <= bound[i] (NX bounds).  out: the
+   states there (n_grid x NX, row-major; a run that diverges on a non-finite sample leaves it in the
+   row after the rows kept); signals: NULL, or
    the logged signals there (NSIG x n_grid: one signal a row); n_out: rows kept; t_end: the time the
    run stopped; stats: accepted steps, failed step attempts, right-hand-side evaluations.  Returns an
    enum flexlab_status. */
 typedef int flexlab_driver(const double *x0, const double *p, const double *grid, long long n_grid, double rtol,
-                           double atol, double bound, long long max_steps, double *out, double *signals,
+                           double atol, const double *bound, long long max_steps, double *out, double *signals,
                            long long *n_out, double *t_end, long long *stats);
 
 #define FLEXLAB_EXPORT __attribute__((visibility("default")))
@@ -53,7 +55,7 @@ int NATIVE_JAC(const double **arg, double **res, long long *iw, double *w, int m
 typedef struct {
   const double *p, *grid;
   long long n_grid;
-  double bound;
+  const double *bound; /* NX bounds, one per state */
   double *out, *signals;
   long long *n_out;
   long long nfev;
@@ -62,17 +64,17 @@ typedef struct {
 } flexlab_run;
 
 /* Start a run from x0 at grid[0]: row 0 of out, *t_end.  Returns -1 if the run goes on, else how it
-   ended there, its stats written: FLEXLAB_DIVERGED (x0 beyond the bound) or FLEXLAB_OK (one grid point). */
+   ended there, its stats written: FLEXLAB_DIVERGED (x0 beyond its bounds) or FLEXLAB_OK (one grid point). */
 int flexlab_start(flexlab_run *r, const double *x0, const double *p, const double *grid, long long n_grid,
-                  double bound, double *out, double *signals, long long *n_out, double *t_end, long long *stats);
+                  const double *bound, double *out, double *signals, long long *n_out, double *t_end, long long *stats);
 /* dx = f(t, x, p) */
 void flexlab_rhs(flexlab_run *r, double t, const double *x, double *dx);
 #ifdef NATIVE_JAC
 /* J = df/dx at (t, x), NX x NX column-major */
 void flexlab_jacobian(flexlab_run *r, double t, const double *x, double *J);
 #endif
-/* Row k of out (the state at grid[k]) has just been written.  Returns 1 if it is finite and within
-   the bound: the row is kept (*n_out = k + 1) with its signals.  Otherwise 0: the run ends DIVERGED
+/* Row k of out (the state at grid[k]) has just been written.  Returns 1 if it is finite and every
+   state within its bound: the row is kept (*n_out = k + 1) with its signals.  Otherwise 0: the run ends DIVERGED
    at grid[k], and the row is kept only if it is finite (it shows the excursion). */
 int flexlab_keep_row(flexlab_run *r, long long k);
 /* 1 if every entry is finite */

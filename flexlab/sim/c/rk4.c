@@ -10,7 +10,7 @@
 #endif
 
 int flexlab_rk4(const double *x0, const double *p, const double *grid, long long n_grid, double rtol, double atol,
-                double bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
+                const double *bound, long long max_steps, double *out, double *signals, long long *n_out, double *t_end,
                 long long *stats) {
   double x[NX], xs[NX], k1[NX], k2[NX], k3[NX], k4[NX];
   flexlab_run r;
