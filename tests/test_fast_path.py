@@ -7,6 +7,7 @@ import pytest
 
 from flexlab.config import compose, to_typed
 from flexlab.sim import build_closed_loop
+from flexlab.sim.divergence import group_label, state_bounds
 from flexlab.sim.integrate import Simulator
 
 
@@ -35,14 +36,18 @@ def test_bound_crossing_is_found_at_the_same_sample_by_both_routes():
 
 
 def test_runaway_plant_stops_early_with_finite_data():
-    """K = 25 with the paper's gains runs away: diverged at the first sample beyond the bound."""
+    """K = 25 with the paper's gains runs away: diverged at the first sample beyond a state's bound (a DSC
+    filter's, before the plant's), and the message names that state."""
     sim = simulator()
     result = sim.run(sim.loop.with_params({"plant.K": 25.0}))
     assert result.status.value == "diverged"
     assert result.t_stop is not None and result.t_stop < 20.0 and result.t[-1] == result.t_stop
-    assert result.crossing.plant and result.message.startswith(f"plant state {result.crossing.signal} exceeded 1e4")
+    bounds = state_bounds(sim.loop, sim.cfg).values
+    k = result.state_names.index(result.crossing.signal)
+    assert abs(result.states[-1][k]) > bounds[k] and (np.abs(result.states[:-1]) <= bounds).all()
+    assert result.message.startswith(f"{group_label(result.crossing.group)} {result.crossing.signal} exceeded "
+                                     f"1e4 at t = {result.t_stop:.4g} s")
     assert np.isfinite(result.states).all()
-    assert np.abs(result.states[:-1]).max() <= 1e4 < np.abs(result.states[-1]).max()
 
 
 def test_step_limit_is_per_chunk_as_before():

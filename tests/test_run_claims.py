@@ -220,3 +220,35 @@ def test_invalid_claims_config_names_the_key(override, key):
 def test_nan_in_claims_config_is_rejected():
     with pytest.raises(C.ConfigError):
         typed("claims.estimation_tol=nan")
+
+
+TUNED_ESO_NOISE = ["controller=eso", "controller.omega0=293.873", "controller.omegac=5.21612", "scenario=noise",
+                   "sim.T=1", "metrics.final_window_s=0.5"]
+
+
+def test_p3_says_an_estimate_is_unbounded_not_the_plant():
+    """The tuned ESO under noise: its lumped estimate passes 1e4 while the plant tracks.  Stopped there (a
+    lumped divergence bound of 1e4), or run on (the defaults) with the estimate beyond P3's bound, P3 fails
+    *because the estimate is unbounded*, and says the plant's states stayed within theirs."""
+    stopped = pipeline.execute(typed(*TUNED_ESO_NOISE, "sim.divergence_bounds.lumped=1e4"))
+    p3 = by_id(stopped.claims)["P3"]
+    assert stopped.metrics["status"] == "diverged" and p3.verdict is Verdict.FAILS
+    assert p3.detail.startswith("lumped-term estimate unbounded while the plant's states stayed within their "
+                                "bounds: the run diverged at t = 0.01 s (lumped-term estimate zhat5 exceeded 1e4")
+    # Run on: the plant's motor velocity passes P3's 50 too (141 rad/s); with room for it and the input, the
+    # estimates alone are beyond their P3 bounds.
+    ran_on = pipeline.execute(typed(*TUNED_ESO_NOISE, "claims.signal_bounds.states=1e3", "claims.signal_bounds.input=1e5"))
+    p3 = by_id(ran_on.claims)["P3"]
+    assert ran_on.metrics["status"] == "ok" and p3.verdict is Verdict.FAILS
+    assert p3.detail.startswith("estimate and lumped-term estimate unbounded while the plant's states stayed "
+                                "within their bounds: beyond their bounds: ")
+    assert "sup|zhat5|" in p3.detail and "sup|x" not in p3.detail
+    plant_too = by_id(pipeline.execute(typed(*TUNED_ESO_NOISE)).claims)["P3"]
+    assert plant_too.verdict is Verdict.FAILS and plant_too.detail.startswith("beyond their bounds: sup|x4| = ")
+
+
+def test_p3_of_a_plant_that_runs_away_says_unbounded():
+    outcome = pipeline.execute(typed("controller.tau2=0.01", "controller.tau3=0.01", "controller.tau4=0.01"))
+    p3 = by_id(outcome.claims)["P3"]
+    assert p3.verdict is Verdict.FAILS and p3.detail.startswith("unbounded: the run diverged at t = ")
+    assert "(plant state x4 exceeded 1e4 at t = " in p3.detail

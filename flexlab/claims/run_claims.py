@@ -33,7 +33,8 @@ def unbounded_what(groups) -> str:
     groups = set(groups)
     if not groups or PLANT_GROUP in groups:
         return "unbounded"
-    labels = " and ".join(sorted(group_label(g) for g in groups))
+    names = sorted(group_label(g) for g in groups)
+    labels = names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
     return f"{labels} unbounded while the plant's states stayed within their bounds"
 
 

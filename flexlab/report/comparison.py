@@ -173,7 +173,7 @@ def notes(comparison, metrics: dict[str, dict]) -> list[str]:
     lost = sorted({f"{r['label']} at {r['param']} {r['mismatch']:+.0%}" for r in comparison.robustness
                    if r["status"] != "ok"})
     if lost:
-        out.append("runs that did not finish (diverged: state beyond sim.divergence_bound or non-finite; "
+        out.append("runs that did not finish (diverged: a state beyond its sim.divergence_bounds or non-finite; "
                    f"failed: the solver gave up): {', '.join(lost)}; the grid table gives max |s1| before the stop.")
     out.append("P7 judges tracking only (final-window max and RMS of s1); effort (max |u|, ∫u² dt) is listed "
                "with the winner of each metric, not folded into the verdict.")

@@ -90,9 +90,11 @@ def run_outcome_line(metrics: dict, T: float) -> str:
     """How the run ended, in words: what completed and what did not."""
     status = metrics["status"]
     if status == "ok":
-        return f"the simulation reached T = {T:g} s without leaving sim.divergence_bound (status ok)"
+        return f"the simulation reached T = {T:g} s with every state within its divergence bound (status ok)"
     if status == "diverged":
-        return f"the loop **diverged** at t = {metrics.get('t_stop'):.4g} s (status diverged)"
+        what = "" if metrics.get("crossing_group") in (None, "states") else ", stopped by a controller state: "
+        return (f"the loop **diverged** at t = {metrics.get('t_stop'):.4g} s (status diverged{what}"
+                f"{metrics['message'] if what else ''})")
     return f"the solver **failed** at t = {metrics.get('t_stop'):.4g} s (status failed)"
 
 
