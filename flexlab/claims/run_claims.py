@@ -28,10 +28,11 @@ def _stopped(result: SimResult) -> str:
 
 
 def unbounded_what(groups) -> str:
-    """"unbounded" when a plant state is among ``groups`` (or none is known), else e.g. "estimate unbounded
-    while the plant's states stayed within their bounds": the distinction P3's verdict states."""
+    """"unbounded" when a plant state or the input is among ``groups`` (or none is known), else, when only
+    the controller's own states are, e.g. "estimate unbounded while the plant's states stayed within their
+    bounds": the distinction P3's verdict states."""
     groups = set(groups)
-    if not groups or PLANT_GROUP in groups:
+    if not groups or groups & {PLANT_GROUP, "input"}:
         return "unbounded"
     names = sorted(group_label(g) for g in groups)
     labels = names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"

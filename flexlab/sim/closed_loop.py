@@ -62,6 +62,7 @@ class LoopLayout:
 
     @property
     def estimation_errors(self) -> tuple[str, ...]:
+        """The logged estimation errors (true − estimate) of the estimator in the loop: what P5 judges."""
         return tuple(pair.error for pair in self.estimates)
 
 

@@ -293,7 +293,7 @@ static void solve(const newton *n, double *b) {
   }
   /* The triangular solves unrolled (NC is a constant): bc stays in registers.  As loops, each pass
      reloaded what the pass before had just stored as a vector, a store-forwarding stall that was a
-     fifth of a BDF run.  The same operations in the same order: the same numbers. */
+     large share of a BDF run.  The same operations in the same order: the same numbers. */
   UNROLLED
   for (int k = 0; k < NC; ++k) {
     const double *col = S + k * NC;
@@ -617,7 +617,7 @@ static void select_order_and_step(ms_run *m, int *qprime, double *hprime) {
 
 /* One body for both methods: start, then step by step (the order and step the last step chose, one
    accepted step, its output samples, new weights, the next order and step).  Not inlined into the two
-   entry points (halves the compile time). */
+   entry points (one copy to compile instead of two). */
 __attribute__((noinline))
 static int multistep(int bdf, const double *x0, const double *p, const double *grid, long long n_grid,
                      double rtol, double atol, const double *bound, long long max_steps, double *out, double *signals,
