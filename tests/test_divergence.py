@@ -165,7 +165,7 @@ def test_the_sampled_route_names_the_group_too():
     assert plant.metrics["message"].startswith("plant state ")
     estimate = pipeline.execute(tuned_eso("scenario=sampled_1khz", "sim.divergence_bounds.lumped=1e4"))
     assert estimate.metrics["crossing_group"] == "lumped" and estimate.metrics["crossing_signal"] == "zhat5"
-    assert estimate.metrics["t_stop"] < plant.metrics["t_stop"] + 0.5
+    assert np.abs(estimate.result.states[:, :4]).max() < 1e4  # the plant's states: within theirs
 
 
 def test_bounds_per_group_are_overridden_and_checked():
