@@ -6,16 +6,22 @@ has its own ``..._s1_<j>...`` entries.  "_final" metrics are over the final
 window [T - final_window_s, T].  Estimation metrics are those of the
 estimator in the loop (its declared error signals; none for state feedback).
 A run that stopped before the window has NaN there (written as null), never a
-number measured elsewhere.
+number measured elsewhere.  A run stopped by a state beyond its divergence bound
+(or non-finite) also has that crossing: ``crossing_group`` (the state's P3 group:
+``states`` for the plant, ``estimates``, ``lumped``, ``filters``, ...),
+``crossing_signal``, ``crossing_value``, ``crossing_bound`` and ``crossing_t``;
+a run that was not stopped that way has none of these keys.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Iterator
 
 import numpy as np
 
 from flexlab.config.schema import FlexlabConfig
+from flexlab.sim.batch import Batch
 from flexlab.sim.closed_loop import LoopLayout
 from flexlab.sim.result import SimResult
 
@@ -55,6 +61,7 @@ def compute_metrics(result: SimResult, cfg: FlexlabConfig, layout: LoopLayout) -
         "message": result.message,
         "t_stop": result.t_stop,
         "t_end": float(result.t[-1]) if result.t.size else 0.0,
+        **(result.crossing.record() if result.crossing is not None else {}),
         "final_window_s": window,
         "max_abs_s1": _worst([_max_abs(s) for s in s1]),
         "max_abs_s1_final": _worst([_max_abs(s[final]) for s in s1]),
@@ -72,3 +79,9 @@ def compute_metrics(result: SimResult, cfg: FlexlabConfig, layout: LoopLayout) -
         metrics[f"max_abs_{name}_final"] = _max_abs(result.signals[name][final])
     metrics["sim_wall_time_s"] = result.wall_time_s
     return metrics
+
+
+def batch_metrics(batch: Batch, P: np.ndarray, X0: np.ndarray | None = None) -> Iterator[dict]:
+    """:func:`compute_metrics` of every run of ``batch`` (rows of P and X0), streamed in order."""
+    for result in batch.results(P, X0):
+        yield compute_metrics(result, batch.cfg, batch.loop.layout)

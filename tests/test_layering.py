@@ -5,8 +5,7 @@ at module level or inside a function (a cycle held open by an import placed insi
 cycle).  Two levels are checked:
 
 - between flexlab's top-level units (``flexlab.jobs``, ``flexlab.runs``, ``flexlab.report``, ``flexlab.sim``
-  ... and each module directly in ``flexlab/``): the import graph has no cycle but those of
-  :data:`KNOWN_CYCLES`;
+  ... and each module directly in ``flexlab/``): the import graph has no cycle;
 - inside every package, between its direct children (its modules, its sub-packages and its own
   ``__init__``): no cycle, so a job slice's report never imports back the module that writes it.
 
@@ -23,12 +22,6 @@ import pytest
 
 from tests.support import ROOT
 
-# Cycles being broken elsewhere in the same piece of work (issue 22); each entry goes once its cycle is
-# gone, and this test says so when an entry is stale.
-KNOWN_CYCLES = [
-    # sim's batch engine measures each run with metrics; metrics reads sim's layout and result
-    {"flexlab.metrics", "flexlab.sim"},
-]
 # Modules whose function-level imports still give no reason, in code being reworked in the same piece of
 # work (issue 22); an entry goes when its module is done, and this test says so when an entry is stale.
 UNEXPLAINED_IMPORTS_ALLOWED = {
@@ -161,11 +154,8 @@ SOURCE = Source(ROOT)
 
 def test_the_top_level_units_import_each_other_without_a_cycle():
     found = top_level_units(cycles(SOURCE.graph("flexlab")))
-    unknown = [c for c in found if c not in KNOWN_CYCLES]
-    assert not unknown, "import cycles between flexlab's packages:\n" + "\n".join(
-        f"{sorted(c)}:\n{SOURCE.explain('flexlab', c)}" for c in unknown)
-    stale = [c for c in KNOWN_CYCLES if c not in found]
-    assert not stale, f"these cycles are gone: remove them from KNOWN_CYCLES: {stale}"
+    assert not found, "import cycles between flexlab's packages:\n" + "\n".join(
+        f"{sorted(c)}:\n{SOURCE.explain('flexlab', c)}" for c in found)
 
 
 @pytest.mark.parametrize("package", sorted(p for p in SOURCE.packages() if p != "flexlab"))

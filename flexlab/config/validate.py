@@ -22,7 +22,15 @@ from typing import Any
 from flexlab.config import schema as S
 from flexlab.registry import INTEGRATORS, SCENARIOS
 from flexlab.registry.rules import (
-    ConfigError, Rule, add_rules, apply_rules, nonnegative, numbers, one_of, positive)
+    ConfigError,
+    Rule,
+    add_rules,
+    apply_rules,
+    nonnegative,
+    numbers,
+    one_of,
+    positive,
+)
 
 
 def _words(names: list[str], conjunction: str) -> str:
@@ -56,7 +64,12 @@ _RULES: dict[type, list[Rule]] = {
              lambda: f"must be 'auto' with sim.integrator = {_words(INTEGRATORS.compiled(), 'or')} (they run only as "
                      "compiled C)"),
         Rule("max_num_steps", lambda v, _: v >= 1, "must be >= 1"),
-        positive("divergence_bound"), positive("chunk_s"),
+        Rule("divergence_bound", lambda v, _: v is None or (math.isfinite(v) and v > 0), "must be null or a number > 0"),
+        Rule("divergence_bound", lambda v, n: v is None or dict(n.divergence_bounds) == S.DIVERGENCE_BOUNDS,
+             "must be null when sim.divergence_bounds is set (one bound for every group, or a bound per group)"),
+        Rule("divergence_bounds", lambda v, _: all(math.isfinite(b) and b > 0 for b in v.values()),
+             "must map signal groups to bounds > 0 (the groups are checked against the loop's states)"),
+        positive("chunk_s"),
         one_of("compile", ["auto", "never"]), one_of("linear_solver", ["lapacklu", "csparse", "qr"]),
         Rule("crosscheck", lambda v, _: v is None or v in INTEGRATORS.selectable(),
              lambda: f"must be null or one of {INTEGRATORS.selectable()}"),

@@ -7,17 +7,16 @@ import types
 
 import numpy as np
 import pytest
-
 from scipy.integrate import solve_ivp
 
 from flexlab.bench.numpy_loop import NumpyLoop
 from flexlab.config import compose, to_typed
-from flexlab.metrics import compute_metrics
+from flexlab.metrics import batch_metrics, compute_metrics
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
+from flexlab.sim.divergence import state_bounds
 from flexlab.sim.integrate import Simulator, output_grid
 from flexlab.sim.rk4 import RK4, rk4_amplification
-
 from tests.support.configs import plant_rows
 
 
@@ -43,7 +42,7 @@ def paper():
 def test_rk4_engine_agrees_with_the_adaptive_integrator(paper):
     cfg, loop, reference = paper
     batch = Batch(loop, cfg, engine="rk4", block=4)  # 5 samples: one full block and a padded one
-    got = list(batch.metrics(plant_rows(loop, PLANTS)))
+    got = list(batch_metrics(batch, plant_rows(loop, PLANTS)))
     assert [m["status"] for m in got] == [m["status"] for m in reference] == ["ok"] * 4 + ["diverged"]
     for m, ref in zip(got[:4], reference[:4]):
         for key in ("max_abs_s1_final", "rms_s1_final", "max_abs_u", "max_abs_s1", "max_abs_e1_final"):
@@ -62,15 +61,17 @@ def test_rk4_engine_finds_the_bound_crossing_of_an_independent_integrator(paper)
     cfg, loop, reference = paper
     numpy_loop = NumpyLoop(cfg, PLANTS[4])
     grid = output_grid(cfg.sim)
+    bounds = state_bounds(loop, cfg.sim).values  # every state's own bound, as the engines use them
+
     def crossing(t, X):
-        return cfg.sim.divergence_bound - np.max(np.abs(X))
+        return np.min(bounds - np.abs(X))
 
     crossing.terminal = True
     sol = solve_ivp(numpy_loop.rhs, (0, cfg.sim.T), numpy_loop.x0, method="LSODA", events=crossing,
                     rtol=1e-9, atol=1e-11)
     assert sol.status == 1  # stopped at the crossing
     first_sample_beyond = grid[np.searchsorted(grid, sol.t_events[0][0])]
-    got = next(Batch(loop, cfg, engine="rk4").metrics(plant_rows(loop, PLANTS[4:])))
+    got = next(batch_metrics(Batch(loop, cfg, engine="rk4"), plant_rows(loop, PLANTS[4:])))
     assert got["status"] == "diverged" and got["t_stop"] == pytest.approx(first_sample_beyond, abs=1e-9)
     assert reference[4]["status"] == "diverged" and reference[4]["t_stop"] == got["t_stop"]
 
@@ -79,7 +80,7 @@ def test_rk4_engine_finds_the_bound_crossing_of_an_independent_integrator(paper)
 def test_cvodes_engine_is_simulator_run_in_order(paper):
     cfg, loop, reference = paper
     batch = Batch(loop, cfg, engine="cvodes", workers=2, block=2)
-    stream = batch.metrics(plant_rows(loop, PLANTS))
+    stream = batch_metrics(batch, plant_rows(loop, PLANTS))
     assert isinstance(stream, types.GeneratorType)  # results stream out, nothing is held
     for m, ref in zip(stream, reference):
         assert m["status"] == ref["status"] and m["t_stop"] == ref["t_stop"]
@@ -93,7 +94,8 @@ def test_an_integrator_serves_simulator_and_batch_alike(paper, engine):
     cfg, loop, _ = paper
     single = Simulator(loop, dataclasses.replace(cfg.sim, integrator=engine))
     expected = [compute_metrics(single.run(p), cfg, loop.layout) for p in plant_rows(loop, PLANTS[[0, 4]])]
-    streamed = list(Batch(loop, cfg, engine=engine, block=2).metrics(plant_rows(loop, PLANTS[[0, 4]])))
+    batch = Batch(loop, cfg, engine=engine, block=2)
+    streamed = list(batch_metrics(batch, plant_rows(loop, PLANTS[[0, 4]])))
     assert [m["status"] for m in streamed] == ["ok", "diverged"]
     for got, want in zip(streamed, expected):
         del got["sim_wall_time_s"], want["sim_wall_time_s"]
@@ -110,7 +112,8 @@ def test_start_states_are_per_sample(paper):
     cfg, loop, _ = paper
     X0 = np.tile(loop.x0, (2, 1))
     X0[1, :8] = 0.0  # observer started on the state: no estimation error ever
-    got = list(Batch(loop, cfg, engine="rk4", block=2).metrics(plant_rows(loop, PLANTS[[0, 0]]), X0))  # nominal = true plant
+    batch = Batch(loop, cfg, engine="rk4", block=2)
+    got = list(batch_metrics(batch, plant_rows(loop, PLANTS[[0, 0]]), X0))  # nominal = true plant
     assert got[1]["max_abs_e1_final"] < 1e-12 < got[0]["max_abs_e1_final"]
 
 
@@ -118,7 +121,7 @@ def test_unstable_fixed_step_is_refused_before_any_work():
     cfg, loop = setup("controller.tau2=0.001")  # filter eigenvalue near -1000
     batch = Batch(loop, cfg, engine=RK4(substeps=1))
     with pytest.raises(ValueError, match="unstable.*raise substeps"):
-        next(batch.metrics(plant_rows(loop, PLANTS[:1])))
+        next(batch_metrics(batch, plant_rows(loop, PLANTS[:1])))
     assert rk4_amplification(np.array([-2.7])) < 1 < rk4_amplification(np.array([-2.9]))
 
 
@@ -128,6 +131,6 @@ def test_bad_samples_and_options_are_rejected(paper):
         Batch(loop, cfg, engine="euler")
     batch = Batch(loop, cfg, engine="cvodes")
     with pytest.raises(ValueError, match=f"{loop.p.numel()} columns"):
-        next(batch.metrics(np.ones((3, 3))))
+        next(batch_metrics(batch, np.ones((3, 3))))
     with pytest.raises(ValueError, match="X0 must have shape"):
-        next(batch.metrics(plant_rows(loop, PLANTS[:2]), np.zeros((2, 5))))
+        next(batch_metrics(batch, plant_rows(loop, PLANTS[:2]), np.zeros((2, 5))))

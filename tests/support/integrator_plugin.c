@@ -9,7 +9,7 @@
 FLEXLAB_EXPORT flexlab_driver flexlab_heun_euler;
 
 int flexlab_heun_euler(const double *x0, const double *p, const double *grid, long long n_grid, double rtol,
-                       double atol, double bound, long long max_steps, double *out, double *signals,
+                       double atol, const double *bound, long long max_steps, double *out, double *signals,
                        long long *n_out, double *t_end, long long *stats) {
   double x[NX], k1[NX], k2[NX], euler[NX], heun[NX];
   flexlab_run r;
