@@ -35,6 +35,7 @@ from flexlab.config.errors import one_line
 from flexlab.config.schema import FlexlabConfig
 from flexlab.registry import load_plugins
 from flexlab.report import figure_process
+from flexlab.sim.cache import CacheError
 from flexlab.system import resolve
 from flexlab.sweep import job
 
@@ -239,6 +240,9 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         job.record_failure(folder, job.INVALID, str(err), overrides=overrides)
         return
     except Exception as err:  # noqa: BLE001 - a sweep records the failure and goes on
+        if not sweeping and isinstance(err, CacheError):  # the compile cache's folder: the environment's fault
+            print(f"flexlab: {err}", file=sys.stderr)
+            sys.exit(2)
         if not sweeping:
             raise
         message = job.exception_message(err)

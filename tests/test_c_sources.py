@@ -101,9 +101,9 @@ def test_debug_build_keeps_its_sources_and_says_where(tmp_path, monkeypatch, cap
     sources = library.with_suffix(".src")
     assert library != release.compiled.library  # its own cache entry
     kept = {p.name for p in sources.iterdir()}
-    assert {"dopri5.c", "common.c", "native.h", "flexlab_model.c", "commands.txt"} <= kept
+    assert {"dopri5.c", "common.c", "native.h", "flexlab_model.c", "library_key.c", "commands.txt"} <= kept
     commands = (sources / "commands.txt").read_text().splitlines()
-    assert len(commands) == 3 and all(" -g " in c for c in commands)
+    assert len(commands) == 4 and all(" -g " in c for c in commands)  # the library's identity (cache.py) too
     assert sum("-DNATIVE_NX=" in c for c in commands) == 2  # our two files, not CasADi's
     assert b".debug_info" in library.read_bytes()
     assert f"{library}, sources in {sources}" in capfd.readouterr().err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import logging
 
 import numpy as np
 import pytest
@@ -56,11 +57,14 @@ def test_no_compiler_falls_back_to_casadi_with_the_same_answer(cache, monkeypatc
     np.testing.assert_array_equal(sim.run().states, reference.states)
 
 
-def test_a_failing_compiler_warns_and_falls_back(cache, monkeypatch):
+def test_a_failing_compiler_says_so_in_one_line_and_falls_back(cache, monkeypatch, caplog):
     monkeypatch.setenv("CC", "false")  # exists, exits 1
     cfg = config()
-    with pytest.warns(UserWarning, match="compiling the model failed"):
-        sim = Simulator(build_closed_loop(cfg), cfg.sim)
+    caplog.set_level(logging.WARNING, logger="flexlab.sim.compile")
+    sim = Simulator(build_closed_loop(cfg), cfg.sim)
+    assert [r.getMessage() for r in caplog.records] == [
+        "flexlab: compiling the model failed, using CasADi's evaluator: false failed on flexlab_model.c (exit 1): "
+        "no output"]
     assert sim.backend == "casadi" and sim.run().status.value == "ok"
 
 

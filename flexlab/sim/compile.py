@@ -4,27 +4,30 @@ CasADi generates C for the functions (plus the Jacobians an implicit integrator 
 verified on-disk cache of :mod:`flexlab.sim.cache` builds (or finds) one shared library, and
 ``casadi.external`` loads it back as ``Function`` objects with the same names, inputs and outputs.
 
-With no compiler (or ``mode = "never"``), or when the compiler fails, the functions are returned as
-they are and CasADi's own evaluator runs them: slower, same numbers (the flags avoid ``-ffast-math``
-and fused multiply-add contraction for that reason).
+With no compiler (or ``mode = "never"``), or when the compiler or the cache's disk fails, the functions
+are returned as they are and CasADi's own evaluator runs them: slower, same numbers (the flags avoid
+``-ffast-math`` and fused multiply-add contraction for that reason), with a one-line log of why.  A
+cache folder another user could write is no such fault: :class:`flexlab.sim.cache.UntrustedCache` is
+raised, as for the compiled integrators, so that it gets fixed rather than worked around.
 """
 
 from __future__ import annotations
 
+import logging
 import time
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
 import casadi as ca
 
-from flexlab.sim.cache import BuildError, Source, find_compiler, load
+from flexlab.sim.cache import BuildError, Source, UntrustedCache, find_compiler, load, no_compiler_reason
 
 MODES = ("auto", "never")
 MODEL_FILE = "flexlab_model.c"
 
 __all__ = ["MODES", "Compiled", "compile_functions", "find_compiler", "generate_source"]
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -81,16 +84,20 @@ def compile_functions(functions: Sequence[ca.Function], with_jacobian: Sequence[
         return Compiled(functions, "casadi", reason="sim.compile = never")
     compiler = find_compiler()
     if compiler is None:
-        return Compiled(functions, "casadi", reason="no C compiler found (cc/gcc on PATH, or $CC)")
+        reason = no_compiler_reason()
+        log.warning("flexlab: %s; using CasADi's evaluator (slower, the same numbers)", reason)
+        return Compiled(functions, "casadi", reason=reason)
     start = time.perf_counter()
     source = Source(MODEL_FILE, generate_source(functions, with_jacobian), ours=False)
     codegen_s = time.perf_counter() - start
     try:
         loaded, library, hit = load([source], compiler,
                                     lambda path: [ca.external(fn.name(), str(path)) for fn in functions])
+    except UntrustedCache:
+        raise
     except BuildError as err:
-        warnings.warn(f"flexlab: compiling the model failed, using CasADi's evaluator: {err}", stacklevel=2)
-        return Compiled(functions, "casadi", reason=f"compiler failed: {err}")
+        log.warning("flexlab: compiling the model failed, using CasADi's evaluator: %s", err)
+        return Compiled(functions, "casadi", reason=str(err))
     total = time.perf_counter() - start
     return Compiled(loaded, "compiled", library, hit, total,
                     timings={"codegen_s": codegen_s, "compile_and_load_s": total - codegen_s})

@@ -18,7 +18,8 @@ of the horizon, as it bounds one chunk of the SUNDIALS route (the whole run may 
 ``max_num_steps * ceil(T / chunk_s)``); exhausting it, a step below the rounding of t otherwise, or a step the method cannot complete
 is ``failed``.  A driver needs a C compiler: with none (or ``sim.compile = never``), or a compiler
 that fails, building it raises :class:`flexlab.config.validate.ConfigError` (one line); there is no
-fallback.
+fallback.  A compile cache that cannot be written or trusted is the environment's fault, not the
+integrator's: its :class:`flexlab.sim.cache.CacheError` (one line naming the folder) is raised as it is.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ import numpy as np
 
 from flexlab.config.schema import SimConfig
 from flexlab.config.validate import ConfigError
-from flexlab.sim.cache import BuildError, Source, find_compiler, load
+from flexlab.sim.cache import BuildError, CacheError, Source, find_compiler, load, no_compiler_reason
 from flexlab.sim.compile import MODEL_FILE, Compiled, generate_source
 from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
 from flexlab.sim.result import Status, beyond_bound_message
@@ -130,8 +131,7 @@ class NativeSolver(LoopSolver):
         name = integrator.NAME
         compiler = find_compiler()
         if cfg.compile == "never" or compiler is None:
-            why = ("sim.compile = never" if cfg.compile == "never"
-                   else "no C compiler was found (cc/gcc on PATH, or $CC)")
+            why = "sim.compile = never" if cfg.compile == "never" else no_compiler_reason()
             raise ConfigError("sim.integrator", name, f"the {name} integrator runs only as compiled C, "
                               f"and {why}; use sim.integrator = cvodes (CasADi's evaluator works without a compiler)")
         self.integrator, self.cfg, self.grid = integrator, cfg, np.ascontiguousarray(grid, float)
@@ -140,6 +140,8 @@ class NativeSolver(LoopSolver):
         try:
             library, self.library, self.cache_hit = load(integrator.sources(functions), compiler,
                                                          lambda path: ctypes.CDLL(str(path)))
+        except CacheError:
+            raise
         except BuildError as err:
             raise ConfigError("sim.integrator", name, f"the {name} integrator runs only as compiled C, "
                               f"and building it failed: {err}") from None
