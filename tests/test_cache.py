@@ -436,23 +436,28 @@ def test_a_cache_on_a_full_disk_is_one_line_naming_the_folder(tmp_path, monkeypa
 
 
 # Fills the disk under $BALLAST before each compilation, then runs the real compiler: it meets a full disk.
-DISK_FILLER = """case " $* " in *" -c "*) cat /dev/zero >> "$BALLAST" 2>/dev/null;; esac
+# Notes the folder it was given for its scratch files ($TMPDIR) in $SCRATCH.
+DISK_FILLER = """case " $* " in *" -c "*) echo "$TMPDIR" >> "$SCRATCH"; cat /dev/zero >> "$BALLAST" 2>/dev/null;; esac
 exec {cc} "$@"
 """
 
 
 def test_a_compiler_that_meets_a_full_disk_is_the_same_line(tmp_path, monkeypatch):
     """A real tmpfs that the sources fit on, filled before the compiler runs: its own words
-    ("No space left on device") become the cache's line, not a compiler failure."""
+    ("No space left on device") become the cache's line, not a compiler failure.  Its scratch files go
+    to the build's folder on that disk, so a full disk is always the cache's, never /tmp's."""
     with tmpfs(tmp_path / "disk", "8m") as disk:
         cache = disk / "cache"
         monkeypatch.setenv(CACHE_ENV, str(cache))
         monkeypatch.setenv("BALLAST", str(disk / "ballast"))
+        monkeypatch.setenv("SCRATCH", str(tmp_path / "scratch"))
         monkeypatch.setenv("CC", fake_compiler(tmp_path, DISK_FILLER.format(cc=find_compiler())))
         with pytest.raises(CacheError) as err:
             load_one()
         assert str(err.value) == full_disk_line(cache)
         assert [p.name for p in cache.iterdir() if not p.name.endswith(".lock")] == []
+    scratch = (tmp_path / "scratch").read_text().split()
+    assert len(scratch) == 2 and all(Path(s).parent == cache and Path(s).name.startswith(".build-") for s in scratch)
 
 
 def test_a_full_disk_simulated_where_no_tmpfs_can_be_mounted(tmp_path, monkeypatch):
