@@ -79,7 +79,10 @@ PLUGIN_GROUP = "flexlab.plugins"
 
 
 def load_plugins() -> list[str]:
-    """Import the modules that register user plants and controllers; their names."""
+    """Import the modules that register user plants and controllers; their names.
+
+    Importing runs each module's code, whatever it is: these are trusted as code (docs/extending.md,
+    "Who can make flexlab run code")."""
     names = [n.strip() for n in os.environ.get(PLUGINS_ENV, "").split(",") if n.strip()]
     for name in names:
         importlib.import_module(name)
