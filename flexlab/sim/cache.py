@@ -90,7 +90,7 @@ STALE_BUILD_S = 86400.0  # a temporary build folder older than this is left from
 KEY_FILE = Path(__file__).with_name("c") / "library_key.c"  # compiled into every library: its identity
 KEY_FUNCTION = "flexlab_library_key"
 FOLDER_MODE, LIBRARY_MODE, FILE_MODE = 0o700, 0o700, 0o600
-# What a compiler prints when the disk under its output is full (it reports the errno's text).
+# The errors of a full disk (a compiler reports them in their strerror words).
 DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 T = TypeVar("T")
 log = logging.getLogger(__name__)
@@ -166,7 +166,8 @@ def make_private_folder(folder: Path) -> None:
 
 
 def _check_folder(path: Path, st: os.stat_result, cache: Path, owned: bool) -> None:
-    """Raise :class:`UntrustedCache` if another user could write ``path`` (a folder of the cache's chain)."""
+    """Raise :class:`UntrustedCache` if another user could write or replace ``path`` (a folder of the cache's
+    chain; ``owned``: one of flexlab's own), :class:`CacheError` if the cache itself is not a folder."""
     me, writers = os.geteuid(), _writers(st.st_mode)
     if path == cache and not stat.S_ISDIR(st.st_mode):
         raise CacheError(f"the compile cache {cache} is not a folder: remove it or set ${CACHE_ENV} to a folder")
