@@ -35,6 +35,7 @@ from flexlab.jobs.kinds import kind_of
 from flexlab.registry import load_plugins
 from flexlab.report import figure_process
 from flexlab.runs import jobstate, publish, runguard
+from flexlab.sim.cache import CacheError
 from flexlab.system import resolve
 
 
@@ -106,6 +107,9 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         jobstate.record_failure(folder, jobstate.INVALID, str(err), overrides=overrides)
         return
     except Exception as err:  # noqa: BLE001 - a sweep records the failure and goes on
+        if not sweeping and isinstance(err, CacheError):  # the compile cache's folder: the environment's fault
+            print(f"flexlab: {err}", file=sys.stderr)
+            sys.exit(2)
         if not sweeping or typed is None:
             raise
         message = jobstate.exception_message(err)

@@ -85,7 +85,10 @@ def load_builtins() -> None:
 
 
 def load_plugins() -> list[str]:
-    """Register the built-in kinds, then import the user's modules; the names of the user's modules."""
+    """Register the built-in kinds, then import the user's modules; the names of the user's modules.
+
+    Importing runs each module's code, whatever it is: these are trusted as code (docs/extending.md,
+    "Who can make flexlab run code")."""
     load_builtins()
     names = [n.strip() for n in os.environ.get(PLUGINS_ENV, "").split(",") if n.strip()]
     for name in names:
