@@ -47,8 +47,9 @@ def register_sweep_plugins() -> None:
 
     plugins = Plugins.instance()
     from hydra_plugins.flexlab_launch import LocalLauncher, PlannedSweeper
+    from hydra_plugins.flexlab_launch.ray_launcher import RayLauncher
 
-    for plugin in (PlannedSweeper, LocalLauncher):
+    for plugin in (PlannedSweeper, LocalLauncher, RayLauncher):
         plugins.register(plugin)
 
 

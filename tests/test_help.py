@@ -107,9 +107,7 @@ def test_description_is_the_opening_comments_first_sentence():
 @pytest.mark.parametrize("launcher, extra, plugin", [
     ("slurm", "slurm", "hydra_plugins.hydra_submitit_launcher"),
     ("submitit_local", "slurm", "hydra_plugins.hydra_submitit_launcher"),
-    ("ray_local", "ray", "hydra_plugins.hydra_ray_launcher"),
-    ("ray_cluster", "ray", "hydra_plugins.hydra_ray_launcher"),
-])
+])  # ray_local, ray_cluster: flexlab's own launcher, which names the extra itself (tests/test_sweep_ray.py)
 def test_a_launcher_without_its_plugin_names_the_extra(tmp_path, launcher, extra, plugin):
     out = flexlab("-m", f"hydra/launcher={launcher}", "+experiment=paper", "sim.T=1",
                   f"hydra.sweep.dir={tmp_path / 'sweep'}", cwd=tmp_path, block=(plugin,))

@@ -19,10 +19,10 @@ from flexlab.config.validate import ConfigError
 SCHEMA_SUFFIX = "_schema"  # ConfigStore entries that back the options, not options themselves
 LAUNCHER_GROUP = "hydra/launcher"
 # Launcher configs that come with an optional Hydra plugin -> (flexlab's extra, the plugin's distribution).
-# flexlab's own launcher options (conf/hydra/launcher/) build on them: slurm on submitit_slurm, ray_* on ray.
+# flexlab's slurm option (conf/hydra/launcher/) builds on submitit_slurm; ray_* are flexlab's own launcher,
+# which says itself when Ray is missing (hydra_plugins.flexlab_launch.ray_launcher).
 LAUNCHER_EXTRAS = {"submitit_slurm": ("slurm", "hydra-submitit-launcher"),
-                   "submitit_local": ("slurm", "hydra-submitit-launcher"),
-                   "ray": ("ray", "hydra-ray-launcher"), "ray_aws": ("ray", "hydra-ray-launcher")}
+                   "submitit_local": ("slurm", "hydra-submitit-launcher")}
 
 
 def _missing_launcher(err, name: str) -> str:

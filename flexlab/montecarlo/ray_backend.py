@@ -8,7 +8,8 @@ backend's, row by row.  On a cluster every node needs flexlab installed in the s
 
 :meth:`RayCluster.connect` fails fast, with a :class:`~flexlab.config.validate.ConfigError` (one
 line, exit status 2) before any simulation: Ray not installed (how to install it), or no Ray
-cluster at the address (which address was tried).
+cluster at the address (which address was tried).  The sweeps' Ray launcher
+(:mod:`hydra_plugins.flexlab_launch.ray_launcher`) starts Ray through the same checks.
 """
 
 from __future__ import annotations
@@ -34,6 +35,33 @@ def _reachable(address: str) -> str | None:
     return None
 
 
+def import_ray(key: str, value):
+    """The ``ray`` module, or a ConfigError on ``key = value`` (what asked for Ray) saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError(key, value, f"needs Ray, which is not installed: {INSTALL}") from None
+    return ray
+
+
+def check_address(key: str, address: str | None) -> None:
+    """A ConfigError on ``key`` unless something answers at ``address`` (None: a local instance, and
+    "auto" pass): within CONNECT_TIMEOUT_S, where Ray itself would retry for much longer."""
+    if address not in (None, "auto") and (why := _reachable(address)) is not None:
+        raise ConfigError(key, address, f"no Ray cluster could be reached: {why}")
+
+
+def start(ray, key: str, address: str | None, **options) -> None:
+    """``ray.init(address=address, **options)``, every failure a ConfigError on ``key`` (the address's key)."""
+    check_address(key, address)
+    try:
+        ray.init(address=address, **options)
+    except Exception as err:  # noqa: BLE001 - Ray raises ConnectionError, RuntimeError ... for the same cause
+        where = "a local Ray instance could not be started" if address is None else "no Ray cluster could be reached"
+        raise ConfigError(key, address,
+                          f"{where}: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}") from None
+
+
 class RayCluster:
     """A connection to Ray for one job; ``map`` runs a function on blocks as tasks, results in order."""
 
@@ -42,21 +70,11 @@ class RayCluster:
 
     @classmethod
     def connect(cls, address: str | None, local_cpus: int | None) -> "RayCluster":
-        try:
-            import ray
-        except ImportError:
-            raise ConfigError("montecarlo.backend", "ray", f"needs Ray, which is not installed: {INSTALL}") from None
-        if address not in (None, "auto") and (why := _reachable(address)) is not None:
-            raise ConfigError("montecarlo.ray_address", address, f"no Ray cluster could be reached: {why}")
+        ray = import_ray("montecarlo.backend", "ray")
         options = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
         if address is None:
             options.update(num_cpus=local_cpus, _node_ip_address="127.0.0.1")
-        try:
-            ray.init(address=address, **options)
-        except Exception as err:  # noqa: BLE001 - Ray raises ConnectionError, RuntimeError ... for the same cause
-            where = "a local Ray instance could not be started" if address is None else "no Ray cluster could be reached"
-            raise ConfigError("montecarlo.ray_address", address,
-                              f"{where}: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}") from None
+        start(ray, "montecarlo.ray_address", address, **options)
         return cls(ray, int(ray.cluster_resources().get("CPU", 1)))
 
     def workers(self, n_samples: int, threads: int) -> int:

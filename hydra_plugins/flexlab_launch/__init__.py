@@ -14,12 +14,15 @@ defaults; Hydra takes sweepers and launchers only from the ``hydra_plugins`` nam
   hash, and sends the others as Hydra's launcher does (same job numbers, folders and ``run_job``).
   The workers are loky's reusable executor: started once and kept warm for every job of the sweep.
 
+The Ray launcher (``conf/hydra/launcher/ray_local.yaml``, ``ray_cluster.yaml``) skips the same way
+(:class:`SkipsCompleteJobs`); it is :mod:`hydra_plugins.flexlab_launch.ray_launcher`.
+
 A job still checks for its own result when it starts (:func:`flexlab.sweep.job.already_done`), as
 under the other launchers: the launcher's skip is a shortcut, never the only guard.
 
 Hydra finds plugins by listing the ``hydra_plugins`` folders on ``sys.path``; an editable install
 maps this package through an import hook that cannot be listed, so ``python -m flexlab`` also
-registers both classes itself (``flexlab.__main__.register_sweep_plugins``).
+registers these classes itself (``flexlab.__main__.register_sweep_plugins``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from typing import Sequence
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.utils import JobReturn, JobStatus, filter_overrides
+from omegaconf import DictConfig
 from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
 
 from flexlab import runfiles
@@ -40,20 +44,20 @@ JOB_SUBDIR = "${hydra.job.num}"  # the sweep folder layout the skip relies on (c
 
 
 class PlannedSweeper(BasicSweeper):
-    """Hydra's basic sweeper, each batch composed once (and its hashes handed to a :class:`LocalLauncher`)."""
+    """Hydra's basic sweeper, each batch composed once (and its hashes handed to a launcher that skips)."""
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
         jobs = plan.plan_jobs(self.config, batch, strict=True)  # an override that cannot compose raises here
-        if isinstance(self.launcher, LocalLauncher):
+        if isinstance(self.launcher, SkipsCompleteJobs):
             self.launcher.planned = {tuple(job.overrides): job.config_hash for job in jobs}
 
 
-class LocalLauncher(JoblibLauncher):
-    """Hydra's joblib launcher that does not send jobs whose complete result is already in their folder."""
+class SkipsCompleteJobs:
+    """A Hydra launcher that returns at once every job whose folder already holds its complete result and
+    sends the others (:meth:`_dispatch`, the launcher's own way) under their own job numbers."""
 
-    def __init__(self, **kwargs) -> None:
-        super().__init__(**kwargs)
-        self.planned: dict[tuple[str, ...], str | None] = {}
+    config: DictConfig
+    planned: dict[tuple[str, ...], str | None]  # overrides -> config hash, from PlannedSweeper or composed here
 
     def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> Sequence[JobReturn]:
         numbered = list(enumerate(job_overrides, start=initial_job_idx))
@@ -64,6 +68,10 @@ class LocalLauncher(JoblibLauncher):
         pending = [(num, overrides) for num, overrides in numbered if num not in done]
         returns = dict(zip((num for num, _ in pending), self._dispatch(pending))) if pending else {}
         return [returns[num] if num in returns else self._skipped(num, overrides) for num, overrides in numbered]
+
+    def _dispatch(self, pending: list[tuple[int, Sequence[str]]]) -> list[JobReturn]:
+        """Run these (job number, overrides) and return their results in the same order."""
+        raise NotImplementedError
 
     def _complete(self, num: int, overrides: Sequence[str]) -> bool:
         from omegaconf import OmegaConf
@@ -81,6 +89,14 @@ class LocalLauncher(JoblibLauncher):
         folder = Path(str(self.config.hydra.sweep.dir)) / str(num)
         return JobReturn(overrides=list(overrides), working_dir=str(folder), task_name=str(self.config.hydra.job.name),
                          status=JobStatus.COMPLETED, _return_value=None)
+
+
+class LocalLauncher(SkipsCompleteJobs, JoblibLauncher):
+    """Hydra's joblib launcher that does not send jobs whose complete result is already in their folder."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.planned = {}
 
     def _dispatch(self, pending: list[tuple[int, Sequence[str]]]) -> list[JobReturn]:
         """Hydra's joblib dispatch (``hydra_joblib_launcher._core.launch``) for these job numbers."""
@@ -103,4 +119,3 @@ class LocalLauncher(JoblibLauncher):
         return list(Parallel(**joblib_cfg)(
             delayed(execute_job)(num, overrides, self.hydra_context, self.config, self.task_function, state)
             for num, overrides in pending))
-
