@@ -259,11 +259,19 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
 
 
 def entry() -> None:
-    """``--help`` / ``-h``: flexlab's own page (every option, described; :mod:`flexlab.usage`); else Hydra's entry."""
+    """``--help`` / ``-h``: flexlab's own page (every option, described; :mod:`flexlab.usage`); else Hydra's entry.
+
+    Hydra's completion script completes the program that printed it, and from ``python -m flexlab``
+    it takes ``-m`` for a script's name: installing it that way is refused, pointing to ``flexlab``."""
     args = sys.argv[1:]
     if "--help" in args or "-h" in args:
         print(usage.text(args), end="")
         return
+    if {"-sc", "--shell-completion"} & set(args) and sys.argv[0].endswith(".py"):
+        for asked in (a for a in args if a.startswith(("install=", "uninstall="))):
+            print(f'flexlab: shell completion is for the flexlab command, not python -m flexlab: '
+                  f'eval "$(flexlab --shell-completion {asked})"', file=sys.stderr)
+            sys.exit(2)
     main()
 
 
@@ -272,7 +280,7 @@ NOT_ONE_RUN = {"-m", "--multirun", "-h", "--help", "--hydra-help", "-c", "--cfg"
 
 
 def cli() -> None:
-    """``python -m flexlab``: Hydra's entry, with every configuration error as one line and exit status 2.
+    """``python -m flexlab`` and the ``flexlab`` command: Hydra's entry, every configuration error one line, exit 2.
 
     Hydra prints composition errors over several lines; here Hydra re-raises them
     (``HYDRA_FULL_ERROR``) and they are said in one line that names the key and what

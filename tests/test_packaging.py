@@ -114,6 +114,8 @@ def test_the_wheel_holds_code_c_sources_and_every_config(installed):
     assert not missing, f"not in the wheel: {sorted(missing)}"
     assert "flexlab/conf/experiment/paper.yaml" in names and "flexlab/sim/c/rk4.c" in names
     assert not any(n.endswith("py.typed") for n in names)
+    entry_points = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
+    assert "[console_scripts]\nflexlab = flexlab.__main__:cli" in zipfile.ZipFile(wheel).read(entry_points).decode()
 
 
 def test_the_installed_wheel_runs_from_any_folder_with_the_editable_numbers(installed, tmp_path):
