@@ -85,6 +85,31 @@ def test_montecarlo_on_the_cluster_gives_the_local_rows(tmp_path, cluster):
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "ray" / runfiles.SAMPLES), pd.read_parquet(local))
 
 
+def test_a_job_whose_ray_worker_died_is_recorded_failed_and_the_sweep_goes_on(tmp_path):
+    """What Ray raises for a task whose worker died (WorkerCrashedError) becomes the job's failure record."""
+    import types
+
+    import ray
+    from hydra.core.utils import JobStatus
+    from omegaconf import OmegaConf
+
+    from hydra_plugins.flexlab_launch.ray_launcher import RayLauncher
+
+    def get(ref):
+        raise ray.exceptions.WorkerCrashedError()
+
+    launcher = RayLauncher(OmegaConf.create({"init": {"address": None}, "remote": {}}))
+    launcher.config = OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}, "job": {"name": "flexlab"}},
+                                        "run": {"name": "paper"}})
+    launcher._ray = types.SimpleNamespace(get=get, exceptions=ray.exceptions)
+    back = launcher._result(object(), 3, ["controller.c1=4"])
+    assert back.status == JobStatus.COMPLETED and back.return_value is None  # the sweep goes on to its report
+    folder = runfiles.RunFolder(tmp_path / "3")
+    metrics = runfiles.read_json(folder.metrics)
+    assert metrics["status"] == "error" and "WorkerCrashedError" in metrics["message"]
+    assert folder.complete_hash() is None  # a resume runs it again
+
+
 def refused(tmp_path, *args: str, hide_ray: bool = False) -> str:
     """``python -m flexlab -m ARGS`` refused: its one stderr line; no sweep folder made."""
     code = ("import runpy, sys\n" + ("sys.modules['ray'] = None\n" if hide_ray else "")

@@ -13,8 +13,8 @@ sent, and when none is left Ray is not even started (a resume of a complete swee
 composed here, in the submitting process (as Hydra's Ray launcher does), so a cluster's workers need
 flexlab installed but not this machine's config folders; the sweep folder is made absolute, so
 workers that start in another folder (a cluster's, started by ``ray start``) write into the same one
-on a shared file system.  A job whose worker dies is reported as failed after every other job has
-come back, so the others' results are kept.
+on a shared file system.  A job whose Ray task does not finish (its worker died) is recorded in its
+folder as failed, as a job that raised is, and the sweep goes on.
 
 Ray missing, or nothing answering at the address, is a one-line error (exit status 2) before any
 job starts or any folder is made (:mod:`flexlab.montecarlo.ray_backend`, which the Monte Carlo
@@ -24,6 +24,7 @@ job's Ray backend shares).
 from __future__ import annotations
 
 import logging
+import sys
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -35,6 +36,7 @@ from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from flexlab.montecarlo import ray_backend
+from flexlab.sweep import job
 from hydra_plugins.flexlab_launch import SkipsCompleteJobs
 
 log = logging.getLogger(__name__)
@@ -104,12 +106,17 @@ class RayLauncher(SkipsCompleteJobs, Launcher):
         return config
 
     def _result(self, ref, num: int, overrides: Sequence[str]) -> JobReturn:
-        """The job's JobReturn; a task Ray could not finish (its worker died) as a failed one."""
+        """The job's JobReturn.  A task Ray could not finish (its worker died: a crash, the memory
+        monitor) is recorded in the job's folder as a job that raised is (status ``error``, not
+        complete, so a resume runs it again), and the sweep goes on to its report."""
         try:
             return self._ray.get(ref)
         except self._ray.exceptions.RayError as err:
-            log.error(f"job {num} ({' '.join(filter_overrides(overrides))}) did not come back from Ray: "
-                      f"{type(err).__name__}: {str(err).strip().splitlines()[0] if str(err).strip() else ''}")
-            folder = Path(str(self.config.hydra.sweep.dir)) / str(num)
+            first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+            message = f"its Ray task did not finish: {type(err).__name__}: {first}"
+            folder = Path(str(self.config.hydra.sweep.dir)).absolute() / str(num)
+            print(f"flexlab: {self.config.run.name}: job {num} ({' '.join(filter_overrides(overrides))}): {message}",
+                  file=sys.stderr)
+            job.record_failure(folder, job.ERROR, message, overrides=list(overrides))
             return JobReturn(overrides=list(overrides), working_dir=str(folder),
-                             task_name=str(self.config.hydra.job.name), status=JobStatus.FAILED, _return_value=err)
+                             task_name=str(self.config.hydra.job.name), status=JobStatus.COMPLETED, _return_value=None)
