@@ -47,8 +47,9 @@ def ray_head(cpus: int = 2) -> Iterator[str]:
            "--node-ip-address=127.0.0.1", "--include-dashboard=false", "--disable-usage-stats",
            f"--dashboard-agent-listen-port={free_port()}", f"--temp-dir={folder / 't'}"]
     with open(log, "w") as out:
+        # Its workers start in its folder (not the tests'), and its own process group holds every Ray process.
         head = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                                start_new_session=True)  # its own process group: every Ray process it starts
+                                cwd=folder, start_new_session=True)
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
         while STARTED not in log.read_text():

@@ -9,6 +9,7 @@ folder: the same numbers as the editable install's run, and a user's config fold
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import sysconfig
@@ -149,3 +150,17 @@ def test_the_installed_wheel_lists_and_runs_a_users_config_folder(installed, tmp
             "back = flexlab.load('out')\n"
             "print(back.cfg.controller.name, back.cfg.controller.omega0, back.metrics['status'])\n")
     assert run_in(python, tmp_path / "api", "-c", code).stdout.split() == ["eso", "80.0", "ok"]
+
+
+def test_ci_installs_and_tests_exactly_as_the_readme_says():
+    """.ci/run's commands after its venv are the README's set-up install and its test command, nothing else
+    (no pip upgrade): CI installs with a fresh venv's own pip, as a new user does."""
+    readme = (ROOT / "README.md").read_text()
+    setup = readme.split("## Set-up", 1)[1].split("\n## ", 1)[0]
+    blocks = [[line for line in block.splitlines() if line.strip()] for block in re.findall(r"```bash\n(.*?)```", setup, re.S)]
+    install, test = blocks[0][0], blocks[1][0]
+    assert install.startswith("pip install") and test == "python -m pytest -q", blocks
+    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line and not line.startswith("#")]
+    after_venv = ci[ci.index(". .ci-venv/bin/activate") + 1:]
+    assert after_venv == [install, test], ci
+

@@ -49,8 +49,8 @@ def job_meta(folder) -> dict:
 
 def test_a_sweep_on_a_local_instance_then_resumed_on_the_cluster_then_with_nothing_left(tmp_path, cluster):
     """One sweep folder, as a user grows a sweep: jobs 0 and 1 on a local Ray instance; then 0, 1 and 2 on
-    the cluster by address (0 and 1 skipped, 2 run by a cluster worker, whose folder is the head's, not
-    this one: the sweep folder is given relative); then once more, with nothing left: Ray not started."""
+    the cluster by address (0 and 1 skipped, 2 run by a cluster worker, which starts in the head's folder,
+    not this one: the sweep folder is given relative); then once more, with nothing left: Ray not started."""
     sweep = tmp_path / "sweep"
     local = flexlab("-m", *TINY, "controller.c1=4,5", "hydra/launcher=ray_local", "hydra.launcher.ray.init.num_cpus=2",
                     "hydra.sweep.dir=sweep", cwd=tmp_path, timeout=240)
