@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Sequence
 from flexlab import runfiles, runlock
 from flexlab.claims import Claim, judge_design, judge_run
 from flexlab.claims.crosscheck import CrossCheck, compare, crosscheck_sim
+from flexlab.claims.user_specs import compile_user_specs
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import compute_metrics
 from flexlab.report.claims_report import certificate_report, crosscheck_section, observer_section, verdict_table
@@ -75,6 +76,7 @@ def execute(cfg: FlexlabConfig, figures_to: Path | None = None) -> RunOutcome:
     """
     start = time.perf_counter()
     loop = build_closed_loop(cfg)
+    compile_user_specs(cfg, loop.signal_names)  # a spec over a signal the loop does not log: refused before the run
     simulator = Simulator(loop, cfg.sim)
     built = time.perf_counter()
     result = simulator.run()

@@ -35,6 +35,11 @@ class Claim:
     # With sim.crosscheck: the same claim judged on the run repeated by a second integrator at 100 x
     # tighter tolerances (integrator, rtol, atol, status, verdict, value; flexlab.claims.crosscheck).
     crosscheck: dict | None = None
+    # A trajectory claim (P3-P5) or a user's spec is also a formula over the run's signals: its space
+    # robustness (> 0 satisfied, < 0 violated; None when it is not a finite number, with the reason in
+    # ``spec["note"]``) and the record of the formula (flexlab.claims.formulas: formula, dt, unit, parts).
+    robustness: float | None = None
+    spec: dict | None = None
 
     def _differs(self) -> bool:
         return self.crosscheck is not None and self.crosscheck["verdict"] != self.verdict.value
@@ -56,6 +61,10 @@ class Claim:
             del d["crosscheck"]
         else:
             d["fragile"], d["unconfirmed"] = self.fragile, self.unconfirmed
+        if self.spec is None:
+            del d["robustness"], d["spec"]
+        else:  # the robustness beside the verdict and value
+            d = {k: d[k] for k in ("id", "statement", "check", "verdict", "value", "threshold", "robustness")} | d
         return d
 
     @classmethod
@@ -63,7 +72,8 @@ class Claim:
         """The claim :meth:`to_dict` wrote (as read back from ``claims.json``)."""
         return cls(id=d["id"], statement=d["statement"], check=d["check"], verdict=Verdict(d["verdict"]),
                    value=d.get("value"), threshold=d.get("threshold"), detail=d.get("detail", ""),
-                   evidence=d.get("evidence") or {}, crosscheck=d.get("crosscheck"))
+                   evidence=d.get("evidence") or {}, crosscheck=d.get("crosscheck"), robustness=d.get("robustness"),
+                   spec=d.get("spec"))
 
 
 def not_applicable(claim_id: str, statement: str, check: str, reason: str) -> Claim:

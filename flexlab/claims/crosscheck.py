@@ -116,9 +116,12 @@ def compare(cfg: FlexlabConfig, layout, metrics: dict, second: dict, claims: Seq
 
 
 def recheck(claims: Sequence[Claim], second_claims: Sequence[Claim], sim: SimConfig, status: str) -> list[Claim]:
-    """``claims`` with the verdict and value of the same claims judged on the second run(s) (a run's claims,
-    or a comparison's P7 on its variants' cross-check runs); ``status``: the worst of those runs' statuses."""
+    """``claims`` with the verdict and value (and robustness) of the same claims judged on the second run(s)
+    (a run's claims, or a comparison's P7 on its variants' cross-check runs); ``status``: the worst of those
+    runs' statuses."""
     by_id = {c.id: c for c in second_claims}
     return [dataclasses.replace(c, crosscheck={"integrator": sim.integrator, "rtol": sim.rtol, "atol": sim.atol,
                                                "status": status, "verdict": by_id[c.id].verdict.value,
-                                               "value": by_id[c.id].value}) for c in claims]
+                                               "value": by_id[c.id].value,
+                                               **({"robustness": by_id[c.id].robustness} if c.spec else {})})
+            for c in claims]

@@ -9,11 +9,13 @@ either way, so its claims are inconclusive; a ``diverged`` run refutes them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from flexlab.claims.claim import Claim, Verdict, not_applicable
+from flexlab.claims.formulas import ClaimSpec, boundedness_spec, estimation_spec, tracking_spec
 from flexlab.config.schema import FlexlabConfig
 from flexlab.metrics import tracking_errors
 from flexlab.sim.result import SimResult, Status
@@ -115,7 +117,32 @@ def growth(values: np.ndarray, t: np.ndarray, window: float, floor: float) -> fl
     return math.inf if before == 0 else float(last / before - 1)
 
 
+def signal_names(result: SimResult) -> list[str]:
+    """The names a claim's formula may read on this run: its states, then its logged signals."""
+    return [*result.state_names, *(n for n in result.signals if n not in result.state_names)]
+
+
+def with_robustness(claim: Claim, spec: ClaimSpec | None, result: SimResult, cfg: FlexlabConfig) -> Claim:
+    """``claim`` with the robustness of its formula on ``result`` and the formula's record beside it.
+
+    The sign is the verdict for ``holds`` (>= 0) and ``fails`` (< 0); for an ``inconclusive`` claim the
+    number is recorded with the reason its sign does not decide the claim (the verdict's detail).
+    """
+    if spec is None:
+        return claim
+    note = f"its sign does not decide the claim ({claim.verdict.value}): {claim.detail}" \
+        if claim.verdict is Verdict.INCONCLUSIVE else ""
+    _, record = spec.record(result, cfg.sim.divergence_bound, note)
+    return dataclasses.replace(claim, robustness=record["robustness"], spec=record)
+
+
 def judge_boundedness(cfg: FlexlabConfig, result: SimResult, layout) -> Claim:
+    """P3 (see :func:`boundedness_verdict`), with the robustness of its formula."""
+    spec = boundedness_spec(cfg, grouped_signals(result, layout), signal_names(result))
+    return with_robustness(boundedness_verdict(cfg, result, layout), spec, result, cfg)
+
+
+def boundedness_verdict(cfg: FlexlabConfig, result: SimResult, layout) -> Claim:
     """P3: sup-norm of every loop state and input against its group's bound, plus growth at the end."""
     c = cfg.claims
     statement = "All closed-loop signals are semiglobally uniformly ultimately bounded (Sec. 4)."
@@ -168,6 +195,12 @@ def settling_time(t: np.ndarray, s: np.ndarray, tol: float) -> float | None:
 
 
 def judge_tracking(cfg: FlexlabConfig, result: SimResult, metrics: dict, layout) -> Claim:
+    """P4 (see :func:`tracking_verdict`), with the robustness of its formula."""
+    spec = tracking_spec(cfg, layout, signal_names(result))
+    return with_robustness(tracking_verdict(cfg, result, metrics, layout), spec, result, cfg)
+
+
+def tracking_verdict(cfg: FlexlabConfig, result: SimResult, metrics: dict, layout) -> Claim:
     """P4: ultimate bound of |s1| over the final window (worst output), and the settling time."""
     tol = cfg.claims.tracking_tol
     statement = "The tracking error s1 = y - yr converges to a small neighbourhood of zero (Sec. 4)."
@@ -195,6 +228,12 @@ P5_STATEMENT = "The estimates track the actual states with small errors (Figs. 2
 
 
 def judge_estimation(cfg: FlexlabConfig, result: SimResult, metrics: dict, layout) -> Claim:
+    """P5 (see :func:`estimation_verdict`), with the robustness of its formula."""
+    spec = estimation_spec(cfg, layout, signal_names(result))
+    return with_robustness(estimation_verdict(cfg, result, metrics, layout), spec, result, cfg)
+
+
+def estimation_verdict(cfg: FlexlabConfig, result: SimResult, metrics: dict, layout) -> Claim:
     """P5: ultimate bound of every estimation error of the loop's estimator over the final window."""
     tol = cfg.claims.estimation_tol
     statement = P5_STATEMENT

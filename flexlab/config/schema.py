@@ -590,3 +590,6 @@ class FlexlabConfig:
     montecarlo: Optional[MonteCarloConfig] = None  # set by +experiment=montecarlo*
     tune: Optional[TuneConfig] = None  # set by +experiment=tune
     fair: Optional[FairConfig] = None  # set by +experiment=fair_comparison
+    # The user's specifications: name -> a signal temporal logic formula over the loop's logged signals
+    # (docs/claims.md, "Specifications"), judged on every simulated run as claim "spec:<name>".
+    specs: Dict[str, str] = field(default_factory=dict)

@@ -324,6 +324,24 @@ def check_search(node: Any, prefix: str) -> None:
                               f"{prefix}.{name} = {value!r}")
 
 
+SPEC_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def check_specs(cfg: S.FlexlabConfig) -> None:
+    """Every ``specs.<name>`` is a formula of the fragment on the output grid (its signals are checked
+    against the loop once it is built: flexlab.claims.user_specs)."""
+    from flexlab.specs import SpecSyntaxError, check
+
+    for name, text in cfg.specs.items():
+        if not SPEC_NAME.fullmatch(str(name)):
+            raise ConfigError(f"specs.{name}", text,
+                              "the name must be letters, digits and _ (not starting with a digit)")
+        try:
+            check(str(text), cfg.sim.dt)
+        except SpecSyntaxError as err:
+            raise ConfigError(f"specs.{name}", text, str(err)) from None
+
+
 def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     """Raise :class:`ConfigError` on the first invalid value; return ``cfg``."""
     for key, number in _walk_numbers(cfg, ""):
@@ -334,6 +352,7 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     check_search(cfg.controller, "controller")
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
+    check_specs(cfg)
     if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:
         raise ConfigError("sim.crosscheck", cfg.sim.crosscheck, "must be null in a Monte Carlo job (montecarlo is set): "
                           "its rows are not cross-checked")

@@ -5,7 +5,7 @@ grid step; the :class:`Spec` it returns evaluates the formula's space robustness
 trajectory or a batch (:mod:`flexlab.specs.monitor`).
 """
 
-from flexlab.specs.monitor import Spec, compile_spec
+from flexlab.specs.monitor import Spec, check, compile_spec
 from flexlab.specs.syntax import SpecSyntaxError, parse
 
-__all__ = ["Spec", "SpecSyntaxError", "compile_spec", "parse"]
+__all__ = ["Spec", "SpecSyntaxError", "check", "compile_spec", "parse"]

@@ -358,6 +358,14 @@ def _check_windows(f, dt: float) -> None:
             _check_windows(child, dt)
 
 
+def check(text: str, dt: float) -> S.Formula:
+    """The formula ``text``, checked on a grid of step ``dt`` whatever signals it names (a config's check
+    before the loop is built); :class:`flexlab.specs.syntax.SpecSyntaxError` as :func:`compile_spec`."""
+    formula = S.parse(text)
+    _check_windows(formula, dt)
+    return formula
+
+
 def compile_spec(text: str, signals: Sequence[str], dt: float) -> Spec:
     """Parse ``text`` and bind it to the signal names ``signals`` on a grid of step ``dt`` (seconds).
 
