@@ -176,7 +176,7 @@ def test_run_folder_has_claims_json_and_report_opens_with_verdicts(paper, tmp_pa
     assert all(REQUIRED_KEYS <= set(c) for c in claims)
     assert claims[0]["verdict"] == "fails" and claims[0]["value"] == pytest.approx(0.8534, abs=1e-3)
     report = run.report.read_text(encoding="utf-8")
-    first_table = report.index("| claim | verdict | value | threshold | detail |")
+    first_table = report.index("| claim | verdict | value | threshold | robustness | detail |")
     assert first_table < report.index("## Metrics")
     assert "A is **not** Hurwitz" in report and "both vertices of the Jacobian segment" in report
 

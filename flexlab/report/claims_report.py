@@ -32,7 +32,10 @@ def verdict_cell(c: Claim, mark: str | None = None) -> str:
 
 def verdict_table(claims: Sequence[Claim]) -> str:
     """One row per claim: id, verdict (marked fragile when a cross-check disagrees), value, threshold, the
-    robustness of its formula (trajectory claims and the user's specs; — for the others), detail."""
+    robustness of its formula when some claim has one (trajectory claims, the user's specs), detail."""
+    if not any(c.spec is not None for c in claims):
+        return table(["claim", "verdict", "value", "threshold", "detail"],
+                     [(c.id, verdict_cell(c), c.value, c.threshold, c.detail) for c in claims])
     return table(["claim", "verdict", "value", "threshold", "robustness", "detail"],
                  [(c.id, verdict_cell(c), c.value, c.threshold, c.robustness, c.detail) for c in claims])
 
