@@ -5,6 +5,7 @@ every committed report), equals the check's own number, and a divergence makes i
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from pathlib import Path
@@ -52,38 +53,41 @@ def disagreement(claim: dict) -> str | None:
     return None
 
 
-@pytest.fixture(scope="module", params=list(RUNS))
-def run(request):
-    """(name, outcome) of a fresh run of each kind: the paper's loop, the ESO, state feedback, the arm, diverged."""
+@functools.lru_cache(maxsize=None)
+def outcome(name: str):
+    """A fresh run of each kind (one per module): the paper's loop, the ESO, state feedback, the arm, diverged."""
     from flexlab.config import compose, to_typed
 
-    overrides = RUNS[request.param]
+    overrides = RUNS[name]
     experiment = [] if any(o.startswith("+experiment") for o in overrides) else ["+experiment=paper"]
-    return request.param, pipeline.execute(to_typed(compose([*experiment, *overrides])))
+    return pipeline.execute(to_typed(compose([*experiment, *overrides])))
 
 
-def _claims(outcome) -> dict[str, dict]:
+COMPLETE, DIVERGED = ["paper", "eso", "backstepping", "twolink"], ["diverged", "below_bound"]
+
+
+def _claims(run) -> dict[str, dict]:
     """The claims as claims.json holds them (through the JSON writer: inf and NaN become null)."""
-    return {c["id"]: c for c in json.loads(json.dumps(runfiles.jsonable([c.to_dict() for c in outcome.claims])))}
+    return {c["id"]: c for c in json.loads(json.dumps(runfiles.jsonable([c.to_dict() for c in run.claims])))}
 
 
-def test_robustness_agrees_with_every_verdict_on_fresh_runs(run):
-    name, outcome = run
-    claims = _claims(outcome)
+@pytest.mark.parametrize("name", list(RUNS))
+def test_robustness_agrees_with_every_verdict_on_fresh_runs(name):
+    claims = _claims(outcome(name))
     for cid in TRAJECTORY_CLAIMS:
         assert disagreement(claims[cid]) is None, (name, cid, claims[cid]["verdict"], claims[cid].get("spec"))
     for cid in ("P1", "P2a", "P2b", "P2c"):
         assert "robustness" not in claims[cid]  # about the design, not a trajectory
 
 
-def test_robustness_is_the_checks_own_number(run):
+@pytest.mark.parametrize("name", COMPLETE)
+def test_robustness_is_the_checks_own_number(name):
     """On a run that reached T: tol - max|s1|, eps - max|e|, 1 - max sup/B exactly (the same floats), and
     each P3 group's raw B_g - sup over its members."""
-    name, outcome = run
-    if outcome.result.status is not Status.OK:
-        pytest.skip("a run stopped before T has no final-window values")
-    claims = {c.id: c for c in outcome.claims}
-    cfg = outcome.cfg
+    run = outcome(name)
+    assert run.result.status is Status.OK
+    claims = {c.id: c for c in run.claims}
+    cfg = run.cfg
     assert claims["P4"].robustness == cfg.claims.tracking_tol - claims["P4"].value
     assert claims["P3"].robustness == 1 - claims["P3"].value
     if claims["P5"].verdict is not Verdict.NOT_APPLICABLE:
@@ -98,15 +102,15 @@ def test_robustness_is_the_checks_own_number(run):
         assert claims["P4"].robustness == min(p["robustness"] for p in parts.values())
 
 
-def test_a_diverged_run_has_negative_robustness_from_its_crossing(run):
-    name, outcome = run
-    if outcome.result.status is not Status.DIVERGED:
-        pytest.skip("not a diverged run")
-    D = outcome.cfg.sim.divergence_bound
-    margin = stop_margin(outcome.result, D)
-    crossing = np.abs(outcome.result.states[-1]).max()
+@pytest.mark.parametrize("name", DIVERGED)
+def test_a_diverged_run_has_negative_robustness_from_its_crossing(name):
+    run = outcome(name)
+    assert run.result.status is Status.DIVERGED
+    D = run.cfg.sim.divergence_bound
+    margin = stop_margin(run.result, D)
+    crossing = np.abs(run.result.states[-1]).max()
     assert crossing > D and margin == 1 - crossing / D < 0
-    claims = {c.id: c for c in outcome.claims}
+    claims = {c.id: c for c in run.claims}
     for cid in TRAJECTORY_CLAIMS:
         assert claims[cid].verdict is Verdict.FAILS and claims[cid].robustness < 0, cid
     assert claims["P3"].robustness <= margin

@@ -102,6 +102,7 @@ def markdown(r: dict) -> str:
         "",
         *_twolink(r.get("twolink")),
         *_sweeps(r.get("sweeps")),
+        *_specs(r.get("specs")),
         "## `python -m flexlab +experiment=paper`, end to end in a fresh process",
         "",
         "Wall times: " + ", ".join(f"{t:.2f} s" for t in r["cli"]["wall_s"]) + " (start-up, config, build, simulation, "
@@ -115,6 +116,18 @@ def markdown(r: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _specs(sp: dict | None) -> list[str]:
+    if sp is None:
+        return []
+    return ["## Claims as specifications: robustness of P3 + P4 + P5", "",
+            f"One paper trajectory ({sp['samples']} samples, {sp['signals']} signal rows read by the three formulas): "
+            f"{sp['one_from_result_s'] * 1e6:.0f} µs from its SimResult (gathering the rows included), "
+            f"{sp['one_from_arrays_s'] * 1e6:.0f} µs from arrays in the formulas' row order (median of {sp['runs']}). "
+            f"A batch of {sp['batch']} such trajectories ({sp['batch_bytes'] / 2**20:.0f} MiB of arrays): "
+            f"{sp['batch_s'] * 1e3:.0f} ms, {sp['batch_per_trajectory_s'] * 1e6:.0f} µs per trajectory (reading "
+            "arrays from memory; a trajectory evaluated as it is simulated is still in cache).", ""]
 
 
 def _twolink(t: dict | None) -> list[str]:

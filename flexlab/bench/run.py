@@ -379,8 +379,29 @@ def sweep_runs(gain_values: int = 25, grid: tuple[str, ...] = ()) -> dict:
             "gain_sweep_library_names": libraries, "git": provenance.git_state()}
 
 
+def spec_evaluation(cfg: FlexlabConfig, repeat: int = 200, batch: int = 1000) -> dict:
+    """The robustness of P3, P4 and P5 (flexlab.claims.formulas) on one paper trajectory, read from its
+    SimResult and from arrays already in the specs' row order, and per trajectory in a batch of ``batch``
+    (the same trajectory scaled, one factor per trajectory, so every one is a distinct array)."""
+    from flexlab.claims.run_claims import claim_specs, signal_names
+
+    loop = build_closed_loop(cfg)
+    result = Simulator(loop, cfg.sim).run()
+    specs = [c.spec for c in claim_specs(cfg, loop.layout, signal_names(result)).values()]
+    rows = [spec.rows_of(result) for spec in specs]
+    of_result, _, rho, _ = timed(lambda: [spec.robustness_of(result) for spec in specs], repeat)
+    of_arrays, _, _, _ = timed(lambda: [spec.robustness(x) for spec, x in zip(specs, rows)], repeat)
+    scale = 1 + 1e-3 * np.random.default_rng(0).standard_normal(batch)
+    batches = [x[None] * scale[:, None, None] for x in rows]
+    wall, _, _, _ = timed(lambda: [spec.robustness(x) for spec, x in zip(specs, batches)], 3)
+    return {"signals": sum(len(spec.signals) for spec in specs), "samples": int(result.t.size),
+            "one_from_result_s": of_result, "one_from_arrays_s": of_arrays, "batch": batch,
+            "batch_s": wall, "batch_per_trajectory_s": wall / batch, "robustness": dict(zip(("P3", "P4", "P5"), rho)),
+            "batch_bytes": int(sum(x.nbytes for x in batches)), "runs": repeat}
+
+
 SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "twolink", "batch", "monte_carlo",
-            "monte_carlo_cvodes", "monte_carlo_job", "cli", "sweeps")  # measured in this order
+            "monte_carlo_cvodes", "monte_carlo_job", "cli", "sweeps", "specs")  # measured in this order
 
 
 def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: int = 10_000,
@@ -400,7 +421,8 @@ def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: i
                 "monte_carlo": lambda: monte_carlo_in_fresh_process(mc_n, workers),
                 "monte_carlo_cvodes": lambda: monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes"),
                 "monte_carlo_job": lambda: monte_carlo_job(mc_job_n), "cli": lambda: cli_wall(cli_repeat),
-                "sweeps": lambda: sweep_runs(gain_values, sweep_grid)}
+                "sweeps": lambda: sweep_runs(gain_values, sweep_grid),
+                "specs": lambda: spec_evaluation(cfg, repeat=max(repeat, 20) * 10)}
     for name in SECTIONS:
         start = time.perf_counter()
         result[name] = measures[name]()
@@ -455,6 +477,11 @@ def targets(r: dict) -> list[dict]:
                   job["wall_s"], "<= 15", job["wall_s"] <= 15),
                  (f"{job['runs']}-run Monte Carlo job, peak RSS of job + workers [MiB]", job["peak_tree_rss_mib"],
                   "< 1024", job["peak_tree_rss_mib"] < 1024)]
+    if "specs" in r:
+        sp = r["specs"]
+        rows.append((f"P3+P4+P5 robustness of one paper trajectory ({sp['samples']} samples, {sp['signals']} signal "
+                     "rows, from its SimResult) [ms]", sp["one_from_result_s"] * 1e3, "<= 0.2",
+                     sp["one_from_result_s"] * 1e3 <= 0.2))
     rows.append((f"{r['monte_carlo']['runs']}-run streamed batch in one process, peak RSS [MiB]",
                  r["monte_carlo"]["peak_rss_mib"], "< 1024", r["monte_carlo"]["peak_rss_mib"] < 1024))
     return [{"target": name, "measured": value, "required": req, "met": bool(met)} for name, value, req, met in rows]

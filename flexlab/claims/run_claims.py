@@ -25,7 +25,7 @@ def _stopped(result: SimResult) -> str:
     return f"the run {result.status.value} at t = {result.t_stop:.4g} s ({result.message})"
 
 
-def grouped_signals(result: SimResult, layout) -> dict[str, list[str]]:
+def grouped_signals(result: SimResult | None, layout) -> dict[str, list[str]]:
     """P3's groups: every loop state in the group its owner declared, plus the inputs; in logging order."""
     groups: dict[str, list[str]] = {}
     for s in layout.states:
@@ -120,6 +120,19 @@ def growth(values: np.ndarray, t: np.ndarray, window: float, floor: float) -> fl
 def signal_names(result: SimResult) -> list[str]:
     """The names a claim's formula may read on this run: its states, then its logged signals."""
     return [*result.state_names, *(n for n in result.signals if n not in result.state_names)]
+
+
+def claim_specs(cfg: FlexlabConfig, layout, names) -> dict[str, ClaimSpec]:
+    """P3, P4 and P5 (when the loop has an estimator) as formulas over ``names`` (the states and logged
+    signals of the loop: :func:`signal_names` of a run, or ``loop.state_names + loop.signal_names``).
+
+    What a search for counterexamples evaluates: ``specs["P4"].spec.signals`` are the rows it reads,
+    ``.spec.robustness(values)`` the number on one trajectory or a batch, and
+    ``.robustness(result, sim.divergence_bound)`` the claim's number on a run (capped by a divergence).
+    """
+    specs = {"P3": boundedness_spec(cfg, grouped_signals(None, layout), names),
+             "P4": tracking_spec(cfg, layout, names), "P5": estimation_spec(cfg, layout, names)}
+    return {k: v for k, v in specs.items() if v is not None}
 
 
 def with_robustness(claim: Claim, spec: ClaimSpec | None, result: SimResult, cfg: FlexlabConfig) -> Claim:

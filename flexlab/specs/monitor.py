@@ -20,7 +20,7 @@ before the predicate is applied, which gives the same floating-point number (rou
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
@@ -30,6 +30,7 @@ from flexlab.specs import syntax as S
 if TYPE_CHECKING:
     from flexlab.sim.result import SimResult
 
+CHUNK_VALUES = 1 << 19  # samples of a batch evaluated at once (4 MiB of float64: a chunk stays in cache)
 GRID_SLACK = 1e-9  # a window end within this fraction of dt of a grid point counts it in (rounding of a/dt)
 _OPS = {"min": (np.minimum, math.inf), "max": (np.maximum, -math.inf)}
 
@@ -165,24 +166,36 @@ class _Junction(_Node):
 
 @dataclass
 class _Group:
-    """Predicates of one window reduced together: the same core kind (a signal or its abs), the same steps
-    and direction; ``rows`` and ``consts`` hold one entry per predicate."""
+    """Predicates of one window reduced before they are applied: the same core kind, steps and direction.
 
-    core: str  # "var" | "abs"
+    The core is a signal (``var``) or its abs (``abs``), one row of the value array per predicate, reduced
+    together; or any other expression (``expr``, or its abs: ``absexpr``), one predicate.
+    """
+
+    core: str  # "var" | "abs" | "expr" | "absexpr"
     steps: tuple
     increasing: bool
-    rows: list
-    consts: list
+    rows: list = field(default_factory=list)
+    consts: list = field(default_factory=list)  # per predicate, one constant per step
+    expr: _Expr | None = None
+    arrays: list = field(default_factory=list)  # per step, the constants of every predicate (set by freeze)
+
+    def freeze(self) -> "_Group":
+        self.arrays = [np.array(c) for c in zip(*self.consts)]
+        return self
 
     def reduce(self, X: np.ndarray, lo: int, hi: int, kind: str) -> np.ndarray:
         """Each predicate's min (kind "min") or max over samples lo..hi-1: shape (trajectories, predicates)."""
-        window = X[:, self.rows, lo:hi] if self.rows != list(range(X.shape[1])) else X[:, :, lo:hi]
+        if self.expr is None:
+            window = X[:, :, lo:hi] if self.rows == list(range(X.shape[1])) else X[:, self.rows, lo:hi]
+        else:
+            window = np.asarray(self.expr.at(X, lo, hi))[:, None, :]
         low = (kind == "min") == self.increasing  # the core's min gives the predicate's min
-        if self.core == "var":
+        if self.core in ("var", "expr"):
             v = window.min(axis=-1) if low else window.max(axis=-1)
         else:  # |x|: its max is max(max x, -min x) without taking |x| of every sample
             v = np.abs(window).min(axis=-1) if low else np.maximum(window.max(axis=-1), -window.min(axis=-1))
-        return _apply(self.steps, [np.asarray(c) for c in zip(*self.consts)], v)
+        return _apply(self.steps, self.arrays, v)
 
 
 class _Window(_Node):
@@ -198,21 +211,23 @@ class _Window(_Node):
         args = arg.args if isinstance(arg, _Junction) and arg.kind == self.kind else [arg]
         groups: dict[tuple, _Group] = {}
         rest = []
-        for a in args:
+        for i, a in enumerate(args):
             chain = _chain(a.margin) if isinstance(a, _Predicate) else None
-            core = None if chain is None else chain[0]
-            kind = "var" if isinstance(core, S.Var) else "abs" if isinstance(core, S.Abs) and \
-                isinstance(core.arg, S.Var) else None
-            if kind is None:
+            if chain is None:
                 rest.append(a)
                 continue
             core, steps, increasing = chain
-            name = core.name if kind == "var" else core.arg.name
-            key = (kind, tuple(s for s, _ in steps), increasing)
-            group = groups.setdefault(key, _Group(kind, steps, increasing, [], []))
-            group.rows.append(rows[name])
+            inner = core.arg if isinstance(core, S.Abs) else core
+            kind = ("abs" if isinstance(core, S.Abs) else "var") if isinstance(inner, S.Var) else \
+                ("absexpr" if isinstance(core, S.Abs) else "expr")
+            key = (kind, tuple(s for s, _ in steps), increasing, i if kind.endswith("expr") else None)
+            group = groups.setdefault(key, _Group(kind, steps, increasing))
             group.consts.append([c for _, c in steps])
-        return list(groups.values()), rest
+            if kind.endswith("expr"):
+                group.expr = _Expr(inner, rows)
+            else:
+                group.rows.append(rows[inner.name])
+        return [g.freeze() for g in groups.values()], rest
 
     def _span(self, n: int, k0: int, k1: int) -> tuple[int, int]:
         """The samples the argument is needed at for the window of samples k0..k1-1."""
@@ -293,7 +308,7 @@ class Spec:
         ((trajectories, signals, samples)) -> (trajectories,) array; ``values`` may also be a mapping
         name -> samples (or -> (trajectories, samples)).  ``n_valid``: samples each trajectory of a batch
         has (the rest of its row is ignored: the trajectory ends there, e.g. it diverged)."""
-        if isinstance(values, Mapping):
+        if not isinstance(values, np.ndarray) and isinstance(values, Mapping):
             if not self.signals:
                 raise ValueError(f"{self.text!r} reads no signal: give its samples as an array (0, samples)")
             values = np.stack([np.asarray(values[name], float) for name in self.signals], axis=-2)
@@ -303,11 +318,17 @@ class Spec:
         if X.ndim != 3 or X.shape[1] != len(self.signals) or X.shape[2] < 1:
             raise ValueError(f"values must have shape ([trajectories,] {len(self.signals)} signals "
                              f"{list(self.signals)}, samples >= 1), got {np.shape(values)}")
-        if n_valid is None:
-            rho = self.root.point(X, 0)
-        else:
-            rho = self._ragged(X, np.broadcast_to(np.asarray(n_valid, int), (X.shape[0],)))
+        lengths = None if n_valid is None else np.broadcast_to(np.asarray(n_valid, int), (X.shape[0],))
+        step = max(1, CHUNK_VALUES // (X.shape[1] * X.shape[2] or 1))
+        if X.shape[0] <= step:
+            rho = self._batch(X, lengths)
+        else:  # a chunk's second pass (min after max) reads it from cache, not from memory
+            rho = np.concatenate([self._batch(X[i:i + step], None if lengths is None else lengths[i:i + step])
+                                  for i in range(0, X.shape[0], step)])
         return float(rho[0]) if single else rho
+
+    def _batch(self, X: np.ndarray, n_valid: np.ndarray | None) -> np.ndarray:
+        return self.root.point(X, 0) if n_valid is None else self._ragged(X, n_valid)
 
     def _ragged(self, X: np.ndarray, n_valid: np.ndarray) -> np.ndarray:
         if ((n_valid < 1) | (n_valid > X.shape[2])).any():
@@ -324,11 +345,21 @@ class Spec:
 
     def robustness_of(self, result: SimResult) -> float:
         """Robustness at t = 0 of a simulated run, reading its states and logged signals by name."""
-        column = {name: k for k, name in enumerate(result.state_names)}
-        rows = [result.states[:, column[n]] if n in column else result.signals[n] for n in self.signals]
         if not result.t.size:
             return math.nan
-        return self.robustness(np.stack(rows) if rows else np.zeros((0, result.t.size)))
+        return self.robustness(self.rows_of(result))
+
+    def rows_of(self, result: SimResult) -> np.ndarray:
+        """The (signals, samples) array of a run: states from its integrated states, the rest from its signals."""
+        column = {name: k for k, name in enumerate(result.state_names)}
+        X = np.empty((len(self.signals), result.t.size))
+        states = [i for i, n in enumerate(self.signals) if n in column]
+        if states:  # one gather from the transposed states (a column at a time is strided)
+            X[states] = result.states.T[[column[self.signals[i]] for i in states]]
+        for i, name in enumerate(self.signals):
+            if name not in column:
+                X[i] = result.signals[name]
+        return X
 
 
 def _build(f: S.Formula, rows: Mapping[str, int], dt: float) -> _Node:
