@@ -46,7 +46,8 @@ def disagreement(claim: dict) -> str | None:
         return "the claim's robustness is not its formula's"
     if verdict == "holds" and not (rho is not None and rho >= 0):
         return f"holds with robustness {rho}"
-    if verdict == "fails" and not (rho is not None and rho < 0 or rho is None and spec.get("note", "").startswith("-inf")):
+    minus_infinity = rho is None and spec.get("note", "").startswith("-inf")
+    if verdict == "fails" and not (rho is not None and rho < 0 or minus_infinity):
         return f"fails with robustness {rho}"
     if verdict == "inconclusive" and not spec.get("note"):
         return "inconclusive without the reason its sign does not decide it"
@@ -129,7 +130,8 @@ def test_the_crossing_rule_on_made_up_stops(paper_outcome):
     claim = judge_tracking(paper_outcome.cfg, stopped, paper_outcome.metrics, paper_outcome.loop.layout)
     record = claim.to_dict()
     assert record["verdict"] == "fails" and record["robustness"] is None
-    assert record["spec"]["note"].startswith("-inf") and disagreement(json.loads(json.dumps(runfiles.jsonable(record)))) is None
+    assert record["spec"]["note"].startswith("-inf")
+    assert disagreement(json.loads(json.dumps(runfiles.jsonable(record)))) is None
     failed = dataclasses.replace(result, status=Status.FAILED, t_stop=20.0, message="CV_TOO_MUCH_WORK")
     p3 = judge_boundedness(paper_outcome.cfg, failed, paper_outcome.loop.layout)
     assert p3.verdict is Verdict.INCONCLUSIVE and p3.robustness > 0 and "CV_TOO_MUCH_WORK" in p3.spec["note"]
@@ -170,7 +172,8 @@ def test_a_spec_over_an_unknown_signal_is_one_line_and_exit_2_before_the_run(tmp
                        run_dir=tmp_path)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "specs.p4" in lines[0] and "unknown signal 'sl' at column 20; signals: x1, x2" in lines[0]
+    assert len(lines) == 1 and "specs.p4" in lines[0]
+    assert "unknown signal 'sl' at column 20; signals: x1, x2" in lines[0]
     assert not RunFolder(tmp_path).timeseries.exists()  # nothing simulated
 
 

@@ -179,15 +179,20 @@ class _Group:
     consts: list = field(default_factory=list)  # per predicate, one constant per step
     expr: _Expr | None = None
     arrays: list = field(default_factory=list)  # per step, the constants of every predicate (set by freeze)
+    index: slice | list = field(default_factory=list)  # the rows, as a slice when consecutive (set by freeze)
 
     def freeze(self) -> "_Group":
+        """Constants as arrays, and the rows as a slice when they are consecutive (a view, not a copy)."""
         self.arrays = [np.array(c) for c in zip(*self.consts)]
+        first = self.rows[0] if self.rows else 0
+        self.index = slice(first, first + len(self.rows)) if self.rows == list(range(first, first + len(self.rows))) \
+            else self.rows
         return self
 
     def reduce(self, X: np.ndarray, lo: int, hi: int, kind: str) -> np.ndarray:
         """Each predicate's min (kind "min") or max over samples lo..hi-1: shape (trajectories, predicates)."""
         if self.expr is None:
-            window = X[:, :, lo:hi] if self.rows == list(range(X.shape[1])) else X[:, self.rows, lo:hi]
+            window = X[:, self.index, lo:hi]
         else:
             window = np.asarray(self.expr.at(X, lo, hi))[:, None, :]
         low = (kind == "min") == self.increasing  # the core's min gives the predicate's min
@@ -245,9 +250,8 @@ class _Window(_Node):
 
     def signal(self, X, k0, k1):
         lo, hi = self._span(X.shape[2], k0, k1)
-        out = np.full((X.shape[0], k1 - k0), self.identity)
         if lo >= hi:
-            return out
+            return np.full((X.shape[0], k1 - k0), self.identity)
         width = None if self.last is None else self.last - self.first + 1
         return _slide(np.ascontiguousarray(self.arg.signal(X, lo, hi)), width, k1 - k0, self.kind)
 
