@@ -212,3 +212,21 @@ def test_a_spec_on_a_run_that_stopped_early(tmp_path):
     assert late.verdict is Verdict.INCONCLUSIVE and "diverged" in late.spec["note"]
     assert late.robustness is None and "empty" in late.spec["note"]  # +inf: its window lies after the stop
     assert early.verdict is Verdict.HOLDS and early.robustness == 10 - outcome.result.signals["x1"][0]
+
+
+def test_a_specs_verdict_is_its_sign():
+    """> 0 holds, < 0 fails, exactly 0 is on the boundary (inconclusive); windows past T are cut and said so."""
+    from flexlab.claims.user_specs import judge_spec
+    from flexlab.sim.result import SimResult
+    from flexlab.specs import compile_spec
+
+    t = np.arange(11) * 1.0
+    result = SimResult(t=t, states=np.zeros((11, 0)), state_names=[], signals={"x": np.sin(t)}, status=Status.OK)
+    judged = {text: judge_spec("a", compile_spec(text, ["x"], 1.0), result) for text in
+              ("always (x <= 1)", "eventually[2, 3] (x >= 1)", "x <= 0", "always[0, 30] (x <= 2)")}
+    assert [c.verdict for c in judged.values()] == [Verdict.HOLDS, Verdict.FAILS, Verdict.INCONCLUSIVE, Verdict.HOLDS]
+    assert judged["always (x <= 1)"].robustness == 1 - np.sin(t).max()
+    assert judged["eventually[2, 3] (x >= 1)"].robustness == max(np.sin(2.0), np.sin(3.0)) - 1
+    assert "cut at the run's end" in judged["always[0, 30] (x <= 2)"].detail
+    assert all(disagreement(c.to_dict()) is None for c in judged.values())
+    assert "on the boundary" in judged["x <= 0"].spec["note"]

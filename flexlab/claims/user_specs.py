@@ -53,13 +53,16 @@ def judge_spec(name: str, spec: Spec, result: SimResult) -> Claim:
         verdict = Verdict.INCONCLUSIVE
         detail = (f"the run {result.status.value} at t = {t_end:.4g} s, but the formula reads samples {reads}: "
                   f"robustness {rho:.4g} on the samples the run has")
-        note = detail
     elif rho > 0:
         verdict, detail = Verdict.HOLDS, f"robustness {rho:.4g} > 0: satisfied {grid}"
     elif rho < 0:
         verdict, detail = Verdict.FAILS, f"robustness {rho:.4g} < 0: violated {grid}"
     else:
         verdict, detail = Verdict.INCONCLUSIVE, f"robustness 0: on the boundary {grid}"
+    if not stopped and math.isfinite(spec.horizon_s) and spec.horizon_s > t_end + 1e-9 * spec.dt:
+        detail += f" (it reads samples {reads}; its windows are cut at the run's end, t = {t_end:.4g} s)"
+    if verdict is Verdict.INCONCLUSIVE:
+        note = f"its sign does not decide the claim: {detail}"
     finite = rho if math.isfinite(rho) else None
     if finite is None and not math.isnan(rho):
         note = "; ".join(filter(None, [f"{rho}: every window of the formula is empty (the run ended before it)",
