@@ -46,7 +46,6 @@ def judge_spec(name: str, spec: Spec, result: SimResult) -> Claim:
     statement = f"the user's specification '{name}' (config specs.{name})"
     reads = "to the end of the run" if math.isinf(spec.horizon_s) else f"up to t = {spec.horizon_s:g} s"
     stopped = result.status is not Status.OK and spec.horizon_s > t_end + 1e-9 * spec.dt
-    note = ""
     if math.isnan(rho):
         verdict, detail = Verdict.INCONCLUSIVE, "no robustness: a signal it reads is not finite"
     elif stopped:
@@ -61,8 +60,7 @@ def judge_spec(name: str, spec: Spec, result: SimResult) -> Claim:
         verdict, detail = Verdict.INCONCLUSIVE, f"robustness 0: on the boundary {grid}"
     if not stopped and math.isfinite(spec.horizon_s) and spec.horizon_s > t_end + 1e-9 * spec.dt:
         detail += f" (it reads samples {reads}; its windows are cut at the run's end, t = {t_end:.4g} s)"
-    if verdict is Verdict.INCONCLUSIVE:
-        note = f"its sign does not decide the claim: {detail}"
+    note = f"its sign does not decide the claim: {detail}" if verdict is Verdict.INCONCLUSIVE else ""
     finite = rho if math.isfinite(rho) else None
     if finite is None and not math.isnan(rho):
         note = "; ".join(filter(None, [f"{rho}: every window of the formula is empty (the run ended before it)",
