@@ -5,6 +5,10 @@ left its bound, the error did not come down) but can only be *consistent*
 with them; a signal still growing at the end makes P3 ``inconclusive``, not
 ``holds``.  A run stopped by the solver (status ``failed``) proves nothing
 either way, so its claims are inconclusive; a ``diverged`` run refutes them.
+
+Each verdict comes with the robustness of the claim written as a formula
+(:mod:`flexlab.claims.formulas`): the same comparison as a signed distance,
+so its sign is the verdict (:func:`with_robustness`).
 """
 
 from __future__ import annotations
