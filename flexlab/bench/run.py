@@ -401,7 +401,7 @@ def spec_evaluation(cfg: FlexlabConfig, repeat: int = 200, batch: int = 1000) ->
 
 
 SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "twolink", "batch", "monte_carlo",
-            "monte_carlo_cvodes", "monte_carlo_job", "cli", "sweeps", "specs")  # measured in this order
+            "monte_carlo_cvodes", "monte_carlo_job", "specs", "cli", "sweeps")  # measured in this order
 
 
 def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: int = 10_000,
