@@ -46,7 +46,7 @@ def register_sweep_plugins() -> None:
     plugins = Plugins.instance()
     # Imported after Hydra's scan (Plugins.instance()), whose basic sweeper our classes must derive from.
     from hydra_plugins.flexlab_launch import LocalLauncher, PlannedSweeper
-    from hydra_plugins.flexlab_launch.ray_launcher import RayLauncher
+    from hydra_plugins.flexlab_launch.ray_launcher import RayLauncher  # the same, and it imports Ray only when used
 
     for plugin in (PlannedSweeper, LocalLauncher, RayLauncher):
         plugins.register(plugin)

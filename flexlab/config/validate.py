@@ -31,6 +31,7 @@ from flexlab.registry.rules import (
     one_of,
     positive,
 )
+from flexlab.specs import SpecSyntaxError, check
 
 
 def _words(names: list[str], conjunction: str) -> str:
@@ -175,6 +176,22 @@ def check_search(node: Any, prefix: str) -> None:
                               f"{prefix}.{name} = {value!r}")
 
 
+SPEC_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def check_specs(cfg: S.FlexlabConfig) -> None:
+    """Every ``specs.<name>`` is a formula of the fragment on the output grid (its signals are checked
+    against the loop once it is built: flexlab.claims.user_specs)."""
+    for name, text in cfg.specs.items():
+        if not SPEC_NAME.fullmatch(str(name)):
+            raise ConfigError(f"specs.{name}", text,
+                              "the name must be letters, digits and _ (not starting with a digit)")
+        try:
+            check(str(text), cfg.sim.dt)
+        except SpecSyntaxError as err:
+            raise ConfigError(f"specs.{name}", text, str(err)) from None
+
+
 def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     """Raise :class:`ConfigError` on the first invalid value; return ``cfg``.
 
@@ -191,6 +208,7 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
         SCENARIOS.for_schema(scenario)(scenario).check(cfg)
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
+    check_specs(cfg)
     if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:
         raise ConfigError("sim.crosscheck", cfg.sim.crosscheck, "must be null in a Monte Carlo job (montecarlo is set): "
                           "its rows are not cross-checked")

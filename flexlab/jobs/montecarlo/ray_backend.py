@@ -38,7 +38,7 @@ def _reachable(address: str) -> str | None:
 def import_ray(key: str, value):
     """The ``ray`` module, or a ConfigError on ``key = value`` (what asked for Ray) saying how to install it."""
     try:
-        import ray
+        import ray  # optional (flexlab[ray]) and slow to import: only a job on Ray needs it
     except ImportError:
         raise ConfigError(key, value, f"needs Ray, which is not installed: {INSTALL}") from None
     return ray
