@@ -21,13 +21,6 @@ from pathlib import Path
 import pytest
 
 from tests.support import ROOT
-
-# Modules whose function-level imports still give no reason, in code being reworked in the same piece of
-# work (issue 22); an entry goes when its module is done, and this test says so when an entry is stale.
-UNEXPLAINED_IMPORTS_ALLOWED = {
-    "flexlab/claims/observer.py", "flexlab/config/__init__.py", "flexlab/config/errors.py",
-    "flexlab/sim/result.py",
-}
 COMMANDS = {"flexlab.__main__", "flexlab.publish", "flexlab.rerender"}
 
 
@@ -176,19 +169,9 @@ def test_plumbing_and_shared_rendering_import_no_job_and_nothing_imports_a_comma
 
 
 def test_imports_inside_functions_say_why():
-    unexplained = [line for name, path in SOURCE.modules.items()
-                   if path.relative_to(ROOT).as_posix() not in UNEXPLAINED_IMPORTS_ALLOWED
-                   for line in SOURCE.unexplained_function_imports(name)]
+    unexplained = [line for name in SOURCE.modules for line in SOURCE.unexplained_function_imports(name)]
     assert not unexplained, ("an import inside a function must say why it is not at the top (a comment on its "
                              "line or the line above):\n" + "\n".join(unexplained))
-
-
-def test_every_allowed_exception_is_still_needed():
-    for relative in sorted(UNEXPLAINED_IMPORTS_ALLOWED):
-        path = ROOT / relative
-        assert path.exists(), f"{relative} is gone: remove it from UNEXPLAINED_IMPORTS_ALLOWED"
-        assert SOURCE.unexplained_function_imports(SOURCE.name(path)), \
-            f"{relative} gives its reasons now: remove it from UNEXPLAINED_IMPORTS_ALLOWED"
 
 
 def test_the_check_finds_a_cycle_held_open_by_an_import_inside_a_function(tmp_path):

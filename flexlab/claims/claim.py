@@ -15,6 +15,7 @@ from typing import Any
 
 
 class Verdict(str, Enum):
+    """A claim's outcome on the system in the loop; ``not applicable`` where the claim does not concern it."""
     HOLDS = "holds"
     FAILS = "fails"
     INCONCLUSIVE = "inconclusive"
@@ -23,6 +24,8 @@ class Verdict(str, Enum):
 
 @dataclass(frozen=True)
 class Claim:
+    """One claim judged: the paper's statement, how it is checked, the verdict, the measured value against its
+    threshold, why, and the evidence behind it."""
     id: str  # "P1", "P2a", ...
     statement: str  # what the paper says
     check: str  # how it is checked here
@@ -55,6 +58,7 @@ class Claim:
         return self._differs() and self.crosscheck.get("status") == "failed"
 
     def to_dict(self) -> dict:
+        """The claim as claims.json keeps it (the verdict as its text)."""
         d = asdict(self)
         d["verdict"] = self.verdict.value
         if self.crosscheck is None:

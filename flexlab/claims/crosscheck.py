@@ -77,17 +77,21 @@ class CrossCheck:
 
     @property
     def fragile(self) -> list[str]:
+        """The claims whose verdict the second integrator changed."""
         return [c["id"] for c in self.claims if c["fragile"]]
 
     @property
     def unconfirmed(self) -> list[str]:
+        """The claims the second integrator could not confirm (its run did not finish)."""
         return [c["id"] for c in self.claims if c.get("unconfirmed")]
 
     @property
     def disagreeing(self) -> list[str]:
+        """The metrics on which the two integrators disagree beyond their tolerance."""
         return [m["metric"] for m in self.metrics if not m["agree"]]
 
     def to_dict(self) -> dict:
+        """The cross-check as crosscheck.json keeps it, with the lists above."""
         return {**dataclasses.asdict(self), "fragile_claims": self.fragile, "unconfirmed_claims": self.unconfirmed,
                 "disagreeing_metrics": self.disagreeing}
 

@@ -98,6 +98,7 @@ def _always(window: str, predicates) -> str:
 
 
 def final_window(cfg: FlexlabConfig) -> str:
+    """The final window [T - w, T] of P4 and P5 as a formula's interval."""
     return f"[{number(cfg.sim.T - cfg.metrics.final_window_s)}, {number(cfg.sim.T)}]"
 
 

@@ -26,10 +26,12 @@ from flexlab.analysis.observer_certificate import (
     JacobianPolytope, LMICertificate, NormBound, norm_bound_test, observer_polytope, polytopic_lmi)
 from flexlab.claims.claim import Claim, Verdict, not_applicable
 from flexlab.config.schema import FlexlabConfig
+from flexlab.model.disturbance import active
 from flexlab.model.observer import error_matrix, gain_matrix, in_configured_convention
 from flexlab.model.observer_design import linearisation, observer_gain
 from flexlab.model.plant import CanonicalForm, PlantParams
 from flexlab.runs.runfiles import jsonable
+from flexlab.sim.closed_loop import realism, sampling
 from flexlab.sim.result import SimResult
 from flexlab.system import operating_box, plant_model
 
@@ -250,9 +252,6 @@ def _mismatch(nominal: PlantParams, true: dict[str, float]) -> list[str]:
 def _forcing(cfg: FlexlabConfig) -> list[str]:
     """What besides model mismatch drives E' = (A + D) E: sensor noise (- L n(t)), an unmodelled disturbance,
     a digital implementation (the observer stepped by forward Euler on held, quantised samples)."""
-    from flexlab.model.disturbance import active
-    from flexlab.sim.closed_loop import realism, sampling
-
     noise, _, disturbance = realism(cfg)
     out = []
     if noise.std != 0:

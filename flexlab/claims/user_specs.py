@@ -39,6 +39,7 @@ def judge_user_specs(specs: dict[str, Spec], result: SimResult) -> list[Claim]:
 
 
 def judge_spec(name: str, spec: Spec, result: SimResult) -> Claim:
+    """The user's spec ``name`` judged on a run as the claim ``spec:<name>``: its verdict is its robustness's sign."""
     rho = spec.robustness_of(result)
     t_end = float(result.t[-1]) if result.t.size else 0.0
     grid = f"on the {spec.dt:g}-s output grid"

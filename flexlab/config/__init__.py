@@ -9,11 +9,12 @@ composes and :func:`to_typed` validates.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Sequence
 
-import dataclasses
-
+from hydra import compose as hydra_compose
+from hydra import initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
@@ -72,9 +73,6 @@ def compose(overrides: Sequence[str] = ()) -> DictConfig:
     """Compose flexlab's ``config.yaml`` (in :data:`CONF_DIR`) with overrides, as ``python -m flexlab`` would.
 
     The built-in kinds are registered first: their schemas are what the options' defaults name."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-
     load_builtins()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return hydra_compose(config_name="config", overrides=list(overrides))

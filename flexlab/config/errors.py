@@ -14,7 +14,10 @@ from __future__ import annotations
 import dataclasses
 import re
 
+import yaml
 from hydra.core.config_store import ConfigStore
+from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
+from omegaconf.errors import OmegaConfBaseException
 
 from flexlab.registry import PLUGIN_GROUP, PLUGINS_ENV, SCHEMA_SUFFIX
 from flexlab.registry.rules import ConfigError
@@ -84,10 +87,6 @@ def _yaml(err) -> str:
 
 def one_line(err: BaseException) -> str | None:
     """The configuration error ``err`` in one line, or None if it is not one."""
-    import yaml
-    from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
-    from omegaconf.errors import OmegaConfBaseException
-
     seen = set()
     while err is not None and id(err) not in seen:
         seen.add(id(err))

@@ -219,6 +219,7 @@ def no_compiler_reason() -> str:
 
 
 def debug_build() -> bool:
+    """Is a debug build asked for (the debug variable set to anything but 0)?"""
     return os.environ.get(DEBUG_ENV, "") not in ("", "0")
 
 

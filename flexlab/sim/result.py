@@ -48,7 +48,7 @@ class SimResult:
 
     def frame(self) -> pd.DataFrame:
         """Time series table: t, then every logged signal."""
-        import pandas as pd
+        import pandas as pd  # only a caller that asks for a table pays pandas' import (a batch worker does not)
 
         return pd.DataFrame({"t": self.t, **self.signals})
 

@@ -35,6 +35,7 @@ class SpecSyntaxError(ValueError):
 
 @dataclass(frozen=True)
 class Const:
+    """A number in a formula."""
     value: float
 
     def __str__(self) -> str:
@@ -43,6 +44,7 @@ class Const:
 
 @dataclass(frozen=True)
 class Var:
+    """A signal named in a formula (a state or a logged signal of the run)."""
     name: str
     column: int = field(default=0, compare=False)  # where the text names it (for an unknown signal's message)
 
@@ -52,6 +54,7 @@ class Var:
 
 @dataclass(frozen=True)
 class Abs:
+    """abs(arg)."""
     arg: "Expr"
 
     def __str__(self) -> str:
@@ -60,6 +63,7 @@ class Abs:
 
 @dataclass(frozen=True)
 class Neg:
+    """-arg."""
     arg: "Expr"
 
     def __str__(self) -> str:
@@ -68,6 +72,7 @@ class Neg:
 
 @dataclass(frozen=True)
 class Arith:
+    """left op right, op one of + - * /."""
     op: str  # + - * /
     left: "Expr"
     right: "Expr"
@@ -93,6 +98,7 @@ class Predicate:
 
 @dataclass(frozen=True)
 class Not:
+    """not arg: robustness negated."""
     arg: "Formula"
 
     def __str__(self) -> str:
@@ -101,6 +107,7 @@ class Not:
 
 @dataclass(frozen=True)
 class And:
+    """The conjunction of args: the least robustness."""
     args: tuple
 
     def __str__(self) -> str:
@@ -109,6 +116,7 @@ class And:
 
 @dataclass(frozen=True)
 class Or:
+    """The disjunction of args: the largest robustness."""
     args: tuple
 
     def __str__(self) -> str:
@@ -117,6 +125,7 @@ class Or:
 
 @dataclass(frozen=True)
 class Implies:
+    """left implies right, read as (not left) or right."""
     left: "Formula"
     right: "Formula"
 
@@ -151,12 +160,14 @@ _TOKEN = re.compile(r"\s*(?:(?P<number>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)|(?P
 
 @dataclass(frozen=True)
 class Token:
+    """One token of a formula: its kind, text and 1-based column (for messages)."""
     kind: str  # number | name | keyword | op | end
     text: str
     column: int
 
 
 def tokenize(text: str) -> list[Token]:
+    """The tokens of ``text``, ending with an ``end`` token; a character that starts no token is a SpecSyntaxError."""
     tokens, pos = [], 0
     while True:
         while pos < len(text) and text[pos].isspace():

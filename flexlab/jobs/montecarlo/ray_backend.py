@@ -70,6 +70,7 @@ class RayCluster:
 
     @classmethod
     def connect(cls, address: str | None, local_cpus: int | None) -> "RayCluster":
+        """Ray at ``address`` (None: a local instance of ``local_cpus`` CPUs), started or joined for this job."""
         ray = import_ray("montecarlo.backend", "ray")
         options = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
         if address is None:
