@@ -56,6 +56,7 @@ def test_the_command_is_declared_and_installed():
     assert FLEXLAB.is_file(), f"{FLEXLAB} missing: install again (pip install -e '.[test]')"
 
 
+@pytest.mark.slow
 def test_the_command_runs_as_python_m_does(tmp_path):
     ours, theirs = command(*TINY, f"hydra.run.dir={tmp_path / 'a'}"), python_m(*TINY, f"hydra.run.dir={tmp_path / 'b'}")
     assert ours.returncode == theirs.returncode == 0, ours.stderr[-3000:]
@@ -91,6 +92,7 @@ def test_completion_offers_the_launchers_and_the_keys_of_the_composed_config():
     assert set(query("flexlab controller=eso controller.ome")) == {"controller.omega0=", "controller.omegac="}
 
 
+@pytest.mark.slow
 def test_the_installed_bash_script_completes_the_command():
     script = command("--shell-completion", "install=bash")
     assert script.returncode == 0 and script.stdout.rstrip().endswith("-F hydra_bash_completion flexlab")

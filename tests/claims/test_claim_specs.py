@@ -74,6 +74,7 @@ def _claims(run) -> dict[str, dict]:
     return {c["id"]: c for c in json.loads(json.dumps(runfiles.jsonable([c.to_dict() for c in run.claims])))}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(RUNS))
 def test_robustness_agrees_with_every_verdict_on_fresh_runs(name):
     claims = _claims(outcome(name))
@@ -170,6 +171,7 @@ def test_committed_reports_agree_in_sign():
 
 # -- the user's specs ----------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_spec_over_an_unknown_signal_is_one_line_and_exit_2_before_the_run(tmp_path):
     proc = run_flexlab("+experiment=paper", '+specs.p4="always[15,20] (abs(sl) <= 0.05)"', "run.figures=false",
                        run_dir=tmp_path)
@@ -180,6 +182,7 @@ def test_a_spec_over_an_unknown_signal_is_one_line_and_exit_2_before_the_run(tmp
     assert not RunFolder(tmp_path).timeseries.exists()  # nothing simulated
 
 
+@pytest.mark.slow
 def test_a_malformed_spec_is_one_line_and_exit_2(tmp_path):
     proc = run_flexlab("+experiment=paper", '+specs.p4="always[15,20] (abs(s1) <= 0.05"', run_dir=tmp_path)
     assert proc.returncode == 2
@@ -187,6 +190,7 @@ def test_a_malformed_spec_is_one_line_and_exit_2(tmp_path):
                                    "invalid: expected ')', found end of formula at column 31")
 
 
+@pytest.mark.slow
 def test_specs_are_judged_recorded_and_reported(tmp_path):
     proc = run_flexlab("+experiment=paper", "run.figures=false", '+specs.track="always[15,20] (abs(s1) <= 0.05)"',
                        '+specs.effort="always (abs(u) <= 20)"', run_dir=tmp_path)
@@ -203,6 +207,7 @@ def test_specs_are_judged_recorded_and_reported(tmp_path):
     assert "| spec:track | **fails** |" in report and "| spec:effort | holds |" in report
 
 
+@pytest.mark.slow
 def test_a_spec_on_a_run_that_stopped_early(tmp_path):
     """A formula that reads past the stop is inconclusive (its robustness on the samples there is kept);
     one that reads only samples the run has is decided by its sign."""

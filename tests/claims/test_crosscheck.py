@@ -55,6 +55,7 @@ def test_a_second_integrator_tighter_agrees_on_every_headline_metric(tmp_path):
     assert "## Cross-check" in text and "| max_abs_s1_final | " in text and "fragile claims: none" in text
 
 
+@pytest.mark.slow
 def test_a_verdict_that_hangs_on_the_numerics_is_fragile(tmp_path):
     """P4's tolerance set between the two integrators' max|s1|: one verdict holds, the other fails."""
     plain = pipeline.execute(typed())

@@ -250,6 +250,7 @@ def test_p3_says_an_estimate_is_unbounded_not_the_plant():
     assert plant_too.verdict is Verdict.FAILS and plant_too.detail.startswith("beyond their bounds: sup|x4| = ")
 
 
+@pytest.mark.slow
 def test_p3_of_a_plant_that_runs_away_says_unbounded():
     outcome = pipeline.execute(typed("controller.tau2=0.01", "controller.tau3=0.01", "controller.tau4=0.01"))
     p3 = by_id(outcome.claims)["P3"]

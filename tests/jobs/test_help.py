@@ -80,6 +80,7 @@ def test_hydra_help_stays_hydras(tmp_path):
     assert out.returncode == 0 and out.stdout.startswith("Hydra (") and "== Flags ==" in out.stdout
 
 
+@pytest.mark.slow
 def test_help_lists_the_options_of_a_users_config_folder(tmp_path):
     out = flexlab(f"hydra.searchpath=[file://{EXAMPLE}]", "--help", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
@@ -106,6 +107,7 @@ def test_description_is_the_opening_comments_first_sentence():
     assert len(long) <= usage.WIDTH + 2 and long.endswith("…")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("launcher, extra, plugin", [
     ("slurm", "slurm", "hydra_plugins.hydra_submitit_launcher"),
     ("submitit_local", "slurm", "hydra_plugins.hydra_submitit_launcher"),

@@ -146,6 +146,7 @@ def plugin_env() -> dict[str, str]:
                 PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 def test_a_new_integrator_is_one_py_and_one_c_and_runs_the_paper_loop(tmp_path):
     """The plugin's Heun–Euler 2(1) runs the paper loop from the command line; every logged signal matches
@@ -167,6 +168,7 @@ def test_a_new_integrator_is_one_py_and_one_c_and_runs_the_paper_loop(tmp_path):
     assert metrics["status"] == "ok"
 
 
+@pytest.mark.slow
 def test_the_configuration_names_a_new_integrator_from_the_registry():
     """The messages list the plugin's integrator with flexlab's, and its facts (compiled) are its class's."""
     script = ("from flexlab import config\n"

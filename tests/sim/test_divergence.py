@@ -138,6 +138,7 @@ def route_results(cfg) -> dict[str, object]:
     return results
 
 
+@pytest.mark.slow
 def test_an_estimate_beyond_its_bound_while_the_plant_tracks_is_named_by_every_route():
     """The tuned ESO under sensor noise: its lumped estimate passes 1e4 within 0.01 s while the plant's
     states stay near their reference.  With the lumped bound at 1e4 every route stops there and names it;
@@ -153,6 +154,7 @@ def test_an_estimate_beyond_its_bound_while_the_plant_tracks_is_named_by_every_r
     assert np.abs(free.result.states[:, 4:]).max() > 1e4  # the estimates went past the old common bound
 
 
+@pytest.mark.slow
 def test_a_plant_beyond_its_bound_is_named_by_every_route():
     """The paper loop with all filters fast runs away: every route names the plant state at the same time."""
     results = route_results(paper_config(*ALL_TAU_FAST))

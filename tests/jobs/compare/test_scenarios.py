@@ -45,6 +45,7 @@ def test_each_scenario_is_a_whole_comparison_with_its_own_scenario(job):
     assert free["eso"]["max_abs_u"] > 20.0  # 21 N m at its start: the limit was active
 
 
+@pytest.mark.slow
 def test_tuned_gains_reach_their_variants_and_only_them(job):
     for scenario in ("nominal", "sampled_200hz"):
         config = yaml.safe_load((job / "scenarios" / scenario / "variants" / "nn_dsc" / "config.yaml").read_text())
@@ -53,6 +54,7 @@ def test_tuned_gains_reach_their_variants_and_only_them(job):
     assert eso["controller"]["omega0"] == 40.0  # no tuned gains for it: its option's
 
 
+@pytest.mark.slow
 def test_who_wins_where(job):
     summary = json.loads((job / "comparison.json").read_text())
     for scenario, won in summary["winners"].items():

@@ -48,6 +48,7 @@ def test_every_variant_gets_the_same_budget_trials_and_seed(small):
                 assert tuning.best["max_abs_u"] <= outcome.budget and tuning.best["status"] == "ok"
 
 
+@pytest.mark.slow
 def test_the_comparison_at_the_tuned_gains_reproduces_each_search_s_best_trial(small):
     result, _ = small
     for outcome in result.cases[0].budgets:
@@ -62,6 +63,7 @@ def test_the_comparison_at_the_tuned_gains_reproduces_each_search_s_best_trial(s
         assert f"controller.c1={gains['c1']!r}" in variants["nn_dsc"]
 
 
+@pytest.mark.slow
 def test_p7_at_equal_effort_is_p7_on_the_tuned_runs_or_inconclusive_without_gains(small):
     result, _ = small
     case = result.cases[0]
@@ -79,6 +81,7 @@ def test_p7_at_equal_effort_is_p7_on_the_tuned_runs_or_inconclusive_without_gain
     assert outcome.tunings["backstepping_observer"].best is None
 
 
+@pytest.mark.slow
 def test_the_report_and_the_gains_files(small):
     result, folder = small
     report = (folder / "report.md").read_text()

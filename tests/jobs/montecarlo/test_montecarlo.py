@@ -162,6 +162,7 @@ def test_ray_backend_with_an_unreachable_address_names_it(tmp_path):
     assert f"montecarlo.ray_address = '127.0.0.1:{port}'" in line and "no Ray cluster could be reached" in line
 
 
+@pytest.mark.slow
 def test_one_worker_gives_the_same_table(mc_job, tmp_path):
     cfg, run, _ = mc_job
     serial = dataclasses.replace(cfg, montecarlo=dataclasses.replace(cfg.montecarlo, workers=1))

@@ -46,6 +46,7 @@ def test_every_job_is_a_row_with_its_status(sweep):
     assert list(parquet["status"]) == list(table["status"])
 
 
+@pytest.mark.slow
 def test_table_holds_each_jobs_own_metrics(sweep):
     folder, _ = sweep
     table = pd.read_parquet(folder / runfiles.SUMMARY_PARQUET).set_index("job")
@@ -59,6 +60,7 @@ def test_table_holds_each_jobs_own_metrics(sweep):
                 assert cell == value, (num, key)
 
 
+@pytest.mark.slow
 def test_report_ranks_and_lists_failures(sweep):
     folder, _ = sweep
     text = (folder / runfiles.REPORT).read_text()
@@ -76,6 +78,7 @@ def test_report_ranks_and_lists_failures(sweep):
         assert f"({runfiles.FIGURES}/{name})" in text
 
 
+@pytest.mark.slow
 def test_provenance_of_a_job(sweep):
     folder, _ = sweep
     jobs = runfiles.SweepFolder(folder).jobs()
@@ -128,6 +131,7 @@ def test_claim_verdicts_are_columns_and_counted(sweep, tmp_path):
     assert f"| P4 | {counts[0]} | {counts[1]} | {counts[2]} | 0 | 2 |" in (copy / runfiles.REPORT).read_text()
 
 
+@pytest.mark.slow
 def test_planned_jobs_follow_hydras_order(sweep):
     folder, _ = sweep
     plan = sweep_plan.planned_overrides(folder / runfiles.MULTIRUN)
@@ -152,6 +156,7 @@ def test_an_invalid_value_anywhere_stops_the_sweep_before_any_job(tmp_path):
     assert not sweep.exists()
 
 
+@pytest.mark.slow
 def test_every_job_prints_the_sweeps_progress(sweep):
     _, out = sweep
     lines = [line for line in out.stdout.splitlines() if line.startswith("flexlab: sweep progress: ")]

@@ -90,6 +90,7 @@ def test_rows_choice_and_pareto_front_follow_their_definitions():
     assert tune.choose([rows[0], rows[1]]) is None
 
 
+@pytest.mark.slow
 def test_diverged_and_over_budget_trials_are_recorded_and_never_chosen(tmp_path):
     """A wide NN-DSC box where most gains diverge within a second, and a budget the paper's gains exceed."""
     wide = [f"controller.search.{k}.low=1.0" for k in ("c1", "c2", "c3", "c4")] + \
