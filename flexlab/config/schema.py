@@ -72,8 +72,9 @@ class SimConfig:
     # "auto": compile the loop to C with the system compiler (cached on disk,
     # see flexlab.sim.compile) when one is found; "never": CasADi's evaluator.
     compile: str = "auto"
-    # Memory a run may hold for its output grid (states and logged signals) and its sensor-noise
-    # samples; a horizon, grid or noise step beyond it is refused before the simulation [MiB].
+    # Memory a job may hold for its output grid (states and logged signals), its sensor-noise samples
+    # and a Monte Carlo job's drawn samples; a horizon, grid, noise step or sample count beyond it is
+    # refused before the simulation [MiB] (flexlab.config.budget).
     memory_budget_mib: float = 2048.0
     # null, or an integrator that repeats the run at rtol / 100, atol / 100: every claim judged again
     # and the headline metrics compared (flexlab.claims.crosscheck); a verdict that differs is "fragile".
@@ -153,6 +154,10 @@ class RunConfig:
     # In a multirun, skip a job whose folder already holds a complete result
     # for the same config hash (rerunning a killed sweep finishes it).
     resume: bool = True
+    # The time a job (a run, a study, a sweep) may be estimated to take: a sample rate, a number of
+    # samples, trials or sweep jobs whose least cost exceeds it is refused before any work [s]
+    # (flexlab.config.budget).  Not part of the config hash: it decides whether a job runs, not its result.
+    time_budget_s: float = 3600.0
 
 
 @dataclass

@@ -20,6 +20,7 @@ import re
 from typing import Any
 
 from flexlab.config import schema as S
+from flexlab.config.budget import SAMPLE_BYTES, SIMULATION_FLOOR_S, check_memory, check_time
 from flexlab.registry import INTEGRATORS, SCENARIOS
 from flexlab.registry.rules import (
     ConfigError,
@@ -108,7 +109,7 @@ _RULES: dict[type, list[Rule]] = {
         one_of("lmi_solver", ["CLARABEL", "SCS"]),
         Rule("lmi_max_condition", lambda v, _: v > 1, "must be > 1"),
     ],
-    S.RunConfig: [one_of("mode", ["simulate", "certify"]),
+    S.RunConfig: [one_of("mode", ["simulate", "certify"]), positive("time_budget_s"),
                   Rule("name", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None and ".." not in v,
                        "must be a name of letters, digits, '_', '.' or '-' (it names the run's folder: no path "
                        "separators, no '..')")],
@@ -192,11 +193,34 @@ def check_specs(cfg: S.FlexlabConfig) -> None:
             raise ConfigError(f"specs.{name}", text, str(err)) from None
 
 
+def check_budgets(cfg: S.FlexlabConfig) -> None:
+    """The job's size-driving keys within ``run.time_budget_s`` and ``sim.memory_budget_mib``
+    (:mod:`flexlab.config.budget`); the sampled scenario's rate is its kind's check, the sweep's size the
+    sweeper's (:mod:`flexlab.jobs.sweep.plan`), the output grid the loop's (:mod:`flexlab.sim.closed_loop`)."""
+    time_s, memory_mib = cfg.run.time_budget_s, cfg.sim.memory_budget_mib
+    if cfg.montecarlo is not None:
+        mc = cfg.montecarlo
+        total = mc.samples * max(1, len(mc.radii))
+        what = f"Monte Carlo samples ({mc.samples} per radius × {len(mc.radii)} radii)" if mc.radii else \
+            "Monte Carlo samples"
+        check_memory(memory_mib, "montecarlo.samples", mc.samples, total, what, SAMPLE_BYTES)
+        check_time(time_s, "montecarlo.samples", mc.samples, total, f"simulations of {what}", SIMULATION_FLOOR_S)
+    if cfg.tune is not None:
+        check_time(time_s, "tune.trials", cfg.tune.trials, cfg.tune.trials, "tuning trials",
+                   SIMULATION_FLOOR_S)
+    if cfg.fair is not None:
+        runs = cfg.fair.trials * sum(len(case.budgets) for case in cfg.fair.cases)
+        check_time(time_s, "fair.trials", cfg.fair.trials, runs,
+                   "tuning trials (fair.trials per budget of every case)",
+                   SIMULATION_FLOOR_S)
+
+
 def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     """Raise :class:`ConfigError` on the first invalid value; return ``cfg``.
 
     Every number finite, every section's rules (its kind's, from the registry), the controller's search
-    space, what the scenario kind asks of the rest of the config, then the checks across sections."""
+    space, what the scenario kind asks of the rest of the config, then the checks across sections (the
+    budgets among them)."""
     for key, number in _walk_numbers(cfg, ""):
         if not math.isfinite(number):
             raise ConfigError(key, number, "must be a finite number")
@@ -209,6 +233,7 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
     check_specs(cfg)
+    check_budgets(cfg)
     if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:
         raise ConfigError("sim.crosscheck", cfg.sim.crosscheck, "must be null in a Monte Carlo job (montecarlo is set): "
                           "its rows are not cross-checked")

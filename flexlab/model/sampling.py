@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
+from flexlab.config.budget import SAMPLE_FLOOR_S, check_time
 from flexlab.model.reference import highest_frequency
 from flexlab.model.scenario import Scenario
 from flexlab.registry import INTEGRATORS, register_scenario
@@ -52,9 +53,12 @@ class DigitalImplementation(Scenario):
                   "must be an integer >= 2 (encoder counts per revolution), or null (no quantisation)")]
 
     def check(self, cfg) -> None:
-        """The sample rate is above twice the reference's highest frequency (Nyquist), and every output sample
-        is a sample instant or lies on a whole number of output steps per sample."""
+        """The sample rate is above twice the reference's highest frequency (Nyquist), every output sample
+        is a sample instant or lies on a whole number of output steps per sample, and its samples (one Python
+        step each) fit in ``run.time_budget_s``."""
         rate = self.cfg.rate_hz
+        check_time(cfg.run.time_budget_s, "scenario.rate_hz", rate, rate * cfg.sim.T,
+                   f"controller samples over sim.T = {cfg.sim.T:g} s", SAMPLE_FLOOR_S)
         omega, source = highest_frequency(cfg.reference)
         f_hz = omega / (2 * math.pi)
         if not rate > 2 * f_hz:

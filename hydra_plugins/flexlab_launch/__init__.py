@@ -34,7 +34,7 @@ from typing import Sequence
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.utils import JobReturn, JobStatus, filter_overrides
 from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from flexlab.runs import runfiles
 from flexlab.jobs.sweep import plan
@@ -45,6 +45,11 @@ JOB_SUBDIR = "${hydra.job.num}"  # the sweep folder layout the skip relies on (c
 
 class PlannedSweeper(BasicSweeper):
     """Hydra's basic sweeper, each batch composed once (and its hashes handed to a launcher that skips)."""
+
+    def split_arguments(self, overrides, max_batch_size):
+        """Hydra's job lists, once the sweep's size is within ``run.time_budget_s`` (listing them takes memory)."""
+        plan.check_size(overrides, OmegaConf.select(self.config, "run.time_budget_s", default=None))
+        return BasicSweeper.split_arguments(overrides, max_batch_size)
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
         jobs = plan.plan_jobs(self.config, batch, strict=True)  # an override that cannot compose raises here

@@ -30,6 +30,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from flexlab.config import ConfigError
 from flexlab.jobs.sweep import plan
 from flexlab.runs import provenance, publish, runfiles, runguard
 
@@ -48,7 +49,10 @@ class SweepReportCallback(Callback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         """Exit 2 naming the invalid jobs before any runs (with ``validate_first``); check publishing is possible."""
         if self.validate_first:
-            self._jobs = plan.planned_jobs(config)
+            try:
+                self._jobs = plan.planned_jobs(config)
+            except ConfigError as err:  # the sweep as a whole (its size) is refused
+                runguard.refuse(f"invalid configuration: {err}")
             if problems := invalid_jobs(self._jobs or []):
                 shown = "\n  ".join(problems[:SHOWN])
                 more = f"\n  ... and {len(problems) - SHOWN} more" if len(problems) > SHOWN else ""

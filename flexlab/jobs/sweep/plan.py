@@ -11,6 +11,7 @@ same folder) is ``stale``, not a result of this sweep.
 from __future__ import annotations
 
 import copy
+import math
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,9 +23,11 @@ from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra._internal.defaults_list import Overrides, create_defaults_list
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import ChoiceSweep, Override, RangeSweep
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 import flexlab.config as flexlab_config
+from flexlab.config.budget import SWEEP_JOB_FLOOR_S, check_time
 from flexlab.config.errors import one_line
 from flexlab.runs import runfiles
 from flexlab.runs.provenance import config_hash
@@ -128,7 +131,34 @@ def sweep_plan(cfg: dict) -> list[list[str]] | None:
     params = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]
     arguments = params + list(hydra_cfg.get("overrides", {}).get("task", []))
     overrides = OverridesParser.create().parse_overrides(arguments)
+    check_size(overrides, (cfg.get("run") or {}).get("time_budget_s"))
     return BasicSweeper.split_arguments(overrides, None)[0]
+
+
+def sweep_length(override: Override) -> int:
+    """How many values one override sweeps (1: not a sweep), counted without listing a range's values."""
+    if not override.is_sweep_override():
+        return 1
+    value = override.value()
+    if isinstance(value, RangeSweep) and value.start is not None and value.stop is not None:
+        return max(0, math.ceil((value.stop - value.start) / value.step))
+    if isinstance(value, ChoiceSweep):
+        return len(value.list)
+    return sum(1 for _ in override.sweep_string_iterator())  # a glob: as many as the options it matches
+
+
+def check_size(overrides: list[Override], budget_s) -> None:
+    """Refuse, before Hydra lists its jobs, a sweep whose number of jobs alone exceeds ``run.time_budget_s``."""
+    if budget_s is None or isinstance(budget_s, str):  # an interpolation: the job's validation checks it
+        return
+    sweeps = [o for o in overrides if o.is_sweep_override()]
+    if sweeps:
+        lengths = [sweep_length(o) for o in sweeps]
+        widest = sweeps[lengths.index(max(lengths))]
+        product = f" ({' × '.join(map(str, lengths))})" if len(lengths) > 1 else ""
+        value = widest.input_line.partition("=")[2] if widest.input_line else f"{max(lengths)} values"
+        check_time(float(budget_s), widest.get_key_element(), value, math.prod(lengths),
+                   f"sweep jobs{product}", SWEEP_JOB_FLOOR_S)
 
 
 def planned_jobs(sweep_cfg: DictConfig) -> list[PlannedJob] | None:
