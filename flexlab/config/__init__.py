@@ -17,6 +17,7 @@ import dataclasses
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from flexlab.config import booleans
 from flexlab.config.location import conf_dir
 from flexlab.config.schema import FlexlabConfig
 from flexlab.config.store import register
@@ -27,6 +28,7 @@ from flexlab.registry.rules import ConfigError
 CONF_DIR: Path = conf_dir()  # conf/ of the source tree, or the installed package flexlab.conf
 
 register()
+booleans.install()
 
 
 def to_typed(cfg: DictConfig) -> FlexlabConfig:
