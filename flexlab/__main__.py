@@ -32,7 +32,7 @@ from flexlab.config.schema import FlexlabConfig
 from flexlab.jobs import usage
 from flexlab.jobs.base import Job
 from flexlab.jobs.kinds import kind_of
-from flexlab.registry import load_plugins
+from flexlab.registry import PluginError, load_plugins
 from flexlab.report import figure_process
 from flexlab.runs import jobstate, publish, runguard
 from flexlab.sim.cache import CacheError
@@ -52,7 +52,11 @@ def register_sweep_plugins() -> None:
         plugins.register(plugin)
 
 
-load_plugins()  # user plants and controllers, here and in every sweep worker that imports this module
+try:
+    load_plugins()  # user plants and controllers, here and in every sweep worker that imports this module
+except PluginError as _err:  # the environment names a module that is not there (or raises): one line, exit 2
+    print(f"flexlab: {_err}", file=sys.stderr)
+    sys.exit(2)
 register_sweep_plugins()
 # Every line out at once: a sweep worker (a loky process) may be ended without flushing a buffered stdout,
 # which lost the last job's "-> folder" line under load.

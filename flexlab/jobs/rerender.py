@@ -21,6 +21,7 @@ from flexlab.jobs.run import simulate
 from flexlab.jobs.run.readback import KIND_WORDS, LoadError, load, write_csv
 from flexlab.jobs.sweep.aggregate import sweep_table
 from flexlab.jobs.sweep.report import PRIMARY_METRIC, write_sweep_report
+from flexlab.registry import PluginError
 from flexlab.runs import publish, runfiles, runlock
 
 RERENDERED = ("Re-rendered from this folder's files by `python -m flexlab.rerender`; the timing table holds what "
@@ -91,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             what = KIND_WORDS.get(kind) or ("neither a run folder (config.yaml, timeseries.parquet) nor a sweep "
                                             "folder (multirun.yaml, 0/, 1/, ...)")
             raise Refused(f"{folder} is {what}; python -m flexlab.rerender re-renders runs and sweeps")
-    except (Refused, FileNotFoundError) as err:
+    except (Refused, FileNotFoundError, PluginError) as err:
         print(f"flexlab.rerender: {err}", file=sys.stderr)
         return 2
     if args.publish is not None:

@@ -42,9 +42,11 @@ its :mod:`~flexlab.registry.rules`; the kinds import it, and
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import os
 import pkgutil
+import sys
 from collections.abc import Mapping
 from importlib import metadata
 from typing import Any, Callable, Iterator
@@ -84,20 +86,56 @@ def load_builtins() -> None:
     _builtins = "loaded"
 
 
+class PluginError(Exception):
+    """A user's module named in ``FLEXLAB_PLUGINS`` or as an entry point cannot be imported: one line
+    naming the module, where it was named and why (the environment's fault, exit status 2)."""
+
+
+_plugins: dict[str, str] = {}  # module name -> where it was named (FLEXLAB_PLUGINS, or the entry point)
+
+
 def load_plugins() -> list[str]:
     """Register the built-in kinds, then import the user's modules; the names of the user's modules.
 
     Importing runs each module's code, whatever it is: these are trusted as code (docs/extending.md,
-    "Who can make flexlab run code")."""
+    "Who can make flexlab run code").  A module that cannot be imported (not found, or its code raised)
+    is a :class:`PluginError`."""
     load_builtins()
     names = [n.strip() for n in os.environ.get(PLUGINS_ENV, "").split(",") if n.strip()]
     for name in names:
-        importlib.import_module(name)
+        _import(name, PLUGINS_ENV, lambda n=name: importlib.import_module(n))
     loaded = list(names)
     for entry in metadata.entry_points(group=PLUGIN_GROUP):
-        entry.load()
+        _import(entry.module, f"the entry point {entry.name!r} of {PLUGIN_GROUP}", entry.load)
         loaded.append(entry.value)
     return loaded
+
+
+def _import(module: str, named_in: str, load: Callable[[], Any]) -> None:
+    try:
+        load()
+    except Exception as err:  # noqa: BLE001 - whatever the user's module raised, said in one line
+        text = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        raise PluginError(f"{named_in} names the module {module!r}, which cannot be imported: "
+                          f"{type(err).__name__}{': ' + text if text else ''}") from None
+    _plugins.setdefault(module, named_in)
+
+
+def loaded_plugins() -> list[dict[str, Any]]:
+    """The user's modules this process imported: module, where it was named, its file and that file's sha256
+    (None for a module without a file), for provenance: they are code the result depends on."""
+    records = []
+    for module, named_in in _plugins.items():
+        path = getattr(sys.modules.get(module), "__file__", None)
+        digest = None
+        if path:
+            try:
+                with open(path, "rb") as handle:
+                    digest = hashlib.sha256(handle.read()).hexdigest()
+            except OSError:
+                digest = None
+        records.append({"module": module, "named_in": named_in, "file": path, "sha256": digest})
+    return records
 
 
 class Registry(Mapping):
