@@ -6,9 +6,19 @@ figures, resume), which changes where and how results are written but not
 what they are.  Two jobs with the same hash compute the same metrics, which
 is what lets a resumed sweep skip finished jobs.
 
-A run is *dirty* when tracked files other than the published reports under
-``reports/`` differ from the commit: those reports are outputs, and counting
-them would make every run after the first publication dirty.
+A run is *dirty* when its code is not all in the commit: tracked files other
+than the published reports under ``reports/`` differ from it (those reports are
+outputs, and counting them would make every run after the first publication
+dirty), files under the code's folders (:data:`CODE_PATHS`) are untracked, or a
+user's module was loaded (``FLEXLAB_PLUGINS``, entry points) that is not a
+committed file of the checkout.  Each of these is listed in the record
+(``git.changed``, ``git.untracked``, ``plugins``): an untracked plugin that
+patches a metric is code the result came from.
+
+Nothing in a record names a path of the machine it was made on: the command
+line's program and the plugins' files are named relative to the checkout (or
+by their file name alone when outside it), so a committed report's provenance
+is the same wherever it was made.
 """
 
 from __future__ import annotations
@@ -26,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from flexlab.config.schema import FlexlabConfig
-from flexlab.registry import CONTROLLERS, PLANTS
+from flexlab.registry import CONTROLLERS, PLANTS, loaded_plugins
 from flexlab.runs.runfiles import jsonable
 
 PACKAGES = ("flexlab", "casadi", "numpy", "scipy", "pandas", "pyarrow", "control", "hydra-core", "omegaconf")
@@ -34,6 +44,7 @@ SOURCE_ROOT = Path(__file__).resolve().parents[2]  # the checkout: flexlab/runs/
 # Metrics that measure the machine, not the system: kept out of every comparison of results.
 TIMING_KEYS = frozenset({"sim_wall_time_s"})
 PUBLISHED_ROOT = "reports"  # committed outputs of flexlab.runs.publish: not part of the source
+CODE_PATHS = ("flexlab", "hydra_plugins", "conf")  # the checkout's code and configs: an untracked file here is code
 
 
 def config_hash(cfg: FlexlabConfig) -> str:
@@ -70,14 +81,65 @@ def changed_files(root: Path = SOURCE_ROOT) -> list[str] | None:
     return None if status is None else [line[3:] for line in status.splitlines() if line.strip()]
 
 
+def untracked_files(root: Path = SOURCE_ROOT) -> list[str] | None:
+    """Files under :data:`CODE_PATHS` that git does not track and does not ignore (None outside git)."""
+    status = _git(root, "status", "--porcelain", "--untracked-files=all", "--", *CODE_PATHS)
+    return None if status is None else [line[3:] for line in status.splitlines() if line.startswith("?? ")]
+
+
+def plugins(root: Path = SOURCE_ROOT, changed: list[str] | None = None) -> list[dict[str, Any]]:
+    """The user's modules this process loaded (module, where named, file, sha256), each with ``committed``:
+    its file is tracked in the checkout and unchanged (``changed``: the changed files, if known).  The file
+    is named relative to the checkout, or by its name alone outside it."""
+    records = loaded_plugins()
+    if not records:
+        return []
+    tracked = set((_git(root, "ls-files", "--", ".") or "").splitlines())
+    changed = set(changed if changed is not None else changed_files(root) or [])
+    out = []
+    for record in records:
+        path = Path(record["file"]).resolve() if record["file"] else None
+        inside = path is not None and path.is_relative_to(root.resolve())
+        name = path.relative_to(root.resolve()).as_posix() if inside else (path.name if path else None)
+        out.append({**record, "file": name, "in_checkout": inside,
+                    "committed": inside and name in tracked and name not in changed})
+    return out
+
+
+def uncommitted_code(root: Path = SOURCE_ROOT) -> list[str] | None:
+    """What of the code is not in the commit: changed files, untracked files, plugins outside it
+    (None outside git: unknown)."""
+    changed, untracked = changed_files(root), untracked_files(root)
+    if changed is None or untracked is None:
+        return None
+    loose = [f"plugin {p['module']} ({p['file']})" for p in plugins(root, changed) if not p["committed"]]
+    return [*changed, *(f"{f} (untracked)" for f in untracked), *loose]
+
+
 def git_state(root: Path = SOURCE_ROOT) -> dict[str, Any]:
-    """Commit of the source tree and whether its source differs from it (None outside git)."""
+    """Commit of the source tree, whether its code differs from it (:func:`uncommitted_code`), and the
+    changed and untracked files (None outside git)."""
     commit = _git(root, "rev-parse", "HEAD")
     if commit is None:
         return {"commit": None, "dirty": None}
-    commit = commit.strip()
-    changed = changed_files(root)
-    return {"commit": commit, "dirty": None if changed is None else bool(changed)}
+    changed, untracked = changed_files(root), untracked_files(root)
+    known = changed is not None and untracked is not None
+    loose = [p for p in plugins(root, changed) if not p["committed"]] if known else []
+    return {"commit": commit.strip(), "dirty": bool(changed or untracked or loose) if known else None,
+            "changed": changed, "untracked": untracked}
+
+
+def portable_argv(argv: list[str], root: Path = SOURCE_ROOT) -> list[str]:
+    """The command line with the program named relative to the checkout (or by its file name outside it):
+    the absolute path of ``flexlab/__main__.py`` names the machine, not the command."""
+    if not argv:
+        return []
+    program = Path(argv[0])
+    if program.is_absolute():
+        resolved = program.resolve()
+        inside = resolved.is_relative_to(root.resolve())
+        program = resolved.relative_to(root.resolve()) if inside else Path(program.name)
+    return [program.as_posix(), *argv[1:]]
 
 
 def provenance(cfg: FlexlabConfig | None, *, complete: bool, wall_time_s: float,
@@ -93,9 +155,10 @@ def provenance(cfg: FlexlabConfig | None, *, complete: bool, wall_time_s: float,
         "seeds": seeds or {},
         "overrides": list(overrides or []),
         "git": git_state(),
+        "plugins": plugins(),
         "packages": package_versions(),
         "host": socket.gethostname(),
-        "argv": list(sys.argv),
+        "argv": portable_argv(list(sys.argv)),
         "implementation": implementation(cfg) if cfg is not None else {},
     }
 

@@ -8,8 +8,8 @@ target is the folder the result's config declares — ``run.publish_dir``,
 ``comparison.publish_dir`` for a comparison, the sweep callback's
 ``publish_dir`` for a sweep — or ``--to DIR``.
 
-A published folder says where it came from: ``provenance.json`` (source
-folder, git commit(s), dirty flag, the source's own provenance) and a line
+A published folder says where it came from: ``provenance.json`` (the source
+folder's name, never its path; git commit(s), dirty flag, the source's own provenance) and a line
 under the report's title.  Results of uncommitted code are refused unless
 ``--allow-dirty``, and then marked as such at the top of the report.  The
 copy is locked against a concurrent publisher, its old ``provenance.json`` is
@@ -98,7 +98,7 @@ def refuse_dirty(state: dict[str, Any], what: str) -> None:
 def refuse_dirty_tree() -> None:
     """Before a ``run.publish=true`` job starts: the source must be one clean commit."""
     if provenance.git_state()["dirty"] is not False:
-        changed = provenance.changed_files() or []
+        changed = provenance.uncommitted_code() or []
         listed = f" ({len(changed)} changed: {', '.join(changed[:3])}{', ...' if len(changed) > 3 else ''})" \
             if changed else ""
         raise PublishError(f"run.publish=true refused: the source tree{listed} is not a clean git commit; "
@@ -162,11 +162,18 @@ def publish(folder: Path, target: Path | None = None, allow_dirty: bool = False)
                 runfiles.copy_file(source, target / name)
         _remove_unpublished(target, set(files))
         runfiles.write_json(marker, {
-            "published_from": str(folder.resolve()),
+            "published_from": published_from(folder),
             "published_at": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
             "git": state, "allow_dirty": allow_dirty, "files": sorted(files),
             "source_provenance": record})
     return target
+
+
+def published_from(folder: Path) -> str:
+    """The result folder's name, which its run printed: not its path, which names the machine and a
+    folder (``experiments/runs/``) that is never committed; the commit and the command that made it
+    are in the source's provenance."""
+    return Path(folder).resolve().name
 
 
 def _remove_unpublished(target: Path, published: set[str]) -> None:

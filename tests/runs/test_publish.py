@@ -45,7 +45,7 @@ def test_publish_copies_a_finished_run_to_its_declared_folder(clone, head):
     assert report[3:] == (folder / runfiles.REPORT).read_text().splitlines()[1:]
     assert (published / runfiles.CLAIMS).read_bytes() == (folder / runfiles.CLAIMS).read_bytes()
     record = runfiles.read_json(published / runfiles.PROVENANCE)
-    assert record["git"] == {"commits": [head], "dirty": False} and record["published_from"] == str(folder)
+    assert record["git"] == {"commits": [head], "dirty": False} and record["published_from"] == folder.name
     assert record["source_provenance"] == runfiles.read_json(folder / runfiles.PROVENANCE)
 
 
@@ -77,7 +77,8 @@ def test_uncommitted_code_is_refused_or_marked(clone, head, tmp_path):
                                      "flexlab/metrics.py) is not a clean git commit")
     assert refused.stderr.count("\n") == 1 and not (folder / runfiles.METRICS).exists()  # before the simulation
     assert run(*args, cwd=clone).returncode == 0
-    assert runfiles.read_json(folder / runfiles.PROVENANCE)["git"] == {"commit": head, "dirty": True}
+    assert runfiles.read_json(folder / runfiles.PROVENANCE)["git"] == {"commit": head, "dirty": True,
+                                                                       "changed": ["flexlab/metrics.py"], "untracked": []}
     out = run("-m", "flexlab.publish", str(folder), "--to", str(tmp_path / "pub"), cwd=clone)
     assert out.returncode == 2 and f"{folder} was made from uncommitted code" in out.stderr
     assert not (tmp_path / "pub").exists()
