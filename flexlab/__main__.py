@@ -115,6 +115,13 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         if not sweeping and isinstance(err, CacheError):  # the compile cache's folder: the environment's fault
             print(f"flexlab: {err}", file=sys.stderr)
             sys.exit(2)
+        if (full := jobstate.disk_full(err)) is not None:  # the job folder's disk: the environment's fault
+            line = jobstate.record_full_disk(folder, full, sweeping, cfg=typed,
+                                             wall_time_s=time.perf_counter() - start, overrides=overrides)
+            print(f"flexlab: {line}", file=sys.stderr)
+            if not sweeping:
+                sys.exit(2)
+            return
         if not sweeping or typed is None:
             raise
         message = jobstate.exception_message(err)
@@ -184,6 +191,11 @@ def _entry_with_one_line_errors() -> None:
     try:
         entry()
     except Exception as err:  # noqa: BLE001 - configuration errors become one line, the rest propagate
+        if (full := jobstate.disk_full(err)) is not None:  # Hydra's own files (a sweep's multirun.yaml)
+            where = f" {full.filename}" if full.filename else ""
+            print(f"flexlab: cannot write{where}: {os.strerror(full.errno).lower()}; free some space there",
+                  file=sys.stderr)
+            sys.exit(2)
         line = one_line(err)
         if line is None:
             raise

@@ -45,6 +45,8 @@ def _child(parent: int, jobs, names, parents_ends) -> None:
     """Import matplotlib, wait for the run's figure arguments, draw, send the names back; without a job, end.
 
     The job is read by a thread from the start, so that the parent's send never waits for the imports.
+    A drawing that fails sends no names: the parent then draws the figures itself, and its error is the
+    run's (one message, not the child's traceback beside it).
     The parent's ends of both pipes are closed here first: a job pipe still open in this process
     would never end, and a released child would wait forever.
     """
@@ -58,7 +60,10 @@ def _child(parent: int, jobs, names, parents_ends) -> None:
 
     reader.join()
     if job:
-        names.send(_draw(*job[0]))
+        try:
+            names.send(_draw(*job[0]))
+        except Exception:  # noqa: BLE001 - a full disk, say: the parent draws again and says why, once
+            pass
     names.close()
 
 

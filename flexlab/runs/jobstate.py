@@ -23,6 +23,7 @@ leaves the old marker vouching for the new files.
 
 from __future__ import annotations
 
+import errno
 import sys
 import traceback
 from contextlib import contextmanager
@@ -34,6 +35,7 @@ from flexlab.runs import provenance, runfiles, runlock
 
 INVALID = "invalid"
 ERROR = "error"
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)  # a full disk, or the user's quota on it
 INCOMPLETE = "incomplete"
 MISSING = "missing"
 STALE = "stale"
@@ -88,3 +90,32 @@ def record_provenance(folder: Path, cfg: FlexlabConfig | None, *, complete: bool
     record = provenance.provenance(cfg, complete=complete, wall_time_s=wall_time_s, seeds=seeds,
                                    overrides=overrides, status=status)
     runfiles.write_json(runfiles.RunFolder(Path(folder)).provenance, record)
+
+
+def disk_full(err: BaseException) -> OSError | None:
+    """The full-disk error behind ``err`` (itself, or what it was raised from), else None."""
+    seen: set[int] = set()
+    while err is not None and id(err) not in seen:
+        seen.add(id(err))
+        if isinstance(err, OSError) and err.errno in DISK_FULL:
+            return err
+        err = err.__cause__ or err.__context__
+    return None
+
+
+def full_disk_line(folder: Path, err: OSError, sweeping: bool = False) -> str:
+    """One line for a job that met a full disk: the folder, the cause in the OS's words, what to do."""
+    cause = "no space left on device" if err.errno == errno.ENOSPC else "disk quota exceeded"
+    what, key = ("sweep job folder", "hydra.sweep.dir") if sweeping else ("run folder", "hydra.run.dir")
+    return f"cannot write the {what} {folder}: {cause}; free some space there, or choose another {key}"
+
+
+def record_full_disk(folder: Path, err: OSError, sweeping: bool = False, **record: Any) -> str:
+    """Record a full disk as the job's failure, if the small files still fit (what the job was writing
+    when the disk filled was removed, its temporary file with it); the one line either way."""
+    line = full_disk_line(Path(folder), err, sweeping)
+    try:
+        record_failure(folder, ERROR, line, **record)
+    except OSError:
+        pass  # nothing fits: the folder has no provenance, so it never reads as a result
+    return line

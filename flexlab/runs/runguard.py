@@ -7,7 +7,7 @@ overwrote the first one's records.  These checks therefore run in the Hydra
 callback that comes before all that (``hydra.callbacks.run_guard`` in
 ``conf/config.yaml``); each failure is one line naming the folder, exit status 2:
 
-- ``on_run_start``: the run folder is writable and no other process holds it;
+- ``on_run_start``: the run folder is writable (its disk not full) and no other process holds it;
   it is then locked for the whole run (:mod:`flexlab.runs.runlock`) and the
   temporary files a killed run left there are removed.  With
   ``run.publish=true`` the publish folder must be writable and the source one
@@ -31,7 +31,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from flexlab.runs import publish, runfiles, runlock
+from flexlab.runs import jobstate, publish, runfiles, runlock
 
 UNIQUE = "flexlab.unique"
 
@@ -51,12 +51,24 @@ def refuse(message: str) -> None:
     sys.exit(2)
 
 
+MIN_FREE_BYTES = 64 * 1024  # less free space than Hydra's own files of a run take: the disk is full
+
+
 def writable(folder: Path, what: str) -> None:
-    """Exit 2 naming ``folder`` unless files can be created in it."""
+    """Exit 2 naming ``folder`` unless files can be created in it and its disk is not full (Hydra writes
+    its files there next, and not atomically: a full disk left an empty ``multirun.yaml``)."""
     try:
         runfiles.check_writable(folder)
     except OSError as err:
         refuse(f"cannot write the {what} {folder}: {err.strerror or err}")
+    existing = Path(folder).absolute()
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    disk = os.statvfs(existing)
+    if disk.f_bavail * disk.f_frsize < MIN_FREE_BYTES:
+        key = "hydra.sweep.dir" if "sweep" in what else "hydra.run.dir"
+        refuse(f"cannot write the {what} {folder}: no space left on device; free some space there, or choose "
+               f"another {key}")
 
 
 def publish_allowed(target: str | None) -> None:
@@ -83,6 +95,10 @@ class RunGuard(Callback):
             self._lock = runlock.FolderLock(folder).acquire()
         except runlock.FolderBusy as busy:
             refuse(f"{busy}; wait for it or choose another hydra.run.dir")
+        except OSError as err:  # Hydra would take a callback's error for a warning and go on writing
+            if (full := jobstate.disk_full(err)) is None:
+                raise
+            refuse(jobstate.full_disk_line(folder, full))
         runfiles.remove_stale_tmp(folder)
         if OmegaConf.select(config, "run.publish", default=False):
             publish_allowed(publish.declared_target(config))
