@@ -46,6 +46,7 @@ import numpy as np
 
 from flexlab.config.schema import SimConfig
 from flexlab.model.sampling import SampledScenario
+from flexlab.registry.rules import ConfigError
 from flexlab.sim.divergence import Crossing, crossing, first_divergence, state_bounds
 from flexlab.sim.fastcall import BufferedCall
 from flexlab.sim.integrator import Integrator, LoopSolver, Trajectory
@@ -88,6 +89,19 @@ class Sampled(Integrator):
         return SampledSolver(self, loop, sim_cfg, grid)
 
 
+def _segment_solver(inner: Integrator, scenario: SampledScenario, segment: PlantSegment, cfg: SimConfig,
+                    grid: np.ndarray) -> LoopSolver:
+    """The plant's solver between samples; a method the machine cannot run is refused under the key that
+    chose it (``scenario.segment_integrator``, unless it is null and ``sim.integrator`` chose)."""
+    try:
+        return inner.build(segment, cfg, grid)
+    except ConfigError as err:
+        if scenario.segment_integrator is None or err.key != "sim.integrator":
+            raise
+        raise ConfigError("scenario.segment_integrator", err.value,
+                          err.allowed.replace("use sim.integrator =", "use scenario.segment_integrator =")) from None
+
+
 class SampledSolver(LoopSolver):
     """The loop's parts bound to a sample rate, a quantiser, a hold and the inner method's plant solver."""
 
@@ -116,7 +130,7 @@ class SampledSolver(LoopSolver):
                                [s.name for s in plant_states], tuple(s.group for s in plant_states))
         step = self.h / substeps
         inner_cfg = dataclasses.replace(cfg, T=self.h, dt=step, chunk_s=self.h)
-        self.segment = method.inner.build(segment, inner_cfg, np.arange(substeps + 1) * step)
+        self.segment = _segment_solver(method.inner, scenario, segment, inner_cfg, np.arange(substeps + 1) * step)
         self.compiled = self.segment.compiled
 
         # One sample of the estimator and controller: (t_k, x_k, ξ_k, y_k, u_(k-1)) -> [u_k, u_held, ξ_(k+1)]

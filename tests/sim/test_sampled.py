@@ -169,3 +169,15 @@ def test_the_plant_between_samples_is_integrated_by_the_segment_integrator(user_
                                           "scenario.segment_integrator=null"))
     assert isinstance(method(own, "bdf").inner, BDF)
     assert isinstance(method(build_closed_loop(linear_config(user_conf)), "bdf"), BDF)  # continuous: itself
+
+
+@pytest.mark.parametrize("overrides, key", [((), "scenario.segment_integrator"),
+                                            (("scenario.segment_integrator=null", "sim.integrator=bdf"),
+                                             "sim.integrator")])
+def test_a_compiled_segment_method_without_a_compiler_names_the_key_that_chose_it(monkeypatch, overrides, key):
+    cfg = _paper("sim.T=0.2", "metrics.final_window_s=0.1", "scenario=sampled", *overrides)
+    loop = build_closed_loop(cfg)
+    monkeypatch.setenv("CC", "")
+    with pytest.raises(config.ConfigError) as err:
+        Simulator(loop, cfg.sim)
+    assert err.value.key == key and f"use {key} = cvodes" in str(err.value) and "no C compiler" in str(err.value)
