@@ -8,8 +8,9 @@ simulation, one sweep job), chosen well below what any unit costs on a fast mach
 is a lower bound and a refused job would certainly take longer.  Two budgets bound the estimates:
 
 - ``run.time_budget_s``: the time one job (a run, a study, a sweep) may be estimated to take;
-- ``sim.memory_budget_mib``: the memory one job may be estimated to hold (also the output grid's
-  and the noise samples' budget, checked by :mod:`flexlab.sim.closed_loop`).
+- ``sim.memory_budget_mib``: the memory one job may be estimated to hold: a Monte Carlo job's drawn
+  samples and its local worker processes (also the output grid's and the noise samples' budget,
+  checked by :mod:`flexlab.sim.closed_loop`).
 
 A refusal is a :class:`ConfigError` naming the key, the estimate and the budget, e.g.
 ``scenario.rate_hz = 1e+09 is invalid: needs at least 2e+04 s for 2e+09 controller samples ... beyond
@@ -26,6 +27,8 @@ SIMULATION_FLOOR_S = 1e-3  # one simulation of a loop (a Monte Carlo sample, a t
 SWEEP_JOB_FLOOR_S = 0.05  # one job of a sweep (composing its config and writing its folder)
 # The least memory one drawn Monte Carlo sample holds before it is simulated [bytes].
 SAMPLE_BYTES = 200
+# The least memory one worker process of a local Monte Carlo job holds (Python, NumPy, CasADi, its loop) [bytes].
+WORKER_BYTES = 50 * 2**20
 
 
 def check_time(budget_s: float, key: str, value, units: float, what: str, floor_s: float) -> None:

@@ -20,7 +20,7 @@ import re
 from typing import Any
 
 from flexlab.config import schema as S
-from flexlab.config.budget import SAMPLE_BYTES, SIMULATION_FLOOR_S, check_memory, check_time
+from flexlab.config.budget import SAMPLE_BYTES, SIMULATION_FLOOR_S, WORKER_BYTES, check_memory, check_time
 from flexlab.registry import INTEGRATORS, SCENARIOS
 from flexlab.registry.rules import (
     ConfigError,
@@ -205,6 +205,9 @@ def check_budgets(cfg: S.FlexlabConfig) -> None:
             "Monte Carlo samples"
         check_memory(memory_mib, "montecarlo.samples", mc.samples, total, what, SAMPLE_BYTES)
         check_time(time_s, "montecarlo.samples", mc.samples, total, f"simulations of {what}", SIMULATION_FLOOR_S)
+        if mc.backend == "local":  # at most one worker per sample (flexlab.jobs.montecarlo.runner)
+            check_memory(memory_mib, "montecarlo.workers", mc.workers, min(mc.workers, total),
+                         "worker processes (at most one per sample)", WORKER_BYTES)
     if cfg.tune is not None:
         check_time(time_s, "tune.trials", cfg.tune.trials, cfg.tune.trials, "tuning trials",
                    SIMULATION_FLOOR_S)

@@ -23,6 +23,7 @@ def typed(experiment: str, *overrides: str):
     ("montecarlo", ["montecarlo.samples=1000000000"], "montecarlo.samples", "sim.memory_budget_mib = 2048"),
     ("montecarlo", ["montecarlo.samples=10000000", "sim.memory_budget_mib=1e9"], "montecarlo.samples",
      "run.time_budget_s = 3600"),
+    ("montecarlo", ["montecarlo.workers=1000"], "montecarlo.workers", "sim.memory_budget_mib = 2048"),
     ("tune", ["tune.trials=100000000"], "tune.trials", "run.time_budget_s = 3600"),
     ("fair_comparison", ["fair.trials=100000000"], "fair.trials", "run.time_budget_s = 3600"),
 ])
