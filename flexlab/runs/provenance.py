@@ -17,8 +17,11 @@ patches a metric is code the result came from.
 
 Nothing in a record names a path of the machine it was made on: the command
 line's program and the plugins' files are named relative to the checkout (or
-by their file name alone when outside it), so a committed report's provenance
-is the same wherever it was made.
+by their file name alone when outside it), and the output folders given on
+the command line (``hydra.run.dir``, ``hydra.sweep.dir``) are recorded as a
+placeholder, so a committed report's provenance is the same wherever it was
+made.  (A path the user gives as an input, e.g. ``comparison.tuned_gains``,
+is recorded as given: it is part of the question.)
 """
 
 from __future__ import annotations
@@ -129,9 +132,13 @@ def git_state(root: Path = SOURCE_ROOT) -> dict[str, Any]:
             "changed": changed, "untracked": untracked}
 
 
+OUTPUT_FOLDERS = {"hydra.run.dir": "<run folder>", "hydra.sweep.dir": "<sweep folder>"}  # where, not what
+
+
 def portable_argv(argv: list[str], root: Path = SOURCE_ROOT) -> list[str]:
-    """The command line with the program named relative to the checkout (or by its file name outside it):
-    the absolute path of ``flexlab/__main__.py`` names the machine, not the command."""
+    """The command line with the program named relative to the checkout (or by its file name outside it)
+    and the output folders' values replaced by a placeholder: the absolute path of ``flexlab/__main__.py``
+    and the folder a result was written to name the machine, not the command that made the result."""
     if not argv:
         return []
     program = Path(argv[0])
@@ -139,7 +146,13 @@ def portable_argv(argv: list[str], root: Path = SOURCE_ROOT) -> list[str]:
         resolved = program.resolve()
         inside = resolved.is_relative_to(root.resolve())
         program = resolved.relative_to(root.resolve()) if inside else Path(program.name)
-    return [program.as_posix(), *argv[1:]]
+    return [program.as_posix(), *(_portable_argument(a) for a in argv[1:])]
+
+
+def _portable_argument(argument: str) -> str:
+    key, equals, _ = argument.partition("=")
+    bare = key.lstrip("+~")
+    return f"{key}={OUTPUT_FOLDERS[bare]}" if equals and bare in OUTPUT_FOLDERS else argument
 
 
 def provenance(cfg: FlexlabConfig | None, *, complete: bool, wall_time_s: float,

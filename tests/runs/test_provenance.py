@@ -105,6 +105,8 @@ def test_the_program_is_named_relative_to_the_checkout():
     assert provenance.portable_argv([str(main), "+experiment=paper"]) == ["flexlab/__main__.py", "+experiment=paper"]
     assert provenance.portable_argv(["/opt/elsewhere/bin/flexlab", "x=1"]) == ["flexlab", "x=1"]
     assert provenance.portable_argv(["-c"]) == ["-c"]
+    assert provenance.portable_argv([str(main), "hydra.run.dir=/tmp/x", "+hydra.sweep.dir=s", "a.dir=/y"]) == [
+        "flexlab/__main__.py", "hydra.run.dir=<run folder>", "+hydra.sweep.dir=<sweep folder>", "a.dir=/y"]
     assert publish.published_from(Path("/somewhere/experiments/runs/2026_paper_1-ab")) == "2026_paper_1-ab"
 
 
@@ -148,7 +150,7 @@ def test_a_fresh_run_and_publish_name_no_path_of_the_machine(clone, head, tmp_pa
     assert published.returncode == 0, published.stderr
     record = runfiles.read_json(tmp_path / "pub" / runfiles.PROVENANCE)
     assert record["published_from"] == folder.name and record["git"] == {"commits": [head], "dirty": False}
-    assert record["source_provenance"]["argv"][0] == "flexlab/__main__.py"
+    assert record["source_provenance"]["argv"] == ["flexlab/__main__.py", *SHORT]
     assert machine_paths(record) == []
     assert porcelain(clone) == ""
 

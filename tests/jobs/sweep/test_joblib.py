@@ -85,7 +85,7 @@ def test_provenance_of_a_job(sweep):
     assert record["config_hash"] == provenance.config_hash(cfg) == jobs[5].complete_hash()
     assert record["complete"] is True and record["status"] == "ok" and record["wall_time_s"] > 0
     assert record["packages"]["casadi"] and record["packages"]["python"]
-    assert set(record["git"]) == {"commit", "dirty"}
+    assert set(record["git"]) == {"commit", "dirty", "changed", "untracked"} and record["plugins"] == []
     invalid = runfiles.read_json(jobs[0].provenance)
     assert invalid["complete"] is False and jobs[0].complete_hash() is None
 
