@@ -74,7 +74,7 @@ class SimConfig:
     compile: str = "auto"
     # Memory a job may hold for its output grid (states and logged signals), its sensor-noise samples
     # and a Monte Carlo job's drawn samples; a horizon, grid, noise step or sample count beyond it is
-    # refused before the simulation [MiB] (flexlab.config.budget).
+    # refused before the simulation [MiB] (flexlab.registry.budget).
     memory_budget_mib: float = 2048.0
     # null, or an integrator that repeats the run at rtol / 100, atol / 100: every claim judged again
     # and the headline metrics compared (flexlab.claims.crosscheck); a verdict that differs is "fragile".
@@ -156,7 +156,7 @@ class RunConfig:
     resume: bool = True
     # The time a job (a run, a study, a sweep) may be estimated to take: a sample rate, a number of
     # samples, trials or sweep jobs whose least cost exceeds it is refused before any work [s]
-    # (flexlab.config.budget).  Not part of the config hash: it decides whether a job runs, not its result.
+    # (flexlab.registry.budget).  Not part of the config hash: it decides whether a job runs, not its result.
     time_budget_s: float = 3600.0
 
 

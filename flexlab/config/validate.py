@@ -20,8 +20,8 @@ import re
 from typing import Any
 
 from flexlab.config import schema as S
-from flexlab.config.budget import SAMPLE_BYTES, SIMULATION_FLOOR_S, WORKER_BYTES, check_memory, check_time
 from flexlab.registry import INTEGRATORS, SCENARIOS
+from flexlab.registry.budget import SAMPLE_BYTES, SIMULATION_FLOOR_S, WORKER_BYTES, check_memory, check_time
 from flexlab.registry.rules import (
     ConfigError,
     Rule,
@@ -195,7 +195,7 @@ def check_specs(cfg: S.FlexlabConfig) -> None:
 
 def check_budgets(cfg: S.FlexlabConfig) -> None:
     """The job's size-driving keys within ``run.time_budget_s`` and ``sim.memory_budget_mib``
-    (:mod:`flexlab.config.budget`); the sampled scenario's rate is its kind's check, the sweep's size the
+    (:mod:`flexlab.registry.budget`); the sampled scenario's rate is its kind's check, the sweep's size the
     sweeper's (:mod:`flexlab.jobs.sweep.plan`), the output grid the loop's (:mod:`flexlab.sim.closed_loop`)."""
     time_s, memory_mib = cfg.run.time_budget_s, cfg.sim.memory_budget_mib
     if cfg.montecarlo is not None:

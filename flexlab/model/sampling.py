@@ -12,10 +12,10 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
-from flexlab.config.budget import SAMPLE_FLOOR_S, check_time
 from flexlab.model.reference import highest_frequency
 from flexlab.model.scenario import Scenario
 from flexlab.registry import INTEGRATORS, register_scenario
+from flexlab.registry.budget import SAMPLE_FLOOR_S, check_time
 from flexlab.registry.rules import ConfigError, Rule, positive
 
 

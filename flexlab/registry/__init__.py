@@ -36,7 +36,8 @@ and ``import flexlab`` stays light.  A user's modules are named in
 ``flexlab.plugins``; :func:`load_plugins` imports them.
 
 This package sits below the configuration: it imports nothing of flexlab but
-its :mod:`~flexlab.registry.rules`; the kinds import it, and
+its :mod:`~flexlab.registry.rules` (and the budgets a kind's check may ask,
+:mod:`~flexlab.registry.budget`, build on those rules); the kinds import it, and
 :mod:`flexlab.config` composes and validates by asking it.
 """
 

@@ -3,12 +3,17 @@ the estimate and the budget; the same job within a raised budget is accepted."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
-from flexlab.config import ConfigError, to_typed, compose
-from flexlab.config.budget import SAMPLE_FLOOR_S, SIMULATION_FLOOR_S, SWEEP_JOB_FLOOR_S
+from flexlab.config import ConfigError, compose, to_typed
 from flexlab.jobs.sweep import plan
+from flexlab.registry.budget import SAMPLE_FLOOR_S, SIMULATION_FLOOR_S, SWEEP_JOB_FLOOR_S
+from tests.support import ROOT
+from tests.support.cli import run_flexlab
 from tests.support.configs import paper_config
 
 SHORT = ("sim.T=2", "metrics.final_window_s=1")
@@ -81,3 +86,19 @@ def test_a_sweep_within_its_budget_passes():
     plan.check_size(_overrides(f"controller.c1=range(0,{jobs})"), 3600.0)
     with pytest.raises(ConfigError):
         plan.check_size(_overrides(f"controller.c1=range(0,{jobs + 1})"), 3600.0)
+
+
+@pytest.mark.slow
+def test_from_the_command_line_a_refusal_is_one_line_before_any_work(tmp_path):
+    sweep = subprocess.run([sys.executable, "-m", "flexlab", "-m", "+experiment=paper", *SHORT,
+                            "controller.c1=range(0,1000000000)", "controller.c2=1,2",
+                            f"hydra.sweep.dir={tmp_path / 'sweep'}"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=120)
+    assert sweep.returncode == 2 and sweep.stderr == (
+        "flexlab: invalid configuration: controller.c1 = 'range(0,1000000000)' is invalid: needs at least 1e+08 s "
+        "for 2e+09 sweep jobs (1000000000 × 2) (at least 0.05 s each), beyond run.time_budget_s = 3600 (raise it "
+        "to run anyway)\n")
+    assert not (tmp_path / "sweep").exists()
+    # The run would take hours: refused, it ends within run_flexlab's timeout.
+    run = run_flexlab("+experiment=paper", *SHORT, "scenario=sampled", "scenario.rate_hz=1e9", run_dir=tmp_path / "run")
+    assert run.returncode == 2 and run.stderr.count("\n") == 1 and "scenario.rate_hz" in run.stderr

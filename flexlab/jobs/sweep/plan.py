@@ -27,8 +27,8 @@ from hydra.core.override_parser.types import ChoiceSweep, Override, RangeSweep
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 import flexlab.config as flexlab_config
-from flexlab.config.budget import SWEEP_JOB_FLOOR_S, check_time
 from flexlab.config.errors import one_line
+from flexlab.registry.budget import SWEEP_JOB_FLOOR_S, check_time
 from flexlab.runs import runfiles
 from flexlab.runs.provenance import config_hash
 from flexlab.system import resolve
