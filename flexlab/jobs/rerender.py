@@ -12,6 +12,7 @@ reports, is one line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from flexlab.jobs.run.readback import KIND_WORDS, LoadError, load, write_csv
 from flexlab.jobs.sweep.aggregate import sweep_table
 from flexlab.jobs.sweep.report import PRIMARY_METRIC, write_sweep_report
 from flexlab.registry import PluginError
-from flexlab.runs import publish, runfiles, runlock
+from flexlab.runs import jobstate, publish, runfiles, runlock
 
 RERENDERED = ("Re-rendered from this folder's files by `python -m flexlab.rerender`; the timing table holds what "
               "the files record (the simulation's and the whole job's wall time).")
@@ -94,6 +95,12 @@ def main(argv: list[str] | None = None) -> int:
             raise Refused(f"{folder} is {what}; python -m flexlab.rerender re-renders runs and sweeps")
     except (Refused, FileNotFoundError, PluginError) as err:
         print(f"flexlab.rerender: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a full disk: the environment's fault, said in one line (each file is atomic)
+        if (full := jobstate.disk_full(err)) is None:
+            raise
+        print(f"flexlab.rerender: cannot write {folder}: {os.strerror(full.errno).lower()}; free some space there",
+              file=sys.stderr)
         return 2
     if args.publish is not None:
         try:

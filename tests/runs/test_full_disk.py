@@ -73,3 +73,17 @@ def test_a_full_disk_is_refused_before_anything_is_written(tmp_path):
                                timeout=120)
         assert (sweep.returncode, sweep.stderr) == (2, line(disk / "sweep", "sweep folder", "hydra.sweep.dir"))
         assert sorted(p.name for p in disk.iterdir()) == ["ballast"]
+
+
+@pytest.mark.slow
+def test_rerendering_onto_a_full_disk_is_one_line(tmp_path):
+    with tmpfs(tmp_path / "disk", "4m") as disk:
+        folder = disk / "run"
+        made = run_flexlab(*SHORT, "run.figures=false", run_dir=folder)
+        assert made.returncode == 0, made.stderr
+        fill(disk)
+        out = subprocess.run([sys.executable, "-m", "flexlab.rerender", str(folder)], cwd=ROOT, capture_output=True,
+                             text=True, timeout=120)
+        assert (out.returncode, out.stderr) == (
+            2, f"flexlab.rerender: cannot write {folder}: no space left on device; free some space there\n")
+        assert leftovers(folder) == [] and runfiles.RunFolder(folder).complete_hash() is not None
