@@ -15,6 +15,7 @@ and published when asked, by :mod:`flexlab.jobs.sweep.callback`.
 from __future__ import annotations
 
 import gc
+import multiprocessing
 import os
 import sys
 import time
@@ -34,7 +35,7 @@ from flexlab.jobs.base import Job
 from flexlab.jobs.kinds import kind_of
 from flexlab.registry import PluginError, load_plugins
 from flexlab.report import figure_process
-from flexlab.runs import jobstate, publish, runguard
+from flexlab.runs import jobstate, publish, runfiles, runguard
 from flexlab.sim.cache import CacheError
 from flexlab.system import resolve
 
@@ -116,6 +117,8 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
             print(f"flexlab: {err}", file=sys.stderr)
             sys.exit(2)
         if (full := jobstate.disk_full(err)) is not None:  # the job folder's disk: the environment's fault
+            end_helpers()
+            runfiles.remove_stale_tmp(folder)  # what they were writing: no writer of this folder is left
             line = jobstate.record_full_disk(folder, full, sweeping, cfg=typed,
                                              wall_time_s=time.perf_counter() - start, overrides=overrides)
             print(f"flexlab: {line}", file=sys.stderr)
@@ -138,6 +141,13 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         except publish.PublishError as err:
             print(f"flexlab: not published: {err}", file=sys.stderr)
             sys.exit(2)
+
+
+def end_helpers() -> None:
+    """End the processes this job forked (the figures' drawer), so that none is left writing its folder."""
+    for child in multiprocessing.active_children():
+        child.terminate()
+        child.join()
 
 
 def entry() -> None:
