@@ -15,6 +15,7 @@ and published when asked, by :mod:`flexlab.jobs.sweep.callback`.
 from __future__ import annotations
 
 import gc
+import multiprocessing
 import os
 import sys
 import time
@@ -32,9 +33,9 @@ from flexlab.config.schema import FlexlabConfig
 from flexlab.jobs import usage
 from flexlab.jobs.base import Job
 from flexlab.jobs.kinds import kind_of
-from flexlab.registry import load_plugins
+from flexlab.registry import PluginError, load_plugins
 from flexlab.report import figure_process
-from flexlab.runs import jobstate, publish, runguard
+from flexlab.runs import jobstate, publish, runfiles, runguard
 from flexlab.sim.cache import CacheError
 from flexlab.system import resolve
 
@@ -52,7 +53,11 @@ def register_sweep_plugins() -> None:
         plugins.register(plugin)
 
 
-load_plugins()  # user plants and controllers, here and in every sweep worker that imports this module
+try:
+    load_plugins()  # user plants and controllers, here and in every sweep worker that imports this module
+except PluginError as _err:  # the environment names a module that is not there (or raises): one line, exit 2
+    print(f"flexlab: {_err}", file=sys.stderr)
+    sys.exit(2)
 register_sweep_plugins()
 # Every line out at once: a sweep worker (a loky process) may be ended without flushing a buffered stdout,
 # which lost the last job's "-> folder" line under load.
@@ -111,6 +116,15 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         if not sweeping and isinstance(err, CacheError):  # the compile cache's folder: the environment's fault
             print(f"flexlab: {err}", file=sys.stderr)
             sys.exit(2)
+        if (full := jobstate.disk_full(err)) is not None:  # the job folder's disk: the environment's fault
+            end_helpers()
+            runfiles.remove_stale_tmp(folder)  # what they were writing: no writer of this folder is left
+            line = jobstate.record_full_disk(folder, full, sweeping, cfg=typed,
+                                             wall_time_s=time.perf_counter() - start, overrides=overrides)
+            print(f"flexlab: {line}", file=sys.stderr)
+            if not sweeping:
+                sys.exit(2)
+            return
         if not sweeping or typed is None:
             raise
         message = jobstate.exception_message(err)
@@ -127,6 +141,13 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         except publish.PublishError as err:
             print(f"flexlab: not published: {err}", file=sys.stderr)
             sys.exit(2)
+
+
+def end_helpers() -> None:
+    """End the processes this job forked (the figures' drawer), so that none is left writing its folder."""
+    for child in multiprocessing.active_children():
+        child.terminate()
+        child.join()
 
 
 def entry() -> None:
@@ -180,6 +201,11 @@ def _entry_with_one_line_errors() -> None:
     try:
         entry()
     except Exception as err:  # noqa: BLE001 - configuration errors become one line, the rest propagate
+        if (full := jobstate.disk_full(err)) is not None:  # Hydra's own files (a sweep's multirun.yaml)
+            where = f" {full.filename}" if full.filename else ""
+            print(f"flexlab: cannot write{where}: {os.strerror(full.errno).lower()}; free some space there",
+                  file=sys.stderr)
+            sys.exit(2)
         line = one_line(err)
         if line is None:
             raise

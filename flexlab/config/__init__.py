@@ -18,6 +18,7 @@ from hydra import initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from flexlab.config import booleans
 from flexlab.config.location import conf_dir
 from flexlab.config.schema import FlexlabConfig
 from flexlab.config.store import register
@@ -28,6 +29,7 @@ from flexlab.registry.rules import ConfigError
 CONF_DIR: Path = conf_dir()  # conf/ of the source tree, or the installed package flexlab.conf
 
 register()
+booleans.install()
 
 
 def to_typed(cfg: DictConfig) -> FlexlabConfig:
