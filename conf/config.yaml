@@ -14,8 +14,10 @@ defaults:
 
 hydra:
   # <pid>-<4 hex digits> (flexlab.runs.runguard): runs started in the same second never share a folder.
+  # A run's name: run.name, then the options the command line chose (controller=eso: paper_eso;
+  # flexlab.runs.naming).  A sweep's folder keeps run.name: each job resolves it again with its own options.
   run:
-    dir: experiments/runs/${now:%Y-%m-%d_%H-%M-%S}_${run.name}_${flexlab.unique:}
+    dir: experiments/runs/${now:%Y-%m-%d_%H-%M-%S}_${flexlab.name:${run.name},${hydra.overrides.task}}_${flexlab.unique:}
   sweep:
     dir: experiments/sweeps/${now:%Y-%m-%d_%H-%M-%S}_${run.name}_${flexlab.unique:}
     subdir: ${hydra.job.num}

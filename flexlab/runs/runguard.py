@@ -17,7 +17,8 @@ callback that comes before all that (``hydra.callbacks.run_guard`` in
 
 The ``${flexlab.unique:}`` resolver gives default folder names a suffix (pid
 and four random hex digits, fixed for the process): two runs started in the
-same second with the same ``run.name`` never share a folder.
+same second with the same ``run.name`` never share a folder; ``${flexlab.name:...}`` names the run by what
+it runs (:mod:`flexlab.runs.naming`).
 """
 
 from __future__ import annotations
@@ -31,15 +32,18 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from flexlab.runs import publish, runfiles, runlock
+from flexlab.runs import naming, publish, runfiles, runlock
 
 UNIQUE = "flexlab.unique"
 
 
 def register_resolver() -> None:
-    """``${flexlab.unique:}``; cached, so every resolution in a run and its sweep's jobs agree."""
+    """``${flexlab.unique:}`` (cached, so every resolution in a run and its sweep's jobs agree) and
+    ``${flexlab.name:RUN_NAME,OVERRIDES}``."""
     if not OmegaConf.has_resolver(UNIQUE):
         OmegaConf.register_new_resolver(UNIQUE, lambda: f"{os.getpid()}-{secrets.token_hex(2)}", use_cache=True)
+    if not OmegaConf.has_resolver(naming.NAME):
+        OmegaConf.register_new_resolver(naming.NAME, naming.folder_name)
 
 
 register_resolver()
