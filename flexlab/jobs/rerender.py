@@ -5,7 +5,10 @@ A run folder (``config.yaml``, ``timeseries.parquet``, ...): its figures and
 ``flexlab.load``), figures included even if the run was made with
 ``run.figures=false``; ``--csv`` also writes ``timeseries.csv``.  A sweep
 folder (``multirun.yaml``, ``0/``, ``1/``, ...): its comparison report, table and
-figures, jobs ranked by ``--primary``.  Anything else, or a metric no job
+figures, jobs ranked by ``--primary``.  A comparison folder (``comparison.json``): every variant's run
+folder as a run, then the comparison's figures and report from the variants and ``comparison.json``
+(a comparison per scenario: each scenario's; the overview across scenarios is left as the job wrote it).
+Anything else, or a metric no job
 reports, is one line on stderr and exit status 2.
 """
 
@@ -17,6 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from flexlab.jobs.compare import readback as compare_readback
 from flexlab.jobs.run import simulate
 from flexlab.jobs.run.readback import KIND_WORDS, LoadError, load, write_csv
 from flexlab.jobs.sweep.aggregate import sweep_table
@@ -49,6 +53,41 @@ def rerender_run(folder: Path, csv: bool) -> list[Path]:
     return written
 
 
+def rerender_comparison(folder: Path) -> list[Path]:
+    """Re-render every variant of the comparison in ``folder``, then each comparison's figures and report."""
+    from flexlab.jobs.compare import report  # matplotlib: only a comparison's re-rendering pays for it
+
+    try:
+        with runlock.FolderLock(folder):
+            return _rerender_comparison(folder, report)
+    except runlock.FolderBusy as busy:
+        raise Refused(f"{busy}; try again when it is done") from None
+
+
+def _rerender_comparison(folder: Path, report) -> list[Path]:
+    written = [path for variant in compare_readback.variant_folders(folder) for path in rerender_run(variant, False)]
+    overrides = _recorded_overrides(folder)
+    for root in compare_readback.comparison_folders(folder):
+        try:
+            compared = compare_readback.load_comparison(root)
+        except LoadError as err:
+            raise Refused(str(err)) from None
+        files = runfiles.ComparisonFolder(root)
+        drawn = report.figures(compared)
+        written += [runfiles.write_figure(files.figures / name, fig) for name, fig in drawn.items()]
+        report.close(drawn)
+        text = report.markdown(compared, list(drawn), overrides)
+        title, _, rest = text.partition("\n")
+        written.append(runfiles.write_text(files.report, f"{title}\n\n> {RERENDERED}\n{rest}"))
+    return written
+
+
+def _recorded_overrides(folder: Path) -> list[str]:
+    """The overrides the job's ``provenance.json`` recorded (none if it has none)."""
+    record = runfiles.RunFolder(folder).provenance
+    return list(runfiles.read_json(record).get("overrides") or []) if record.exists() else []
+
+
 def check_primary(sweep_dir: Path, primary: str) -> None:
     """Refuse a ranking metric that no job of the sweep reports as a number."""
     table = sweep_table(sweep_dir)
@@ -61,7 +100,7 @@ def check_primary(sweep_dir: Path, primary: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     """``python -m flexlab.rerender``: re-render the folder the command line names; the exit status (2: refused)."""
     parser = argparse.ArgumentParser(prog="python -m flexlab.rerender", description=__doc__.split("\n\n")[0])
-    parser.add_argument("folder", type=Path, help="a run folder, or a multirun folder (multirun.yaml, 0/, 1/, ...)")
+    parser.add_argument("folder", type=Path, help="a run folder, a multirun folder (multirun.yaml, 0/, 1/, ...) or a comparison folder")
     parser.add_argument("--primary", default=None,
                         help=f"sweeps: the metric to rank jobs by, smaller is better (default {PRIMARY_METRIC})")
     parser.add_argument("--maximize", action="store_true", help="sweeps: larger primary metric is better")
@@ -85,12 +124,18 @@ def main(argv: list[str] | None = None) -> int:
                 check_primary(folder, args.primary)
             written = write_sweep_report(folder, args.primary or PRIMARY_METRIC, maximize=args.maximize)
             print(f"flexlab.rerender: {written.report}")
+        elif kind == runfiles.COMPARISON_JOB:
+            if args.primary is not None or args.maximize or args.csv:
+                raise Refused(f"{folder} is a comparison folder: --primary, --maximize and --csv are for sweeps "
+                              "and runs (give a variant folder for --csv)")
+            for path in rerender_comparison(folder):
+                print(f"flexlab.rerender: {path}")
         else:
             if not folder.is_dir():
                 raise Refused(f"no such folder: {folder}")
             what = KIND_WORDS.get(kind) or ("neither a run folder (config.yaml, timeseries.parquet) nor a sweep "
                                             "folder (multirun.yaml, 0/, 1/, ...)")
-            raise Refused(f"{folder} is {what}; python -m flexlab.rerender re-renders runs and sweeps")
+            raise Refused(f"{folder} is {what}; python -m flexlab.rerender re-renders runs, sweeps and comparisons")
     except (Refused, FileNotFoundError) as err:
         print(f"flexlab.rerender: {err}", file=sys.stderr)
         return 2

@@ -1,5 +1,9 @@
 """A comparison's folder: each variant's run folder, the summary, the figures and the report.
 
+Each variant's folder is a complete run folder (``provenance.json`` last, its overrides the job's and the
+variant's), so ``flexlab.load``, ``python -m flexlab.rerender`` and ``python -m flexlab.runs`` read it as
+they read a run.
+
 Overlays of the tracking error and of u for every variant, the robustness
 plot (final-window max |s1| against the mismatch, per parameter), and one
 report: metrics table, claims P6–P8 with their numbers, law sizes, grid.
@@ -21,7 +25,7 @@ from flexlab.jobs.run import simulate  # noqa: E402
 from flexlab.report.claims_report import verdict_cell  # noqa: E402
 from flexlab.report.markdown import fmt, table  # noqa: E402
 from flexlab.report.run_report import configuration_section  # noqa: E402
-from flexlab.runs import runfiles  # noqa: E402
+from flexlab.runs import jobstate, runfiles  # noqa: E402
 
 _METRIC_COLUMNS = [
     ("status", "status"),
@@ -230,8 +234,13 @@ def markdown(comparison, figure_names: Iterable[str], overrides: Iterable[str] =
 def write(comparison: Comparison, folder: Path, overrides: Sequence[str] = ()) -> runfiles.ComparisonFolder:
     """Variant run folders, the summary JSON, the figures and the comparison report."""
     out = runfiles.ComparisonFolder(Path(folder))
-    for label, outcome in comparison.outcomes.items():
-        simulate.write(outcome, out.variant(label).root)
+    for variant in comparison.settings.variants:
+        outcome, root = comparison.outcomes[variant.label], out.variant(variant.label).root
+        mine = outcome.overrides or [*overrides, *variant.overrides]
+        jobstate.begin(root)
+        simulate.write(outcome, root, overrides=mine)
+        jobstate.record_provenance(root, outcome.cfg, complete=True, status=outcome.metrics["status"],
+                                   wall_time_s=sum(outcome.timings.values()), overrides=mine)
     runfiles.write_json(out.summary, summary(comparison))
     drawn = figures(comparison)
     for name, fig in drawn.items():
