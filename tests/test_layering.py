@@ -28,7 +28,7 @@ UNEXPLAINED_IMPORTS_ALLOWED = {
     "flexlab/claims/observer.py", "flexlab/config/__init__.py", "flexlab/config/errors.py",
     "flexlab/sim/result.py",
 }
-COMMANDS = {"flexlab.__main__", "flexlab.publish", "flexlab.rerender"}
+COMMANDS = {"flexlab.__main__", "flexlab.compare", "flexlab.publish", "flexlab.rerender", "flexlab.runs.__main__"}
 
 
 class Source:
