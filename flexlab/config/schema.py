@@ -150,6 +150,8 @@ class RunConfig:
     # sweep report is published (the callback's publish_dir), never a job.
     publish: bool = False
     figures: bool = True
+    # Lines on stderr saying what a long job is doing (a run's phase past a second, a search's trials).
+    progress: bool = True
     # In a multirun, skip a job whose folder already holds a complete result
     # for the same config hash (rerunning a killed sweep finishes it).
     resume: bool = True

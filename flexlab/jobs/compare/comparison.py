@@ -25,6 +25,7 @@ from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustne
 from flexlab.claims.crosscheck import crosscheck_sim, recheck
 from flexlab.config.schema import ComparisonConfig, FlexlabConfig
 from flexlab.config.validate import ConfigError
+from flexlab.jobs.phases import phase
 from flexlab.jobs.run import simulate
 from flexlab.metrics import compute_metrics
 from flexlab.sim.integrate import Simulator
@@ -110,13 +111,19 @@ def run(settings: ComparisonConfig, configs: dict[str, FlexlabConfig]) -> Compar
     check_variants(configs)
     timings: dict[str, float] = {}
     start = time.perf_counter()
-    outcomes = {label: simulate.execute(cfg) for label, cfg in configs.items()}
+    talk = next(iter(configs.values())).run.progress
+    outcomes = {}
+    for label, cfg in configs.items():
+        with phase(f"comparison: variant {label}", talk):
+            outcomes[label] = simulate.execute(cfg)
     timings["variants"] = time.perf_counter() - start
     start = time.perf_counter()
-    sizes = {label: law_sizes(o.cfg) for label, o in outcomes.items()}
+    with phase("comparison: measuring the laws' sizes (P6)", talk):
+        sizes = {label: law_sizes(o.cfg) for label, o in outcomes.items()}
     timings["law sizes (P6)"] = time.perf_counter() - start
     start = time.perf_counter()
-    grid = [row for label, o in outcomes.items() for row in robustness_grid(label, o, settings)]
+    with phase("comparison: robustness grid (P8)", talk):
+        grid = [row for label, o in outcomes.items() for row in robustness_grid(label, o, settings)]
     timings[f"robustness grid (P8, {sum(r['mismatch'] != 0 for r in grid)} runs)"] = time.perf_counter() - start
 
     claimed = next(iter(configs))

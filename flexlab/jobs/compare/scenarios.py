@@ -14,6 +14,7 @@ from flexlab.config.schema import ComparisonConfig, FlexlabConfig
 from flexlab.config.validate import ConfigError
 from flexlab.jobs.compare import comparison
 from flexlab.jobs.compare.comparison import Comparison
+from flexlab.jobs.phases import announce
 
 
 @dataclass
@@ -36,8 +37,10 @@ def run(settings: ComparisonConfig, configs: dict[str, dict[str, FlexlabConfig]]
         except ConfigError as err:
             raise ConfigError(f"scenario '{scenario}', {err.key}", err.value, err.allowed) from None
     timings, comparisons = {}, {}
-    for scenario, variants in configs.items():
+    for k, (scenario, variants) in enumerate(configs.items(), 1):
         start = time.perf_counter()
+        announce(f"scenario {scenario} ({k}/{len(configs)}): comparing {', '.join(variants)}",
+                 next(iter(variants.values())).run.progress)
         comparisons[scenario] = comparison.run(settings, variants)
         timings[f"scenario {scenario}"] = time.perf_counter() - start
     return ScenarioComparison(settings, comparisons, dict(gains or {}), timings)

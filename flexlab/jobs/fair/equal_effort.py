@@ -26,6 +26,7 @@ from flexlab.claims.comparison import p7_superiority
 from flexlab.config.schema import ComparisonVariant, FairCase, FairConfig, FlexlabConfig, TuneConfig
 from flexlab.config.validate import ConfigError, validate
 from flexlab.jobs.compare import comparison as compare
+from flexlab.jobs.phases import announce
 from flexlab.jobs.tune import search as tune
 
 Compose = Callable[[Sequence[str]], FlexlabConfig]
@@ -140,6 +141,8 @@ def run(settings: FairConfig, compose: Compose, folder: Path, overrides: Sequenc
             where = Path(folder) / case.spec.label / budget_label(budget)
             tunings = {}
             for label, cfg in case.variants.items():
+                announce(f"fair comparison: {case.spec.label} {budget_label(budget)} {label}: tuning "
+                         f"({settings.trials} trials)", cfg.run.progress)
                 tunings[label] = tune.run(tuning_config(cfg, settings, budget), where / "tuning" / label,
                                           evaluators[label])
                 log(f"{case.spec.label} {budget_label(budget)} {label}: {tune.summary_line(tunings[label])}")

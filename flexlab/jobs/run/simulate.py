@@ -20,6 +20,7 @@ from flexlab.claims import Claim, judge_run
 from flexlab.claims.crosscheck import CrossCheck, compare, crosscheck_sim
 from flexlab.claims.user_specs import compile_user_specs
 from flexlab.config.schema import FlexlabConfig
+from flexlab.jobs.phases import phase
 from flexlab.metrics import compute_metrics
 from flexlab.report.claims_report import crosscheck_section, observer_section, verdict_table
 from flexlab.report.figure_process import FigureProcess
@@ -64,23 +65,28 @@ def execute(cfg: FlexlabConfig, figures_to: Path | None = None) -> RunOutcome:
     by a forked process while the claims are judged (:mod:`flexlab.report.figure_process`);
     :func:`write` waits for them.
     """
+    talk = cfg.run.progress
     start = time.perf_counter()
-    loop = build_closed_loop(cfg)
-    compile_user_specs(cfg, loop.signal_names)  # a spec over a signal the loop does not log: refused before the run
-    simulator = Simulator(loop, cfg.sim)
+    with phase("building and compiling the closed loop", talk):
+        loop = build_closed_loop(cfg)
+        compile_user_specs(cfg, loop.signal_names)  # a spec over a signal the loop does not log: refused before the run
+        simulator = Simulator(loop, cfg.sim)
     built = time.perf_counter()
-    result = simulator.run()
-    metrics = compute_metrics(result, cfg, loop.layout)
+    with phase(f"simulating {cfg.sim.T:g} s ({cfg.sim.integrator})", talk):
+        result = simulator.run()
+        metrics = compute_metrics(result, cfg, loop.layout)
     timings = {"symbolic build + integrator setup": built - start, "simulation": result.wall_time_s}
     judged = time.perf_counter()
     figures = (FigureProcess(result, loop.layout, cfg.metrics.final_window_s, cfg.sim.T, figures_to)
                if figures_to is not None and cfg.run.figures else None)
-    claims = judge_run(cfg, loop, result, metrics)
+    with phase("judging the claims", talk):
+        claims = judge_run(cfg, loop, result, metrics)
     timings["claims"] = time.perf_counter() - judged
     checked = None
     if cfg.sim.crosscheck is not None:
         start = time.perf_counter()
-        checked, claims = cross_check(cfg, loop, metrics, claims)
+        with phase(f"cross-checking with {cfg.sim.crosscheck}", talk):
+            checked, claims = cross_check(cfg, loop, metrics, claims)
         timings[f"cross-check ({checked.integrator}, rtol {checked.rtol:g}) + its claims"] = time.perf_counter() - start
     return RunOutcome(cfg, loop, result, metrics, timings, claims, crosscheck=checked, figures=figures)
 
@@ -126,14 +132,17 @@ def render(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (), for
     cfg = outcome.cfg
     names: list[str] = []
     if figures and outcome.figures is not None:  # drawn since the simulation, by a forked process
-        names = outcome.figures.finish()
+        with phase("drawing the figures", cfg.run.progress):
+            names = outcome.figures.finish()
         outcome.timings["figures (forked, during the claims)"] = time.perf_counter() - outcome.figures.started
     elif figures:
         from flexlab.report import figures as figs  # matplotlib: only a run that draws pays for it
 
         start = time.perf_counter()
-        names = figs.write_figures(figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s,
-                                                    cfg.sim.T), run.figures, fork=fork_figures)
+        with phase("drawing the figures", cfg.run.progress):
+            names = figs.write_figures(figs.run_figures(outcome.result, outcome.loop.layout,
+                                                        cfg.metrics.final_window_s, cfg.sim.T),
+                                       run.figures, fork=fork_figures)
         outcome.timings["figures"] = time.perf_counter() - start
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
     report = run_report(cfg, outcome.metrics, names, outcome.timings, overrides, verdicts=verdicts,

@@ -23,18 +23,9 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
+from flexlab.jobs.phases import duration
 from flexlab.jobs.sweep.plan import planned_overrides
 from flexlab.runs import runfiles
-
-
-def duration(seconds: float) -> str:
-    """'42 s', '3 min 05 s', '2 h 10 min'."""
-    seconds = max(0, int(round(seconds)))
-    if seconds < 60:
-        return f"{seconds} s"
-    if seconds < 3600:
-        return f"{seconds // 60} min {seconds % 60:02d} s"
-    return f"{seconds // 3600} h {seconds % 3600 // 60:02d} min"
 
 
 def progress_line(sweep_dir: Path, now: float | None = None) -> str:

@@ -33,6 +33,8 @@ import pandas as pd
 
 from flexlab.config.schema import FlexlabConfig, SearchRange, TuneConfig
 from flexlab.config.validate import ConfigError, validate
+from flexlab.jobs.phases import phase
+from flexlab.jobs.tune import progress
 from flexlab.metrics import compute_metrics
 from flexlab.runs import runfiles
 from flexlab.runs.provenance import config_hash
@@ -151,7 +153,8 @@ def run(cfg: FlexlabConfig, folder: Path, evaluator: Evaluator | None = None) ->
     import optuna  # slow to import: only a tuning job pays for it
 
     settings = cfg.tune
-    evaluator = evaluator or Evaluator(cfg)
+    with phase("tuning: building and compiling the closed loop", cfg.run.progress):
+        evaluator = evaluator or Evaluator(cfg)
     search, budget = evaluator.search, settings.budget
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     Path(folder).mkdir(parents=True, exist_ok=True)
@@ -185,7 +188,8 @@ def run(cfg: FlexlabConfig, folder: Path, evaluator: Evaluator | None = None) ->
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     remaining = settings.trials - len(done)
     if remaining > 0:
-        study.optimize(objective, n_trials=remaining)
+        study.optimize(objective, n_trials=remaining, callbacks=[
+            progress.reporter(cfg.controller.name, settings.trials, choose, cfg.run.progress)])
     rows = [_row(t) for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE][:settings.trials]
     timings = {"loop build + integrator": evaluator.build_time_s, f"{remaining} trials": time.perf_counter() - start}
     return Tuning(cfg, settings, search, rows, choose(rows), timings)
