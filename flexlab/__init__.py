@@ -10,7 +10,7 @@ The package's layout is in docs/extending.md ("Where things live").
 
 __version__ = "0.1.0"
 
-_API = ("run", "load", "LoadError", "write_csv", "RunOutcome")
+_API = ("run", "load", "LoadError", "write_csv", "RunOutcome", "JobOutcome")
 
 
 def __getattr__(name: str):

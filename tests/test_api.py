@@ -119,12 +119,24 @@ def test_load_refuses_unfinished_runs_and_other_folders(written, tmp_path):
         flexlab.load(tmp_path / "nothing")
 
 
-@pytest.mark.parametrize("experiment, key", [("baselines", "comparison"), ("observer_check", "run.mode"),
-                                             ("montecarlo", "montecarlo"), ("tune", "tune"),
-                                             ("fair_comparison", "fair")])
-def test_run_refuses_jobs_that_are_not_one_simulation(experiment, key):
-    with pytest.raises(ConfigError, match=rf"^{re.escape(key)} = .* flexlab.run simulates one run"):
-        flexlab.run([f"+experiment={experiment}"])
+def test_run_gives_a_short_repr_and_a_notebook_summary(written):
+    outcome = written[0]
+    text = repr(outcome)
+    assert len(text) < 300 and text.startswith("RunOutcome(paper: ok, max_abs_s1_final=")
+    shown = outcome._repr_markdown_()
+    assert f"| final-window max \\|s1\\| [rad] | {outcome.metrics['max_abs_s1_final']:.4g} |" in shown
+    for claim in outcome.claims:
+        assert f"| {claim.id} | {claim.verdict.value} |" in shown
+        assert f"<td>{claim.id}</td><td>{claim.verdict.value}</td>" in outcome._repr_html_()
+
+
+def test_plot_gives_the_figures_the_run_folder_holds(written):
+    import matplotlib.pyplot as plt
+
+    figures = written[0].plot()
+    assert set(figures) == {p.name for p in (written[1] / runfiles.FIGURES).iterdir()}
+    assert all(isinstance(f, plt.Figure) for f in figures.values())
+    plt.close("all")
 
 
 def docs_blocks() -> list[str]:

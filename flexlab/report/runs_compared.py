@@ -12,12 +12,9 @@ files is one line and exit status 2, before anything is written.
 from __future__ import annotations
 
 import argparse
-import os
 import re
-import secrets
 import sys
 from dataclasses import dataclass
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +27,7 @@ import pandas as pd  # noqa: E402
 
 from flexlab.report.markdown import table  # noqa: E402
 from flexlab.runs import runfiles  # noqa: E402
+from flexlab.runs.naming import new_run_folder  # noqa: E402
 
 ABSENT = "(absent)"  # a key one run's config has and another's lacks
 _OUTPUT = re.compile(r"y(_\d+)?")  # y, or y_1, y_2 on an arm (flexlab.sim.closed_loop names them so)
@@ -156,12 +154,6 @@ def markdown(runs: list[RunFiles], figure_names: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def default_out() -> Path:
-    """A new folder under ``experiments/runs/``, named like a run's."""
-    stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
-    return Path("experiments/runs") / f"{stamp}_compare_{os.getpid()}-{secrets.token_hex(2)}"
-
-
 def compare(folders: list[Path], out: Path) -> Path:
     """Write the comparison of the runs in ``folders`` into ``out``; its report."""
     if len(folders) < 2:
@@ -190,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
                                                                "experiments/runs/)")
     args = parser.parse_args(argv)
     try:
-        report = compare(args.runs, args.out or default_out())
+        report = compare(args.runs, args.out or new_run_folder("compare"))
     except Refused as err:
         print(f"flexlab.compare: {err}", file=sys.stderr)
         return 2

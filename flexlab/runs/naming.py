@@ -5,11 +5,17 @@
 by every plant, scenario, observer, controller and reference option the command line chose with one value
 (``+experiment=paper controller=eso scenario=noise`` -> ``paper_noise_eso``).  A group swept over several
 values (``controller=eso,nn_dsc``) names the jobs, not the sweep folder, so it is left out.
+:func:`new_run_folder` gives the same name to what runs outside Hydra (``flexlab.run``'s jobs, the
+comparison of runs).
 """
 
 from __future__ import annotations
 
+import os
 import re
+import secrets
+from datetime import datetime
+from pathlib import Path
 from typing import Iterable
 
 NAME = "flexlab.name"
@@ -26,3 +32,12 @@ def folder_name(run_name: str, overrides: Iterable[str]) -> str:
             chosen[key] = value
     parts = [str(run_name)] + [chosen[g] for g in GROUPS if g in chosen and chosen[g] != run_name]
     return re.sub(r"[^A-Za-z0-9_.=-]", "-", "_".join(parts))
+
+
+RUNS = Path("experiments/runs")  # where conf/config.yaml puts a run (hydra.run.dir), relative to the working folder
+
+
+def new_run_folder(run_name: str, overrides: Iterable[str] = ()) -> Path:
+    """``experiments/runs/<date>_<time>_<name>_<pid>-<4 hex digits>``, as ``hydra.run.dir`` names a run."""
+    stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+    return RUNS / f"{stamp}_{folder_name(run_name, overrides)}_{os.getpid()}-{secrets.token_hex(2)}"

@@ -22,6 +22,7 @@ from flexlab.claims.user_specs import compile_user_specs
 from flexlab.config.schema import FlexlabConfig
 from flexlab.jobs.phases import phase
 from flexlab.metrics import compute_metrics
+from flexlab.report import outcome_summary
 from flexlab.report.claims_report import crosscheck_section, observer_section, verdict_table
 from flexlab.report.figure_process import FigureProcess
 from flexlab.report.run_report import config_yaml, run_report
@@ -30,12 +31,17 @@ from flexlab.sim import ClosedLoop, SimResult, build_closed_loop
 from flexlab.sim.integrate import Simulator
 
 if TYPE_CHECKING:
+    import matplotlib.pyplot as plt
     import pandas as pd
 
 
-@dataclass
+@dataclass(repr=False)
 class RunOutcome:
-    """One simulated run: config, loop, result, metrics and judged claims (``flexlab.run`` / ``flexlab.load``)."""
+    """One simulated run: config, loop, result, metrics and judged claims (``flexlab.run`` / ``flexlab.load``).
+
+    In a notebook it shows its status, headline metrics and verdicts (:mod:`flexlab.report.outcome_summary`);
+    :meth:`plot` draws the run's figures.
+    """
 
     cfg: FlexlabConfig
     loop: ClosedLoop
@@ -51,6 +57,25 @@ class RunOutcome:
     def frame(self) -> pd.DataFrame:
         """The time series: ``t`` and every logged signal, as ``timeseries.parquet`` holds it."""
         return self.result.frame()
+
+    def __repr__(self) -> str:
+        return outcome_summary.short_repr("RunOutcome", self.cfg.run.name, self.metrics["status"], self.metrics,
+                                          self.claims)
+
+    def _repr_markdown_(self) -> str:
+        return outcome_summary.markdown(f"flexlab run {self.cfg.run.name}", self.metrics["status"], self.metrics,
+                                        self.claims)
+
+    def _repr_html_(self) -> str:
+        return outcome_summary.as_html(f"flexlab run {self.cfg.run.name}", self.metrics["status"], self.metrics,
+                                       self.claims)
+
+    def plot(self) -> dict[str, plt.Figure]:
+        """The run's figures (the ones its folder's ``figures/`` holds), by file name, as matplotlib figures."""
+        from flexlab.report import figures as figs  # matplotlib: only a caller that draws pays for it
+
+        builders = figs.run_figures(self.result, self.loop.layout, self.cfg.metrics.final_window_s, self.cfg.sim.T)
+        return {name: build() for name, build in builders.items()}
 
     def write(self, folder: Path) -> runfiles.RunFolder:
         """Write a complete run folder, as ``python -m flexlab`` leaves it (see :func:`write_complete`)."""
