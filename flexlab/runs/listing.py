@@ -90,9 +90,22 @@ def read_row(folder: Path, kind: str) -> Row:
 
 
 def _variant_folders(folder: Path) -> list[Path]:
-    """A comparison's variant run folders (``variants/*``, or ``scenarios/*/variants/*``)."""
-    return sorted(p for pattern in (f"{runfiles.VARIANTS}/*", f"scenarios/*/{runfiles.VARIANTS}/*")
-                  for p in folder.glob(pattern) if runfiles.folder_kind(p) == runfiles.RUN)
+    """A comparison's variant run folders in the order it ran them (``variants/<label>``; a comparison per
+    scenario: ``scenarios/<name>/variants/<label>``)."""
+    files = runfiles.ComparisonFolder(folder)
+    summary = _json(files.summary) or {}
+    if "scenarios" in summary:
+        return [v for name in summary["scenarios"] for v in _variant_folders(folder / "scenarios" / name)]
+    found = [files.variant(label).root for label in summary.get("metrics") or {}]
+    return [p for p in found if runfiles.folder_kind(p) == runfiles.RUN]
+
+
+def _with_variants(folder: Path, kind: str) -> Iterator[Row]:
+    """The row of ``folder``, then a comparison's variants."""
+    yield read_row(folder, kind)
+    if kind == runfiles.COMPARISON_JOB:
+        for variant in _variant_folders(folder):
+            yield read_row(variant, "variant")
 
 
 def results(folder: Path, depth: int = 0) -> Iterator[Row]:
@@ -100,14 +113,11 @@ def results(folder: Path, depth: int = 0) -> Iterator[Row]:
     folder = Path(folder)
     kind = runfiles.folder_kind(folder)
     if kind == runfiles.SWEEP:
-        for job in runfiles.SweepFolder(folder).jobs().values():
-            yield read_row(job.root, runfiles.RUN if runfiles.folder_kind(job.root) else "sweep job")
+        for job in runfiles.SweepFolder(folder).jobs().values():  # a job killed early has no kind yet
+            yield from _with_variants(job.root, runfiles.folder_kind(job.root) or "sweep job")
         return
     if kind is not None:
-        yield read_row(folder, kind)
-        if kind == runfiles.COMPARISON_JOB:
-            for variant in _variant_folders(folder):
-                yield read_row(variant, "variant")
+        yield from _with_variants(folder, kind)
         return
     if depth < MAX_DEPTH and folder.is_dir():
         for child in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):

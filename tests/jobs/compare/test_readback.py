@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import csv
+import io
+
 import pytest
 
 import flexlab
@@ -42,3 +45,19 @@ def test_rerendering_a_comparison_rewrites_its_report_from_the_files(comparison)
 def test_rerendering_a_comparison_refuses_the_options_of_sweeps(comparison, capsys):
     assert rerender.main([str(comparison), "--primary", "max_abs_u"]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_the_listing_and_the_comparison_of_runs_take_the_variants(comparison, tmp_path, capsys):
+    from flexlab.report import runs_compared
+    from flexlab.runs import listing
+
+    assert listing.main([str(comparison), "--csv"]) == 0
+    rows = list(csv.DictReader(io.StringIO(capsys.readouterr().out)))
+    labels = list(runfiles.read_json(comparison / runfiles.COMPARISON)["metrics"])
+    assert [r["folder"] for r in rows] == ["run", *(f"run/variants/{label}" for label in labels)]
+    assert [r["kind"] for r in rows] == ["comparison", *["variant"] * len(labels)]
+    assert all(r["status"] == "ok" for r in rows)
+    out = tmp_path / "cmp"
+    assert runs_compared.main([str(comparison / "variants" / "eso"), str(comparison / "variants" / "nn_dsc"),
+                               "--out", str(out)]) == 0
+    assert "| controller.name | eso | nn_dsc |" in (out / runfiles.REPORT).read_text()
