@@ -6,7 +6,8 @@ of these kinds is looked into, so ``experiments/`` lists its runs and sweeps) is
 its name, the overrides it was run with, its status, its headline metrics and its verdicts.  Only files are
 read (nothing is rebuilt or checked: ``flexlab.load`` does that for one run), so a listing is quick and
 lists unfinished jobs too (status ``incomplete``).  ``--csv`` prints the same rows as CSV.  A missing
-folder is one line and exit status 2; a folder holding no result, one line (``no runs in FOLDER``).
+folder is one line and exit status 2; a folder holding no result (or no ``experiments/runs`` yet), one line
+(``no runs in FOLDER``).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from flexlab.runs import runfiles
 HEADLINE = ("max_abs_s1_final", "rms_s1_final", "max_abs_u", "fraction_bounded")  # shown when a result has them
 COLUMNS = ("time", "folder", "kind", "name", "overrides", "status", *HEADLINE, "verdicts")
 INCOMPLETE = "incomplete"  # no provenance.json: killed, or still running (flexlab.runs.jobstate's word)
+DEFAULT = Path("experiments/runs")  # where a run goes (conf/config.yaml's hydra.run.dir)
 MAX_DEPTH = 3  # folders of no kind looked into: experiments/ -> runs/ -> a run
 
 
@@ -153,10 +155,15 @@ def _cell(value: Any) -> str:
 def main(argv: list[str] | None = None) -> int:
     """``python -m flexlab.runs [FOLDER] [--csv]``: print the table; the exit status (2: no such folder)."""
     parser = argparse.ArgumentParser(prog="python -m flexlab.runs", description=__doc__.split("\n\n")[0])
-    parser.add_argument("folder", type=Path, nargs="?", default=Path("experiments/runs"),
-                        help="a folder of runs, a sweep or a comparison (default experiments/runs)")
+    parser.add_argument("folder", type=Path, nargs="?", default=None,
+                        help=f"a folder of runs, a sweep or a comparison (default {DEFAULT})")
     parser.add_argument("--csv", action="store_true", help="print CSV instead of a table")
     args = parser.parse_args(argv)
+    if args.folder is None:  # the default folder is missing until the first run: not an error
+        args.folder = DEFAULT
+        if not DEFAULT.exists():
+            print(f"flexlab.runs: no runs in {DEFAULT}")
+            return 0
     if not args.folder.is_dir():
         print(f"flexlab.runs: no such folder: {args.folder}", file=sys.stderr)
         return 2

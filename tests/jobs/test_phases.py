@@ -29,3 +29,17 @@ def test_a_run_names_each_phase_it_is_in(monkeypatch, capsys):
         "flexlab: judging the claims ..."]
     flexlab.run([*SHORT, "run.progress=false"])
     assert capsys.readouterr().err == ""
+
+
+def test_a_comparison_across_scenarios_names_the_scenario_it_is_on(monkeypatch, capsys):
+    from flexlab.jobs.compare import comparison, scenarios
+    from flexlab.config import compose, to_typed
+    from tests.support.configs import paper_config
+
+    cfg = to_typed(compose(["+experiment=baselines"]))
+    configs = {s: {"nn_dsc": paper_config(f"scenario={s}"), "eso": paper_config(f"scenario={s}", "controller=eso")}
+               for s in ("nominal", "noise")}
+    monkeypatch.setattr(comparison, "run", lambda settings, variants: None)  # the lines, not the simulations
+    scenarios.run(cfg.comparison, configs)
+    assert capsys.readouterr().err.splitlines() == ["flexlab: scenario nominal (1/2): comparing nn_dsc, eso",
+                                                    "flexlab: scenario noise (2/2): comparing nn_dsc, eso"]

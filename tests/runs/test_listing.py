@@ -55,3 +55,12 @@ def test_a_missing_folder_is_one_line_and_exit_2_an_empty_one_says_so(tmp_path, 
     assert capsys.readouterr().err == f"flexlab.runs: no such folder: {tmp_path / 'nowhere'}\n"
     assert listing.main([str(tmp_path)]) == 0
     assert capsys.readouterr().out == f"flexlab.runs: no runs in {tmp_path}\n"
+
+
+def test_without_a_folder_it_lists_experiments_runs_and_says_when_there_is_none_yet(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert listing.main([]) == 0
+    assert capsys.readouterr().out == "flexlab.runs: no runs in experiments/runs\n"
+    short_run(tmp_path / "experiments" / "runs" / "one")
+    assert listing.main(["--csv"]) == 0
+    assert [r["folder"] for r in rows_of(capsys.readouterr().out)] == ["one"]
