@@ -21,7 +21,8 @@ from pathlib import Path
 import pytest
 
 from tests.support import ROOT
-COMMANDS = {"flexlab.__main__", "flexlab.publish", "flexlab.rerender"}
+
+COMMANDS = {"flexlab.__main__", "flexlab.compare", "flexlab.publish", "flexlab.rerender", "flexlab.runs.__main__"}
 
 
 class Source:
