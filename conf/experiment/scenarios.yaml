@@ -23,3 +23,4 @@ comparison:
   mismatch: [-0.2, 0.2]     # a smaller robustness grid per scenario (P8)
   scenarios: [nominal, noise, disturbance, saturation, mismatch, sampled_1khz, sampled_500hz, sampled_200hz]
   tuned_gains: null
+  budget: null         # the budget the tuned gains were tuned to (ranks only variants at equal effort)

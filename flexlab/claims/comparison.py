@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+from flexlab.claims import floor as accuracy
 from flexlab.claims.claim import Claim, Verdict
 from flexlab.analysis.complexity import StepSize
 
@@ -78,27 +79,39 @@ def _num(metrics: dict, key: str) -> float:
     return math.nan if v is None else float(v)
 
 
-def p7_superiority(claimed: str, metrics: dict[str, dict]) -> list[Claim]:
+def p7_superiority(claimed: str, metrics: dict[str, dict],
+                   floors: dict[str, dict[str, float]] | None = None) -> list[Claim]:
     """One claim per baseline: does ``claimed`` beat it on tracking (final-window max and RMS of s1)?
 
     Holds if it is better on both tracking metrics, fails if worse on both,
     inconclusive if split.  Effort (max |u|, ∫u² dt) is reported, not judged:
     the paper's claim is about tracking.  A run that did not finish has no
-    final-window numbers and loses every comparison.
+    final-window numbers and loses every comparison.  ``floors`` (variant ->
+    metric -> accuracy floor, :mod:`flexlab.claims.floor`): a tracking number
+    below its floor is any number under it; a metric it leaves undecided is a
+    tie that makes the verdict inconclusive, never a loss.
     """
+    floors = floors or {}
     ours = metrics[claimed]
     claims = []
     for k, (label, theirs) in enumerate((lbl, m) for lbl, m in metrics.items() if lbl != claimed):
-        wins, parts = {}, []
+        wins, parts, unresolved = {}, [], []
         for key in TRACKING_METRICS + EFFORT_METRICS:
             a, b = _num(ours, key), _num(theirs, key)
-            w = _better(a, b)
+            fa, fb = floors.get(claimed, {}).get(key), floors.get(label, {}).get(key)
+            w = accuracy.compare(a, b, fa, fb) if key in TRACKING_METRICS else _better(a, b)
             wins[key] = {"a": claimed, "b": label, "tie": "tie"}[w]
-            ratio = b / a if a and not math.isnan(a) and not math.isnan(b) else math.nan
-            parts.append(f"{METRIC_LABELS[key]}: {a:.3g} vs {b:.3g} → {wins[key]}"
+            low = accuracy.below(a, fa) or accuracy.below(b, fb)
+            if key in TRACKING_METRICS and w == "tie" and low:
+                unresolved.append(key)
+            ratio = b / a if a and not math.isnan(a) and not math.isnan(b) and not low else math.nan
+            parts.append(f"{METRIC_LABELS[key]}: {_floored(a, fa)} vs {_floored(b, fb)} → {wins[key]}"
+                         + (" (below the integrator's floor)" if w == "tie" and low else "")
                          + (f" (baseline/ours = {ratio:.3g})" if not math.isnan(ratio) else ""))
         tracking_wins = [wins[key] == claimed for key in TRACKING_METRICS]
-        if all(tracking_wins):
+        if unresolved:
+            verdict = Verdict.INCONCLUSIVE
+        elif all(tracking_wins):
             verdict = Verdict.HOLDS
         elif not any(tracking_wins):
             verdict = Verdict.FAILS
@@ -106,12 +119,19 @@ def p7_superiority(claimed: str, metrics: dict[str, dict]) -> list[Claim]:
             verdict = Verdict.INCONCLUSIVE
         value = {key: {"ours": _num(ours, key), "baseline": _num(theirs, key), "winner": wins[key]}
                  for key in wins}
+        for key in TRACKING_METRICS:
+            value[key]["floor_ours"] = floors.get(claimed, {}).get(key)
+            value[key]["floor_baseline"] = floors.get(label, {}).get(key)
         claims.append(Claim(
             f"P7{chr(ord('a') + k)}", f"the scheme is superior (Sec. 5): {claimed} vs {label}",
             "same plant, reference, horizon and metrics; lower is better",
             verdict, value, f"{claimed} lower on both {', '.join(METRIC_LABELS[k] for k in TRACKING_METRICS)}",
             "; ".join(parts)))
     return claims
+
+
+def _floored(v: float, floor: float | None) -> str:
+    return accuracy.shown(v, floor, lambda x: f"{x:.3g}")
 
 
 def p8_robustness(claimed: str, grid: Sequence[dict], tolerance: float) -> Claim:

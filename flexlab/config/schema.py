@@ -200,6 +200,12 @@ class TuneConfig:
     startup_trials: int = 10  # random trials before TPE models the results
     # Trial 0 runs the option's own gains (when they lie in the search space): the search can only improve on them.
     start_from_option: bool = True
+    # The search is repeated with seeds seed, seed+1, ...: the report gives the spread of the best over them.
+    seeds: int = 3
+    # A search whose best improved by more than this fraction over its last quarter of trials is "not converged".
+    converged_tol: float = 0.05
+    # Gains enqueued before the search (a larger budget starts from every smaller budget's best): {gain: value}.
+    start_from: List[Dict[str, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -219,7 +225,9 @@ class FairConfig:
     cases: List[FairCase] = field(default_factory=list)
     trials: int = 30
     seed: int = 0
+    seeds: int = 3  # each search repeated over seeds seed .. seed+seeds-1 (tune.seeds)
     startup_trials: int = 10
+    converged_tol: float = 0.05  # tune.converged_tol
     # Applied to every case's configs after its experiment (the fast tuning route, by default).
     overrides: List[str] = field(default_factory=list)
 
@@ -251,6 +259,9 @@ class ComparisonConfig:
     # A YAML file of tuned gains by variant label ({label: {controller.c1: ..., ...}}), e.g. a fair comparison's
     # gains/<case>_budget_<B>.yaml; null: every variant runs its option's gains.
     tuned_gains: Optional[str] = None
+    # [N m] the effort budget the gains were tuned to: "best" ranks only variants tuned to it (tuned_gains)
+    # or whose max |u| stays within it; the others are shown with their effort relative to it. null: no budget.
+    budget: Optional[float] = None
 
 
 @dataclass

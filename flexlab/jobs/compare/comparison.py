@@ -20,6 +20,7 @@ import numpy as np
 import yaml
 
 from flexlab.analysis.complexity import StepSize, law_sizes
+from flexlab.claims import floor as accuracy
 from flexlab.claims.claim import Claim
 from flexlab.claims.comparison import p6_complexity, p7_superiority, p8_robustness
 from flexlab.claims.crosscheck import crosscheck_sim, recheck
@@ -47,9 +48,18 @@ class Comparison:
         """The variant the claims speak about (the first one)."""
         return next(iter(self.outcomes))
 
+    def floors(self) -> dict[str, dict[str, float]]:
+        """Each variant's accuracy floor per tracking metric (:mod:`flexlab.claims.floor`)."""
+        return {label: outcome_floors(o) for label, o in self.outcomes.items()}
+
     def variant_metrics(self) -> dict[str, dict]:
         """Each variant's run metrics plus the errors of the estimator its controller uses."""
         return {label: {**o.metrics, **estimator_errors(o)} for label, o in self.outcomes.items()}
+
+
+def outcome_floors(outcome: simulate.RunOutcome) -> dict[str, float]:
+    """A run's accuracy floors: from its cross-check when it ran one, else from its tolerances."""
+    return accuracy.floors(outcome.cfg.sim, outcome.crosscheck)
 
 
 def check_variants(configs: dict[str, FlexlabConfig]) -> None:
@@ -129,14 +139,17 @@ def run(settings: ComparisonConfig, configs: dict[str, FlexlabConfig]) -> Compar
 def crosschecked_p7(claimed: str, outcomes: dict[str, simulate.RunOutcome]) -> list[Claim]:
     """P7 on the variants' runs; with ``sim.crosscheck`` on every variant, judged again on their second
     runs too, so a P7 verdict that hangs on the integrator is fragile like a run's claim."""
-    claims = p7_superiority(claimed, {label: o.metrics for label, o in outcomes.items()})
+    claims = p7_superiority(claimed, {label: o.metrics for label, o in outcomes.items()},
+                            {label: outcome_floors(o) for label, o in outcomes.items()})
     checks = [o.crosscheck for o in outcomes.values()]
     if not checks or any(c is None for c in checks):
         return claims
-    second = p7_superiority(claimed, {label: o.crosscheck.second_metrics for label, o in outcomes.items()})
+    second_sim = crosscheck_sim(next(iter(outcomes.values())).cfg.sim)
+    second = p7_superiority(claimed, {label: o.crosscheck.second_metrics for label, o in outcomes.items()},
+                            {label: accuracy.floors(second_sim) for label in outcomes})
     statuses = {c.status for c in checks}
     status = "failed" if "failed" in statuses else next(iter(sorted(statuses - {"ok"})), "ok")
-    return recheck(claims, second, crosscheck_sim(next(iter(outcomes.values())).cfg.sim), status)
+    return recheck(claims, second, second_sim, status)
 
 
 def read_tuned_gains(settings: ComparisonConfig) -> dict[str, dict[str, float]]:
@@ -169,6 +182,7 @@ def summary(comparison: Comparison) -> dict:
     return {
         "claimed": comparison.claimed,
         "metrics": comparison.variant_metrics(),
+        "floors": comparison.floors(),
         "law_sizes": {label: [s.__dict__ for s in sizes] for label, sizes in comparison.sizes.items()},
         "robustness": comparison.robustness,
         "claims": [c.to_dict() for c in comparison.claims],

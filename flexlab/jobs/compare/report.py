@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from flexlab.claims import floor as accuracy  # noqa: E402
 from flexlab.jobs.compare.comparison import Comparison, summary  # noqa: E402
 from flexlab.jobs.run import simulate  # noqa: E402
 from flexlab.report.claims_report import verdict_cell  # noqa: E402
@@ -171,15 +172,14 @@ def notes(comparison, metrics: dict[str, dict]) -> list[str]:
     if state:
         out.append(f"{', '.join(state)}: the controller uses the full true state; the other variants see only y "
                    "(through the Luenberger observer or the ESO).")
-    first = next(iter(comparison.outcomes.values())).cfg.sim
-    floor = 100 * first.rtol
-    tiny = [label for label, m in metrics.items()
-            if m.get("max_abs_s1_final") is not None and m["max_abs_s1_final"] < floor]
-    if tiny:
-        out.append(f"final-window errors below 100 · rtol = {floor:.0e} rad ({', '.join(tiny)}) are of the order "
-                   f"of the integrator's own error (rtol = {first.rtol:g}) and cannot be ranked; rerun with a "
-                   "smaller sim.rtol to see how much of them is real (for backstepping on the exact model the "
-                   "error dynamics are linear and the exact value is ~1e-25 rad).")
+    floors = comparison.floors()
+    tiny = [f"{label} ({', '.join(k for k in accuracy.FLOORED if accuracy.below(m.get(k), floors[label][k]))})"
+            for label, m in metrics.items() if any(accuracy.below(m.get(k), floors[label][k]) for k in accuracy.FLOORED)]
+    source = ("the difference from its cross-check run" if all(o.crosscheck is not None for o in comparison.outcomes.values())
+              else "its tolerances (no cross-check ran)")
+    out.append(f"Every error is shown against its accuracy floor ({accuracy.FACTOR:g} × what the integrator may "
+               f"have got wrong, from {source}): a number below it is written `< floor` and is never ranked; P7 "
+               "decided by such numbers is inconclusive" + (f". Below the floor: {'; '.join(tiny)}." if tiny else "."))
     lost = sorted({f"{r['label']} at {r['param']} {r['mismatch']:+.0%}" for r in comparison.robustness
                    if r["status"] != "ok"})
     if lost:
@@ -203,8 +203,9 @@ def markdown(comparison, figure_names: Iterable[str], overrides: Iterable[str] =
     lines += [table(["label", "controller", "overrides"],
                     [(label, o.loop.system.controller.describe(), " ".join(f"`{x}`" for x in v.overrides) or "—")
                      for (label, o), v in zip(comparison.outcomes.items(), comparison.settings.variants)])]
-    metrics = comparison.variant_metrics()
-    rows = [[label] + [m.get(k) for k, _ in _METRIC_COLUMNS] for label, m in metrics.items()]
+    metrics, floors = comparison.variant_metrics(), comparison.floors()
+    rows = [[label] + [accuracy.shown(m.get(k), floors[label].get(k), fmt) if k in accuracy.FLOORED else m.get(k)
+                       for k, _ in _METRIC_COLUMNS] for label, m in metrics.items()]
     lines += ["", "## Metrics", "", "Tracking error s1 = y − yr with the true y; \"its estimator\": the state "
               "estimate the controller uses (Luenberger x̂, or the ESO's ẑ1, ẑ2; — for state feedback).", "",
               table(["variant"] + [h for _, h in _METRIC_COLUMNS], rows)]

@@ -14,6 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from flexlab.claims import floor as accuracy  # noqa: E402
 from flexlab.jobs.compare import report  # noqa: E402
 from flexlab.jobs.compare.comparison import summary  # noqa: E402
 from flexlab.jobs.compare.scenarios import ScenarioComparison  # noqa: E402
@@ -29,16 +30,44 @@ def _value(metrics: dict, key: str) -> float:
     return math.nan if v is None or metrics.get("status") != "ok" else float(v)
 
 
-def winners(sc) -> dict[str, dict[str, str | None]]:
-    """Per scenario and metric, the variant with the lowest value among finished runs (None: none finished)."""
+def at_equal_effort(sc, comparison) -> dict[str, bool]:
+    """Per variant: may it be ranked against the others?  With ``comparison.budget``, only a variant tuned to
+    that budget (its gains from ``comparison.tuned_gains``) or whose max |u| stays within it; without, all."""
+    budget = sc.settings.budget
+    out = {}
+    for label, m in comparison.variant_metrics().items():
+        effort = _value(m, "max_abs_u")
+        out[label] = budget is None or label in sc.gains or (math.isfinite(effort) and effort <= budget)
+    return out
+
+
+def winners(sc) -> dict[str, dict[str, list[str]]]:
+    """Per scenario and metric, the best variants among finished runs at equal effort: one name, or several
+    when the best is below its accuracy floor and ties with them (empty: none finished)."""
     out = {}
     for scenario, comparison in sc.comparisons.items():
-        metrics = comparison.variant_metrics()
+        metrics, floors, equal = comparison.variant_metrics(), comparison.floors(), at_equal_effort(sc, comparison)
         out[scenario] = {}
         for key in WINNER_METRICS:
-            finite = {label: _value(m, key) for label, m in metrics.items() if math.isfinite(_value(m, key))}
-            out[scenario][key] = min(finite, key=finite.get) if finite else None
+            finite = {label: _value(m, key) for label, m in metrics.items()
+                      if equal[label] and math.isfinite(_value(m, key))}
+            if not finite:
+                out[scenario][key] = []
+                continue
+            floor = {label: floors[label].get(key) for label in finite}
+            best = min(finite, key=finite.get)
+            out[scenario][key] = [best] + [label for label in finite if label != best and
+                                           accuracy.compare(finite[label], finite[best], floor[label],
+                                                            floor[best]) == "tie"]
     return out
+
+
+def _effort_mark(sc, comparison, label: str) -> str:
+    """`` (41× budget)`` for a variant outside the budget (not tuned to it, max |u| beyond it)."""
+    if sc.settings.budget is None or at_equal_effort(sc, comparison)[label]:
+        return ""
+    effort = _value(comparison.variant_metrics()[label], "max_abs_u")
+    return f" ({effort / sc.settings.budget:.3g}× budget)" if math.isfinite(effort) else " (outside the budget)"
 
 
 def describe(cfg) -> str:
@@ -85,10 +114,10 @@ def close(fig) -> None:
     plt.close(fig)
 
 
-def _cell(metrics: dict, key: str) -> str:
+def _cell(metrics: dict, key: str, floor: float | None = None) -> str:
     if metrics.get("status") != "ok":
         return f"{metrics.get('status')} at {fmt(metrics.get('t_stop'))} s"
-    return fmt(metrics.get(key))
+    return accuracy.shown(metrics.get(key), floor, fmt)
 
 
 def _verdict(c) -> str:
@@ -145,29 +174,46 @@ def _gains_section(sc) -> list[str]:
         f"`{k}` = {v:.6g}" for k, v in g.items())) for label, g in sc.gains.items()]), ""]
 
 
-def _winners_section(sc, won: dict[str, dict[str, str | None]]) -> list[str]:
-    """Per scenario: the best variant on each metric, and the verdicts of P7 and P8."""
+def _names(best: list[str]) -> str:
+    if not best:
+        return "none finished"
+    return best[0] if len(best) == 1 else f"tie below the floor: {', '.join(best)}"
+
+
+def _winners_section(sc, won: dict[str, dict[str, list[str]]]) -> list[str]:
+    """Per scenario: the best variant on each metric at equal effort, and the verdicts of P7 and P8."""
     first = next(iter(sc.comparisons.values()))
     p7_ids = [c for c in first.claims if c.id.startswith("P7")]
+    budget = sc.settings.budget
+    among = ("among the variants at equal effort: tuned to the budget max |u| ≤ "
+             f"{budget:g} (`comparison.budget`) or measured within it; a variant outside it is not ranked"
+             if budget is not None else "every variant ranked (no `comparison.budget` given: efforts may differ)")
     return ["## Who wins where", "",
-            "Lowest value among the runs that finished, per scenario; P7 and P8 as in each scenario's comparison.", "",
+            f"Lowest value among the runs that finished, {among}; a value below its accuracy floor ties with every "
+            "value it cannot be told from. P7 and P8 as in each scenario's comparison.", "",
             table(["scenario", *(f"best {h}" for h in WINNER_METRICS.values()),
                    *(f"{c.id} ({c.statement.rsplit(' vs ', 1)[-1]})" for c in p7_ids), "P8"],
-                  [(s, *(won[s][k] or "none finished" for k in WINNER_METRICS),
+                  [(s, *(_names(won[s][k]) for k in WINNER_METRICS),
                     *(_verdict(c) for c in comp.claims if c.id.startswith("P7")),
                     next(f"**{c.verdict.value}**" for c in comp.claims if c.id == "P8"))
                    for s, comp in sc.comparisons.items()]), ""]
 
 
-def _metric_section(sc, won: dict[str, dict[str, str | None]], key: str, title: str) -> list[str]:
-    """One metric, scenario by variant, the best of each scenario in bold."""
+def _metric_section(sc, won: dict[str, dict[str, list[str]]], key: str, title: str) -> list[str]:
+    """One metric, scenario by variant, the best of each scenario at equal effort in bold, the others marked
+    with their effort relative to the budget."""
     labels = list(next(iter(sc.comparisons.values())).outcomes)
     rows = []
     for s, comp in sc.comparisons.items():
-        metrics = comp.variant_metrics()
-        rows.append([s, *(("**" + _cell(metrics[label], key) + "**") if won[s][key] == label
-                          else _cell(metrics[label], key) for label in labels)])
-    return [f"## {title}", "", "Bold: the best in that scenario.", "", table(["scenario", *labels], rows), ""]
+        metrics, floors = comp.variant_metrics(), comp.floors()
+        cells = []
+        for label in labels:
+            cell = _cell(metrics[label], key, floors[label].get(key))
+            cells.append((f"**{cell}**" if label in won[s][key] else cell) + _effort_mark(sc, comp, label))
+        rows.append([s, *cells])
+    note = ("Bold: the best in that scenario at equal effort; (N× budget): a variant outside the budget, not ranked."
+            if sc.settings.budget is not None else "Bold: the best in that scenario.")
+    return [f"## {title}", "", note, "", table(["scenario", *labels], rows), ""]
 
 
 def markdown(sc, overrides: Iterable[str] = ()) -> str:

@@ -185,7 +185,8 @@ def equal_effort(case: Case, budget: float, tunings: dict[str, tune.Tuning],
                              "trials: no comparison at this effort"))
             continue
         metrics = {lbl: comparison.outcomes[lbl].metrics for lbl in (claimed, label)}
-        judged = p7_superiority(claimed, metrics)[0]
+        floors = {lbl: comparison.floors()[lbl] for lbl in (claimed, label)}
+        judged = p7_superiority(claimed, metrics, floors)[0]
         out.append(dataclasses.replace(judged, id=claim_id, statement=statement,
                                        check=f"as P7; both tuned by TPE, {trials} trials, max |u| ≤ {budget:g}"))
     return out

@@ -16,6 +16,9 @@ SMALL = ["+experiment=scenarios", "sim.T=2", "metrics.final_window_s=1", "compar
          "comparison.variants=[{label: nn_dsc, overrides: ['controller=nn_dsc']}, {label: eso, overrides: ['controller=eso']}]"]
 
 
+BUDGET = 15.0  # the ESO at its option's gains peaks at 21 N m: outside it; nn_dsc's gains count as tuned to it
+
+
 def flexlab(*args, timeout=600):
     return subprocess.run([sys.executable, "-m", "flexlab", *args], cwd=ROOT, capture_output=True, text=True,
                           timeout=timeout)
@@ -26,7 +29,8 @@ def job(tmp_path_factory):
     folder = tmp_path_factory.mktemp("scenarios")
     gains = folder / "gains.yaml"
     gains.write_text(yaml.safe_dump({"nn_dsc": {"controller.c1": 6.0, "controller.tau3": 2.5}}))
-    done = flexlab(*SMALL, f"comparison.tuned_gains={gains}", f"hydra.run.dir={folder / 'run'}")
+    done = flexlab(*SMALL, f"comparison.tuned_gains={gains}", f"comparison.budget={BUDGET}",
+                   f"hydra.run.dir={folder / 'run'}")
     assert done.returncode == 0, done.stderr
     return folder / "run"
 
@@ -53,13 +57,23 @@ def test_tuned_gains_reach_their_variants_and_only_them(job):
     assert eso["controller"]["omega0"] == 40.0  # no tuned gains for it: its option's
 
 
-def test_who_wins_where(job):
+def test_who_wins_where_ranks_only_variants_at_equal_effort(job):
     summary = json.loads((job / "comparison.json").read_text())
+    outside = 0
     for scenario, won in summary["winners"].items():
         metrics = summary["scenarios"][scenario]["metrics"]
-        finished = {k: m["max_abs_s1_final"] for k, m in metrics.items() if m["status"] == "ok"}
-        assert won["max_abs_s1_final"] == min(finished, key=finished.get)
+        equal = {k: m["max_abs_s1_final"] for k, m in metrics.items()
+                 if m["status"] == "ok" and (k == "nn_dsc" or m["max_abs_u"] <= BUDGET)}
+        assert won["max_abs_s1_final"][0] == min(equal, key=equal.get)
+        outside += metrics["eso"]["status"] == "ok" and metrics["eso"]["max_abs_u"] > BUDGET
+        if metrics["eso"]["max_abs_u"] > BUDGET:
+            assert "eso" not in won["max_abs_s1_final"]
+    assert outside >= 1  # the case the ranking must leave out happened
     report = (job / "report.md").read_text()
+    section = report.split("## Final-window max |s1| [rad]")[1].split("##")[0]
+    nominal = next(line for line in section.splitlines() if line.startswith("| nominal |"))
+    eso_cell = nominal.split("|")[3]
+    assert "× budget)" in eso_cell and "**" not in eso_cell, nominal
     assert "## Who wins where" in report and "| sampled_200hz |" in report and "rate_hz=200.0" in report
     assert "best final max \\|s1\\|" in report and (job / "figures" / "scenarios.png").exists()
 
