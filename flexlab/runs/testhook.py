@@ -6,7 +6,8 @@ writes its pid into the file ``$FLEXLAB_TEST_PAUSED`` (if set) and waits there
 until it is killed, so the test kills it exactly at that point.  Stages:
 ``writing:<file name>`` when a file's temporary copy is complete but not yet
 renamed, ``wrote:<file name>`` after it is renamed into place and
-``row:<table name>`` after a row is streamed (:mod:`flexlab.runs.runfiles`).  With the variable unset
+``row:<table name>`` after a row is streamed (:mod:`flexlab.runs.runfiles`), ``trial:<k>`` inside a tuning
+search's trial k, its gains drawn and not yet run (:mod:`flexlab.jobs.tune.search`).  With the variable unset
 (always, outside tests) :func:`reached` returns at once.
 """
 

@@ -15,6 +15,7 @@ import yaml  # noqa: E402
 
 from flexlab.jobs.tune.search import (  # noqa: E402
     EFFORT, OBJECTIVE, TRIALS_CSV, TRIALS_PARQUET, Tuning, option_name, pareto_front, summary_line, tuned_option)
+from flexlab.claims import floor as accuracy  # noqa: E402
 from flexlab.report.markdown import fmt, table  # noqa: E402
 from flexlab.report.run_report import configuration_section  # noqa: E402
 from flexlab.runs import runfiles  # noqa: E402
@@ -56,6 +57,55 @@ def tradeoff_figure(tuning, ax=None, label: str | None = None):
     return fig
 
 
+def convergence_figure(tuning, ax=None, label: str | None = None):
+    """Each seed's best-so-far curve: the best feasible objective after each trial, and the accuracy floor."""
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    else:
+        fig = ax.figure
+    for search in tuning.searches:
+        mark = "" if search.converged else ", not converged"
+        ax.step(np.arange(len(search.curve)), search.curve, where="post", lw=1.3,
+                label=f"{label + ' ' if label else ''}seed {search.seed}{mark}")
+    ax.axhline(tuning.floor, color="k", ls=":", lw=1, label=f"accuracy floor {tuning.floor:.2g}")
+    ax.set(yscale="log", xlabel="trial", ylabel="best final-window max |s1| so far [rad]",
+           title=f"Best so far: {tuning.cfg.controller.name}, max |u| ≤ {tuning.settings.budget:g}")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    if own:
+        fig.tight_layout()
+    return fig
+
+
+def searches_table(tuning) -> str:
+    """One row per seed: its best, the improvement over its last quarter, converged or not, restarts."""
+    tol = tuning.settings.converged_tol
+    rows = []
+    for s in tuning.searches:
+        best = "—" if s.best is None else accuracy.shown(s.best["objective"], tuning.floor, fmt)
+        improvement = "—" if s.improvement is None else "first feasible in the last quarter" \
+            if math.isinf(s.improvement) else f"{100 * s.improvement:.2g} %"
+        rows.append((s.seed, sum(r["feasible"] for r in s.rows), best,
+                     "—" if s.best is None else fmt(s.best[EFFORT]), improvement,
+                     "yes" if s.converged else "**not converged**", f"{s.restarts} ({s.interrupted} trials re-run)"))
+    return table(["seed", "within budget", "best final max |s1| [rad]", "its max |u|",
+                  f"best's improvement over the last quarter (converged: ≤ {100 * tol:g} %)", "converged",
+                  "restarts"], rows)
+
+
+def spread_line(tuning) -> str:
+    """The spread of the best over the seeds, in words."""
+    spread = tuning.spread()
+    if spread is None:
+        return "Spread of the best over the seeds: not every seed found a trial within the budget."
+    if spread["below_floor"]:
+        return (f"Every seed's best is below the accuracy floor ({fmt(tuning.floor)} rad): the seeds agree to "
+                "what the integrator resolves.")
+    return (f"Spread of the best over the seeds: {fmt(spread['min'])} to {fmt(spread['max'])} rad "
+            f"({100 * spread['relative']:.3g} % of the lowest).")
+
+
 def close(fig) -> None:
     """Free the figure once written (matplotlib keeps every open figure)."""
     plt.close(fig)
@@ -73,9 +123,10 @@ def trials_table(tuning, limit: int = 10) -> str:
     names = list(tuning.search)
     ordered = sorted(tuning.rows, key=lambda r: (not r["feasible"], np.nan_to_num(r["objective"], nan=np.inf),
                                                  r["trial"]))[:limit]
-    return table(["trial", *names, "status", "within budget", "final max |s1| [rad]", "max |u|"],
-                 [(r["trial"], *(fmt(r[f"controller.{n}"]) for n in names), r["status"], "yes" if r["feasible"] else "no",
-                   fmt(r["objective"]), fmt(r.get(EFFORT))) for r in ordered])
+    return table(["seed", "trial", *names, "status", "within budget", "final max |s1| [rad]", "max |u|"],
+                 [(r.get("seed", "—"), r["trial"], *(fmt(r[f"controller.{n}"]) for n in names), r["status"],
+                   "yes" if r["feasible"] else "no", accuracy.shown(r["objective"], tuning.floor, fmt),
+                   fmt(r.get(EFFORT))) for r in ordered])
 
 
 def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/tradeoff.png") -> str:
@@ -87,11 +138,17 @@ def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/trade
     lines = [f"# flexlab tuning: {cfg.controller.name} on {cfg.plant.name}", "",
              f"Minimise the final-window max |s1| (window {cfg.metrics.final_window_s:g} s of T = {cfg.sim.T:g} s) "
              f"subject to max |u| ≤ **{s.budget:g}** over the whole run, with Optuna's TPE sampler "
-             f"(seed {s.seed}, {s.startup_trials} random start-up trials, then the model; trials over the budget are "
-             f"infeasible and ranked behind every feasible one; a run that did not finish is a result, infeasible, "
-             f"never chosen). Reference `{cfg.reference.kind}`, scenario `{cfg.scenario.name}`, "
+             f"(seeds {s.seed}–{s.seed + s.seeds - 1}, {s.trials} trials each, {s.startup_trials} random start-up "
+             f"trials, then the model; trials over the budget are infeasible and ranked behind every feasible one; a "
+             f"run that did not finish is a result, infeasible, never chosen; objectives below the accuracy floor "
+             f"({fmt(tuning.floor)} rad, {floor_source(tuning)}) are equals, and among them the least effort is "
+             f"chosen). Reference `{cfg.reference.kind}`, scenario `{cfg.scenario.name}`, "
              f"sim.integrator {cfg.sim.integrator} rtol {cfg.sim.rtol:g}.", "",
-             f"**Outcome:** {summary_line(tuning)}.", "", "## Search space", "", search_table(tuning.search), ""]
+             f"**Outcome:** {summary_line(tuning)}.", "", "## Search space", "", search_table(tuning.search), "",
+             "## Searches", "", f"Each seed's search; trial 0 onwards: {start_line(tuning)}. A search whose best "
+             f"still improved by more than {100 * s.converged_tol:g} % over its last quarter of trials is **not "
+             "converged**: more trials may find better gains.", "", searches_table(tuning), "", spread_line(tuning),
+             "", "![best so far](figures/convergence.png)", ""]
     if tuning.best is not None:
         lines += ["## Chosen gains", "", table(["gain", "value"], [(f"`controller.{k}`", f"{v:.6g}")
                                                               for k, v in tuning.best_gains().items()]), "",
@@ -108,6 +165,23 @@ def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/trade
     return "\n".join(lines)
 
 
+def floor_source(tuning) -> str:
+    """Where the floor came from."""
+    c = tuning.confirmed
+    if c is None:
+        return "from the tolerances"
+    return (f"from the chosen gains run again by {c['integrator']} at rtol {c['rtol']:g}: "
+            f"{accuracy.shown(c['objective'], None, fmt)} rad")
+
+
+def start_line(tuning) -> str:
+    """What the searches started from, in words."""
+    s = tuning.settings
+    parts = (["the option's own gains"] if s.start_from_option else []) + \
+        ([f"{len(s.start_from)} given start point(s) (smaller budgets' best gains)"] if s.start_from else [])
+    return ", then ".join(parts) + ", then the sampler" if parts else "the sampler from the first trial"
+
+
 def write(tuning: Tuning, folder: Path, overrides=()) -> dict[str, Path]:
     """trials.parquet/csv, the tuned option (if any trial was feasible), the figure and report.md."""
     folder = Path(folder)
@@ -120,14 +194,28 @@ def write(tuning: Tuning, folder: Path, overrides=()) -> dict[str, Path]:
     figure = tradeoff_figure(tuning)
     runfiles.write_figure(folder / "figures" / "tradeoff.png", figure)
     close(figure)
+    figure = convergence_figure(tuning)
+    runfiles.write_figure(folder / "figures" / "convergence.png", figure)
+    close(figure)
+    runfiles.write_json(folder / "searches.json", searches_summary(tuning))
     written["report"] = runfiles.write_text(folder / "report.md", markdown(tuning, overrides))
     return written
+
+
+def searches_summary(tuning) -> dict:
+    """Each seed's search as plain data: best, curve, convergence, restarts; the spread; the floor."""
+    return {"seeds": [{"seed": s.seed, "best_trial": None if s.best is None else s.best["trial"],
+                       "best_objective": None if s.best is None else s.best["objective"], "curve": s.curve,
+                       "improvement_last_quarter": s.improvement, "converged": s.converged,
+                       "restarts": s.restarts, "interrupted": s.interrupted} for s in tuning.searches],
+            "spread": tuning.spread(), "floor": tuning.floor, "confirmed": tuning.confirmed,
+            "converged": tuning.converged}
 
 
 def write_option(path: Path, option: dict, tuning: Tuning) -> Path:
     """The tuned gains as a controller option YAML, its header saying how they were found."""
     best = tuning.best
-    header = (f"# Tuned by flexlab's tune job: {tuning.settings.trials} trials (seed {tuning.settings.seed}), budget "
+    header = (f"# Tuned by flexlab's tune job: {tuning.settings.trials} trials (seeds {tuning.settings.seed}-{tuning.settings.seed + tuning.settings.seeds - 1}), budget "
               f"max|u| <= {tuning.settings.budget:g}, on plant '{tuning.cfg.plant.name}', reference "
               f"'{tuning.cfg.reference.kind}', scenario '{tuning.cfg.scenario.name}', sim.integrator "
               f"{tuning.cfg.sim.integrator} rtol {tuning.cfg.sim.rtol:g}.\n"
@@ -136,4 +224,4 @@ def write_option(path: Path, option: dict, tuning: Tuning) -> Path:
     return runfiles.write_text(path, header + yaml.safe_dump(runfiles.jsonable(option), sort_keys=False))
 
 
-__all__ = ["close", "markdown", "tradeoff_figure", "write"]
+__all__ = ["close", "convergence_figure", "markdown", "searches_summary", "tradeoff_figure", "write"]

@@ -31,10 +31,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from flexlab.claims import floor as accuracy
+from flexlab.claims.crosscheck import crosscheck_sim
 from flexlab.config.schema import FlexlabConfig, SearchRange, TuneConfig
 from flexlab.config.validate import ConfigError, validate
 from flexlab.metrics import compute_metrics
-from flexlab.runs import runfiles
+from flexlab.jobs.tune import studies
+from flexlab.runs import runfiles, testhook
 from flexlab.runs.provenance import config_hash
 from flexlab.sim import ClosedLoop, build_closed_loop
 from flexlab.sim.integrate import Simulator
@@ -51,8 +54,23 @@ CONSTRAINT_ATTR = "constraint"
 
 
 @dataclass
+class Search:
+    """One seed's search: its trials' rows, its best, the best-so-far curve and whether it converged."""
+
+    seed: int
+    rows: list[dict]
+    best: dict | None
+    curve: list[float]  # best feasible objective after each trial (NaN before the first feasible one)
+    improvement: float | None  # relative improvement of the best over the last quarter (None: no feasible trial)
+    converged: bool
+    restarts: int = 0  # sessions that found this search unfinished by an earlier one (killed, failed)
+    interrupted: int = 0  # trials a dead process left running, marked failed and run again
+
+
+@dataclass
 class Tuning:
-    """A finished search: its settings, every trial's row, the chosen one (None: no feasible trial)."""
+    """A finished search over every seed: its settings, every trial's row, the chosen one (None: no feasible
+    trial), each seed's search, and the chosen trial's cross-check (with ``sim.crosscheck``)."""
 
     cfg: FlexlabConfig
     settings: TuneConfig
@@ -60,6 +78,8 @@ class Tuning:
     rows: list[dict]
     best: dict | None
     timings: dict[str, float] = field(default_factory=dict)
+    searches: list[Search] = field(default_factory=list)
+    confirmed: dict | None = None  # the best gains again at the cross-check's tolerances: value, floor
 
     @property
     def frame(self) -> pd.DataFrame:
@@ -69,6 +89,25 @@ class Tuning:
     def best_gains(self) -> dict[str, float] | None:
         """The chosen trial's gains by name (None: no trial was feasible)."""
         return None if self.best is None else {name: self.best[gain_column(name)] for name in self.search}
+
+    @property
+    def floor(self) -> float:
+        """The accuracy floor of the chosen objective: from its cross-check, else from the tolerances."""
+        return self.confirmed["floor"] if self.confirmed else accuracy.tolerance_floor(self.cfg.sim)
+
+    @property
+    def converged(self) -> bool:
+        """Every seed's search converged (the best stopped improving over its last quarter)."""
+        return all(s.converged for s in self.searches)
+
+    def spread(self) -> dict | None:
+        """The best objective of each seed's search: min, max and (max - min) / min (None: a seed found none)."""
+        bests = [s.best["objective"] for s in self.searches if s.best is not None]
+        if len(bests) != len(self.searches) or not bests:
+            return None
+        lo, hi = min(bests), max(bests)
+        return {"min": lo, "max": hi, "relative": (hi - lo) / lo if lo > 0 else math.inf,
+                "below_floor": hi < self.floor}
 
 
 def gain_column(name: str) -> str:
@@ -107,10 +146,34 @@ def trial_row(number: int, gains: dict[str, float], metrics: dict, budget: float
     return row
 
 
-def choose(rows: list[dict]) -> dict | None:
-    """The feasible, finished trial with the smallest objective (the earliest on a tie); None if there is none."""
+def choose(rows: list[dict], floor: float = 0.0) -> dict | None:
+    """The feasible, finished trial with the smallest objective; objectives below the accuracy ``floor`` are
+    equals, and among equals the least effort wins (then the earliest); None if no trial is feasible."""
     feasible = [r for r in rows if r["feasible"]]
-    return min(feasible, key=lambda r: (r["objective"], r["trial"])) if feasible else None
+    return min(feasible, key=lambda r: (max(r["objective"], floor), r[EFFORT], r.get("seed", 0), r["trial"])) \
+        if feasible else None
+
+
+def best_so_far(rows: list[dict]) -> list[float]:
+    """After each trial (in order), the best feasible objective so far; NaN before the first feasible one."""
+    out, best = [], math.inf
+    for r in rows:
+        if r["feasible"]:
+            best = min(best, r["objective"])
+        out.append(best if math.isfinite(best) else math.nan)
+    return out
+
+
+def convergence(curve: list[float], tol: float, floor: float) -> tuple[float | None, bool]:
+    """(relative improvement of the best over the last quarter of trials, converged): converged when it is at
+    most ``tol``, or when the best was already below the accuracy ``floor`` as the quarter began."""
+    if not curve or math.isnan(curve[-1]):
+        return None, False
+    before = curve[len(curve) - 1 - max(1, len(curve) // 4)] if len(curve) > 1 else math.nan
+    if math.isnan(before):  # the first feasible trial came in the last quarter
+        return math.inf, False
+    improvement = (before - curve[-1]) / before if before > 0 else 0.0
+    return improvement, improvement <= tol or before < floor
 
 
 def pareto_front(rows: list[dict]) -> list[dict]:
@@ -147,53 +210,128 @@ class Evaluator:
 
 
 def run(cfg: FlexlabConfig, folder: Path, evaluator: Evaluator | None = None) -> Tuning:
-    """Search (or resume searching) ``cfg.tune.trials`` trials; the study is kept in ``folder/study.db``."""
+    """Search (or resume searching) ``cfg.tune.trials`` trials with each of ``tune.seeds`` seeds; the studies
+    are kept in ``folder/study.db``; the chosen trial is cross-checked with ``sim.crosscheck``."""
+    settings = cfg.tune
+    folder = Path(folder)
+    storage_path = folder / STUDY_FILE
+    studies.check(storage_path, study_name(cfg))  # a damaged or foreign study.db: one line, before any trial
+    evaluator = evaluator or Evaluator(cfg)
+    folder.mkdir(parents=True, exist_ok=True)
+    storage = studies.open_storage(storage_path)
+    starts = start_trials(cfg, evaluator.search)
+    start = time.perf_counter()
+    searches = [search_one(cfg, storage, seed, evaluator, starts)
+                for seed in range(settings.seed, settings.seed + settings.seeds)]
+    ran = time.perf_counter() - start
+    rows = [r for s in searches for r in s.rows]
+    floor = accuracy.tolerance_floor(cfg.sim)
+    best = choose(rows, floor)
+    timings = {"loop build + integrator": evaluator.build_time_s,
+               f"{settings.seeds} x {settings.trials} trials (those still to run)": ran}
+    confirmed = None
+    if best is not None and cfg.sim.crosscheck is not None:
+        start = time.perf_counter()
+        confirmed = confirm(cfg, evaluator, {name: best[gain_column(name)] for name in evaluator.search}, best)
+        timings[f"cross-check of the chosen trial ({cfg.sim.crosscheck})"] = time.perf_counter() - start
+    return Tuning(cfg, settings, evaluator.search, rows, best, timings, searches, confirmed)
+
+
+def search_one(cfg: FlexlabConfig, storage, seed: int, evaluator: Evaluator, starts: list[dict]) -> Search:
+    """One seed's study, resumed exactly: trial k is drawn by a sampler seeded with (seed, k) from the k
+    finished trials before it, so a study killed and resumed draws what an uninterrupted one draws.  The job's
+    folder lock means no other process runs this study: a trial found RUNNING was left by a dead process; it
+    is marked failed and its parameters are run again as the next trial."""
     import optuna  # slow to import: only a tuning job pays for it
 
-    settings = cfg.tune
-    evaluator = evaluator or Evaluator(cfg)
-    search, budget = evaluator.search, settings.budget
+    settings, search, budget = cfg.tune, evaluator.search, cfg.tune.budget
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    Path(folder).mkdir(parents=True, exist_ok=True)
-    storage = optuna.storages.RDBStorage(f"sqlite:///{Path(folder).absolute() / STUDY_FILE}")
-    # Optuna 5 takes a trial's constraint from Trial.set_constraint; Optuna 4 from the sampler's constraints_func.
-    native = hasattr(optuna.trial.Trial, "set_constraint")
-    with warnings.catch_warnings():  # constraints_func is experimental in Optuna 4
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        sampler = optuna.samplers.TPESampler(
-            seed=settings.seed, n_startup_trials=settings.startup_trials,
-            **({} if native else {"constraints_func": lambda t: t.user_attrs[CONSTRAINT_ATTR]}))
-    study = optuna.create_study(study_name=study_name(cfg), storage=storage, sampler=sampler,
-                                direction="minimize", load_if_exists=True)
-    if not study.trials and settings.start_from_option:
-        start = option_gains(cfg, search)
-        if start is not None:
-            study.enqueue_trial(start)
+    study = optuna.create_study(study_name=f"{study_name(cfg)}-seed{seed}", storage=storage,
+                                sampler=sampler(seed, 0, settings), direction="minimize", load_if_exists=True)
+    state = optuna.trial.TrialState
+    stale = [t for t in study.trials if t.state == state.RUNNING]
+    for t in stale:
+        study._storage.set_trial_state_values(t._trial_id, state=state.FAIL)
+    done = [t for t in study.trials if t.state == state.COMPLETE]
+    planned = study.user_attrs.get("planned", 0)
+    restarts = study.user_attrs.get("restarts", 0) + int(bool(stale) or len(done) < min(planned, settings.trials))
+    interrupted = study.user_attrs.get("interrupted", 0) + len(stale)
+    study.set_user_attr("restarts", restarts)
+    study.set_user_attr("interrupted", interrupted)
+    study.set_user_attr("planned", max(planned, settings.trials))
+    retry = [dict(t.params) for t in stale if set(t.params) == set(search)]
 
     def objective(trial) -> float:
         gains = {name: trial.suggest_float(name, r.low, r.high, log=r.log) for name, r in search.items()}
-        row = trial_row(trial.number, gains, evaluator(gains), budget)
+        testhook.reached(f"trial:{index}")
+        row = {"seed": seed, **trial_row(index, gains, evaluator(gains), budget)}
         trial.set_user_attr("row", runfiles.jsonable(row))
         finished = math.isfinite(row["objective"])
         violation = row["budget_violation"] if finished else UNFINISHED_VIOLATION
         trial.set_user_attr(CONSTRAINT_ATTR, [violation])
-        if native:
+        if hasattr(trial, "set_constraint"):
             trial.set_constraint("budget", violation)
         return row["objective"] if finished else UNFINISHED_OBJECTIVE
 
-    start = time.perf_counter()
-    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
-    remaining = settings.trials - len(done)
-    if remaining > 0:
-        study.optimize(objective, n_trials=remaining)
-    rows = [_row(t) for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE][:settings.trials]
-    timings = {"loop build + integrator": evaluator.build_time_s, f"{remaining} trials": time.perf_counter() - start}
-    return Tuning(cfg, settings, search, rows, choose(rows), timings)
+    for index in range(len(done), settings.trials):
+        waiting = any(t.state == state.WAITING for t in study.get_trials(deepcopy=False))
+        fixed = starts[index] if index < len(starts) else retry.pop(0) if retry else None
+        if fixed is not None and not waiting:
+            study.enqueue_trial(fixed)
+        study.sampler = sampler(seed, index, settings)
+        study.optimize(objective, n_trials=1)
+    rows = [studies.stored_row(t) for t in study.trials if t.state == state.COMPLETE][:settings.trials]
+    curve = best_so_far(rows)
+    improvement, converged = convergence(curve, settings.converged_tol, accuracy.tolerance_floor(cfg.sim))
+    return Search(seed, rows, choose(rows, accuracy.tolerance_floor(cfg.sim)), curve, improvement, converged,
+                  restarts, interrupted)
+
+
+def sampler(seed: int, index: int, settings: TuneConfig):
+    """TPE for trial ``index`` of the study with ``seed``: its random state from (seed, index) alone."""
+    import optuna
+
+    state = int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+    native = hasattr(optuna.trial.Trial, "set_constraint")  # Optuna 5; Optuna 4 takes the sampler's constraints_func
+    with warnings.catch_warnings():  # constraints_func is experimental in Optuna 4
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.samplers.TPESampler(
+            seed=state, n_startup_trials=settings.startup_trials,
+            **({} if native else {"constraints_func": lambda t: t.user_attrs[CONSTRAINT_ATTR]}))
+
+
+def start_trials(cfg: FlexlabConfig, search: dict[str, SearchRange]) -> list[dict[str, float]]:
+    """The trials every seed's search begins with: the option's own gains (``tune.start_from_option``), then
+    ``tune.start_from`` (e.g. a smaller budget's best), each inside the search space, none twice."""
+    out = []
+    if cfg.tune.start_from_option and (own := option_gains(cfg, search)) is not None:
+        out.append(own)
+    for gains in cfg.tune.start_from:
+        point = {name: float(gains[name]) for name in search if name in gains}
+        if len(point) == len(search) and all(search[k].low <= v <= search[k].high for k, v in point.items()) \
+                and point not in out:
+            out.append(point)
+    return out
+
+
+def confirm(cfg: FlexlabConfig, evaluator: Evaluator, gains: dict[str, float], best: dict) -> dict:
+    """The chosen gains run again by ``sim.crosscheck`` at 100 x tighter tolerances: its objective, and the
+    accuracy floor that difference gives the chosen objective."""
+    second_sim = crosscheck_sim(cfg.sim)
+    second_cfg = dataclasses.replace(cfg, sim=second_sim)
+    p = evaluator.params(gains)
+    metrics = compute_metrics(Simulator(evaluator.loop, second_sim).run(p, evaluator.loop.start_for(p)), second_cfg,
+                              evaluator.loop.layout)
+    value = metrics.get(OBJECTIVE)
+    return {"integrator": second_sim.integrator, "rtol": second_sim.rtol, "status": metrics["status"],
+            "objective": value, "max_abs_u": metrics.get(EFFORT),
+            "floor": accuracy.crosscheck_floor(best["objective"], value, second_sim)}
 
 
 def study_name(cfg: FlexlabConfig) -> str:
-    """The study a config continues: its hash with ``tune.trials`` left out (asking for more trials goes on)."""
-    same = dataclasses.replace(cfg, tune=dataclasses.replace(cfg.tune, trials=0))
+    """The study a config continues: its hash with ``tune.trials``, the seeds and the convergence mark left
+    out (asking for more trials or seeds goes on); each seed's study is ``<name>-seed<k>``."""
+    same = dataclasses.replace(cfg, tune=dataclasses.replace(cfg.tune, trials=0, seed=0, seeds=1, converged_tol=0.05))
     return f"tune-{config_hash(same)}"
 
 
@@ -212,12 +350,6 @@ def option_gains(cfg: FlexlabConfig, search: dict[str, SearchRange]) -> dict[str
             return None
         out[name] = float(value)
     return out
-
-
-def _row(trial) -> dict:
-    """A stored trial's row, NaN where JSON kept null."""
-    return {k: (math.nan if v is None and k in ("objective", "budget_violation") else v)
-            for k, v in trial.user_attrs["row"].items()}
 
 
 def tuned_option(tuning: Tuning) -> dict:
@@ -258,16 +390,31 @@ def option_name(cfg: FlexlabConfig) -> str:
 
 
 def summary_line(tuning: Tuning) -> str:
-    """The search in one line: trials by status, how many kept the budget, the chosen gains and their numbers."""
+    """The search in one line: trials by status, how many kept the budget, the chosen gains and their numbers,
+    the effort they used, the seeds' spread and whether every search converged."""
     counts = pd.Series([r["status"] for r in tuning.rows]).value_counts().to_dict()
     feasible = sum(r["feasible"] for r in tuning.rows)
-    head = f"{len(tuning.rows)} trials ({', '.join(f'{n} {s}' for s, n in counts.items())}; {feasible} within budget)"
+    seeds = f"{len(tuning.searches)} seed{'s' if len(tuning.searches) != 1 else ''}"
+    head = (f"{len(tuning.rows)} trials over {seeds} ({', '.join(f'{n} {s}' for s, n in counts.items())}; "
+            f"{feasible} within budget)")
     if tuning.best is None:
         return f"{head}; no trial finished within max|u| <= {tuning.settings.budget:g}"
     gains = ", ".join(f"{k}={v:.4g}" for k, v in tuning.best_gains().items())
-    return (f"{head}; best trial {tuning.best['trial']}: {gains}: max|s1|_final={tuning.best[OBJECTIVE]:.4g} "
-            f"max|u|={tuning.best[EFFORT]:.4g}")
+    return (f"{head}; best: seed {tuning.best.get('seed', tuning.settings.seed)} trial {tuning.best['trial']}: "
+            f"{gains}: max|s1|_final={objective_text(tuning)} max|u|={tuning.best[EFFORT]:.4g} "
+            f"({effort_used(tuning)}); {'converged' if tuning.converged else 'NOT converged'}")
 
 
-__all__ = ["Evaluator", "Tuning", "check", "choose", "pareto_front", "run", "search_space", "summary_line",
+def objective_text(tuning: Tuning) -> str:
+    """The chosen objective, or ``< floor`` when it is below what the integrator resolves."""
+    return accuracy.shown(tuning.best["objective"], tuning.floor, lambda v: f"{v:.4g}")
+
+
+def effort_used(tuning: Tuning) -> str:
+    """The chosen trial's effort against the budget (``8.4 of 155 N m, 5 %``)."""
+    used = tuning.best[EFFORT]
+    return f"uses {used:.3g} of {tuning.settings.budget:g} N m, {100 * used / tuning.settings.budget:.0f} %"
+
+
+__all__ = ["Evaluator", "Search", "Tuning", "best_so_far", "check", "choose", "convergence", "pareto_front", "run", "search_space", "summary_line",
            "trial_row", "tuned_option"]

@@ -88,6 +88,22 @@ def test_rows_choice_and_pareto_front_follow_their_definitions():
     assert tune.choose(rows)["trial"] == 2  # the best tracking within budget, not the better one over it
     assert [r["trial"] for r in tune.pareto_front(rows)] == [3, 2, 0]  # trial 4 is beaten by 2; 1 never finished
     assert tune.choose([rows[0], rows[1]]) is None
+    # below the accuracy floor two objectives are equals: the one with less effort is chosen
+    assert tune.choose(rows, floor=0.25)["trial"] == 3
+
+
+def test_best_so_far_and_the_convergence_mark_follow_their_definitions():
+    ok = {"status": "ok", "max_abs_u": 1.0}
+    values = [0.5, 0.4, 0.4, 0.4, 0.4, 0.4, 0.4, 0.3]  # the best improved by 25 % in the last quarter
+    rows = [tune.trial_row(k, {"c1": 1.0}, {**ok, "max_abs_s1_final": v}, 10.0) for k, v in enumerate(values)]
+    rows.insert(0, tune.trial_row(0, {"c1": 1.0}, {**ok, "max_abs_s1_final": 0.1, "max_abs_u": 50.0}, 10.0))
+    curve = tune.best_so_far(rows)
+    assert math.isnan(curve[0]) and curve[1:] == [0.5, 0.4, 0.4, 0.4, 0.4, 0.4, 0.4, 0.3]
+    improvement, converged = tune.convergence(curve, 0.05, floor=1e-6)
+    assert improvement == pytest.approx(0.25) and not converged
+    assert tune.convergence(curve, 0.3, floor=1e-6)[1]
+    assert tune.convergence(curve, 0.05, floor=0.5)[1]  # the change was below what the integrator resolves
+    assert tune.convergence([math.nan, math.nan], 0.05, 1e-6) == (None, False)
 
 
 def test_diverged_and_over_budget_trials_are_recorded_and_never_chosen(tmp_path):
@@ -95,7 +111,7 @@ def test_diverged_and_over_budget_trials_are_recorded_and_never_chosen(tmp_path)
     wide = [f"controller.search.{k}.low=1.0" for k in ("c1", "c2", "c3", "c4")] + \
         [f"controller.search.{k}.high=50" for k in ("c1", "c2", "c3", "c4")] + \
         ["controller.search.tau3.low=0.005", "controller.search.tau4.low=0.005"]
-    cfg = typed(*wide, "tune.trials=6", "tune.startup_trials=6", "tune.budget=12", "tune.seed=3")
+    cfg = typed(*wide, "tune.trials=6", "tune.startup_trials=6", "tune.budget=12", "tune.seed=3", "tune.seeds=1")
     tuning = tune.run(cfg, tmp_path)
     frame = tuning.frame
     assert len(frame) == 6 and frame["trial"].tolist() == list(range(6))
@@ -121,9 +137,9 @@ class Counting(tune.Evaluator):
 
 @pytest.mark.slow
 def test_a_search_asked_for_more_trials_resumes_with_the_missing_ones_only(tmp_path):
-    cfg = typed("controller=eso", "tune.trials=3", "tune.startup_trials=2", "tune.budget=40")
+    cfg = typed("controller=eso", "tune.trials=3", "tune.startup_trials=2", "tune.budget=40", "tune.seeds=1")
     first = tune.run(cfg, tmp_path)
-    more = typed("controller=eso", "tune.trials=5", "tune.startup_trials=2", "tune.budget=40")
+    more = typed("controller=eso", "tune.trials=5", "tune.startup_trials=2", "tune.budget=40", "tune.seeds=1")
     evaluator = Counting(more)
     second = tune.run(more, tmp_path, evaluator)
     assert len(evaluator.calls) == 2 and len(second.rows) == 5
@@ -136,17 +152,21 @@ def test_a_search_asked_for_more_trials_resumes_with_the_missing_ones_only(tmp_p
 def test_the_tuned_option_runs_as_an_ordinary_run_with_the_same_numbers(tmp_path):
     job = tmp_path / "job"
     done = subprocess.run([sys.executable, "-m", "flexlab", "+experiment=tune", "controller=eso", *SHORT,
-                           "tune.trials=4", "tune.startup_trials=2", "tune.budget=25", f"hydra.run.dir={job}"],
+                           "tune.trials=4", "tune.startup_trials=2", "tune.budget=25", "tune.seeds=2",
+                           f"hydra.run.dir={job}"],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     trials = pd.read_parquet(job / "trials.parquet")
-    assert len(trials) == 4 and (pd.read_csv(job / "trials.csv")["trial"] == trials["trial"]).all()
-    best = trials[trials["feasible"]].sort_values("objective").iloc[0]
+    assert len(trials) == 8 and (pd.read_csv(job / "trials.csv")["trial"] == trials["trial"]).all()
+    assert sorted(set(trials["seed"])) == [0, 1]
+    best = trials[trials["feasible"]].sort_values(["objective", "max_abs_u"]).iloc[0]
     option = job / "conf" / "controller" / "tuned_eso.yaml"
     saved = yaml.safe_load(option.read_text())
     assert saved["omega0"] == best["controller.omega0"] and saved["tuned_for"] == "paper"
     report = (job / "report.md").read_text()
     assert "## Search space" in report and "`controller.omega0`" in report and (job / "figures" / "tradeoff.png").exists()
+    assert "## Searches" in report and "Spread of the best over the seeds" in report
+    assert (job / "figures" / "convergence.png").exists() and "uses " in report
     cfg = config.to_typed(config.compose([f"hydra.searchpath=[file://{job}/conf]", "+experiment=tune", *SHORT,
                                           "controller=tuned_eso", "~tune"]))
     assert cfg.tune is None and cfg.controller.omegac == best["controller.omegac"]
