@@ -110,11 +110,14 @@ def plan(settings: FairConfig, compose: Compose, overrides: Sequence[str] = ()) 
     return cases
 
 
-def tuning_config(cfg: FlexlabConfig, settings: FairConfig, budget: float) -> FlexlabConfig:
-    """A variant's config as a tuning job under ``budget``, with the fair job's trials and seed."""
-    return validate(dataclasses.replace(cfg, tune=TuneConfig(budget=float(budget), trials=settings.trials,
-                                                            seed=settings.seed,
-                                                            startup_trials=settings.startup_trials)))
+def tuning_config(cfg: FlexlabConfig, settings: FairConfig, budget: float,
+                  start_from: Sequence[dict[str, float]] = ()) -> FlexlabConfig:
+    """A variant's config as a tuning job under ``budget``, with the fair job's trials and seeds, starting from
+    ``start_from`` (the smaller budgets' best gains)."""
+    return validate(dataclasses.replace(cfg, tune=TuneConfig(
+        budget=float(budget), trials=settings.trials, seed=settings.seed, seeds=settings.seeds,
+        startup_trials=settings.startup_trials, converged_tol=settings.converged_tol,
+        start_from=[dict(g) for g in start_from])))
 
 
 def budget_label(budget: float) -> str:
@@ -135,13 +138,16 @@ def run(settings: FairConfig, compose: Compose, folder: Path, overrides: Sequenc
         log(f"{case.spec.label}: options compared")
         evaluators = {label: tune.Evaluator(cfg) for label, cfg in case.variants.items()}
         budgets = []
-        for budget in case.spec.budgets:
+        found: dict[str, list[dict[str, float]]] = {label: [] for label in case.variants}  # smaller budgets' best
+        for budget in sorted(case.spec.budgets):
             start = time.perf_counter()
             where = Path(folder) / case.spec.label / budget_label(budget)
             tunings = {}
             for label, cfg in case.variants.items():
-                tunings[label] = tune.run(tuning_config(cfg, settings, budget), where / "tuning" / label,
-                                          evaluators[label])
+                tunings[label] = tune.run(tuning_config(cfg, settings, budget, found[label]),
+                                          where / "tuning" / label, evaluators[label])
+                if tunings[label].best is not None:
+                    found[label].append(tunings[label].best_gains())
                 log(f"{case.spec.label} {budget_label(budget)} {label}: {tune.summary_line(tunings[label])}")
             timings[f"{case.spec.label} {budget_label(budget)}: tuning"] = time.perf_counter() - start
             start = time.perf_counter()
@@ -187,8 +193,15 @@ def equal_effort(case: Case, budget: float, tunings: dict[str, tune.Tuning],
         metrics = {lbl: comparison.outcomes[lbl].metrics for lbl in (claimed, label)}
         floors = {lbl: comparison.floors()[lbl] for lbl in (claimed, label)}
         judged = p7_superiority(claimed, metrics, floors)[0]
-        out.append(dataclasses.replace(judged, id=claim_id, statement=statement,
-                                       check=f"as P7; both tuned by TPE, {trials} trials, max |u| ≤ {budget:g}"))
+        open_searches = [f"{who} seed {s.seed}" for who in (claimed, label) for s in tunings[who].searches
+                         if not s.converged]
+        detail = judged.detail + (f"; rests on a search that did not converge ({', '.join(open_searches)}): more "
+                                  "trials may change it" if open_searches else "")
+        seeds = tunings[claimed].settings.seeds
+        out.append(dataclasses.replace(judged, id=claim_id, statement=statement, detail=detail,
+                                       check=f"as P7; both tuned by TPE, {seeds} seeds x {trials} trials, "
+                                             f"max |u| ≤ {budget:g}",
+                                       value={**(judged.value or {}), "converged": not open_searches}))
     return out
 
 
@@ -201,13 +214,14 @@ def gains_file(case: CaseOutcome, outcome: BudgetOutcome) -> dict:
 def summary(fair: FairComparison) -> dict:
     """The fair comparison's numbers as plain data (``fair.json``): each case's options, tuned gains and claims."""
     return {
-        "trials": fair.settings.trials, "seed": fair.settings.seed,
+        "trials": fair.settings.trials, "seed": fair.settings.seed, "seeds": fair.settings.seeds,
         "cases": [{
             "label": c.case.spec.label, "experiment": c.case.spec.experiment,
             "options": {"metrics": c.options.variant_metrics(), "claims": [x.to_dict() for x in c.options.claims]},
             "budgets": [{
                 "budget": b.budget,
-                "tuned": {label: {"gains": t.best_gains(), "best": t.best,
+                "tuned": {label: {"gains": t.best_gains(), "best": t.best, "floor": t.floor,
+                                  "confirmed": t.confirmed, "converged": t.converged, "spread": t.spread(),
                                   "feasible_trials": sum(r["feasible"] for r in t.rows)}
                           for label, t in b.tunings.items()},
                 "claims": [x.to_dict() for x in (b.comparison.claims if b.comparison else [])],

@@ -16,6 +16,8 @@ import yaml  # noqa: E402
 from flexlab.jobs.compare import report as compare_report  # noqa: E402
 from flexlab.jobs.fair.equal_effort import FairComparison, budget_label, gains_file, summary  # noqa: E402
 from flexlab.jobs.tune import report as tune_report  # noqa: E402
+from flexlab.claims import floor as accuracy  # noqa: E402
+from flexlab.jobs.tune import search as tune  # noqa: E402
 from flexlab.jobs.tune.search import search_space  # noqa: E402
 from flexlab.report.markdown import fmt, table  # noqa: E402
 from flexlab.runs import runfiles  # noqa: E402
@@ -51,9 +53,27 @@ def tradeoff(case) -> plt.Figure:
     return fig
 
 
+def convergence(case) -> plt.Figure:
+    """One panel per budget: every variant's best-so-far curve for each seed (the searches' evidence)."""
+    fig, axes = plt.subplots(1, len(case.budgets), figsize=(6.2 * len(case.budgets), 4.2), squeeze=False,
+                             sharey=True)
+    for ax, outcome in zip(axes[0], case.budgets):
+        for label, tuning in outcome.tunings.items():
+            if tuning.best is not None:
+                tune_report.convergence_figure(tuning, ax=ax, label=label)
+        ax.set_title(f"{case.case.spec.label}: best so far, max |u| ≤ {outcome.budget:g}")
+        ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
 def figures(fair) -> dict:
-    """One trade-off figure per case, by file name."""
-    return {f"tradeoff_{case.case.spec.label}.png": tradeoff(case) for case in fair.cases}
+    """One trade-off and one convergence figure per case, by file name."""
+    out = {}
+    for case in fair.cases:
+        out[f"tradeoff_{case.case.spec.label}.png"] = tradeoff(case)
+        out[f"convergence_{case.case.spec.label}.png"] = convergence(case)
+    return out
 
 
 def close(figs) -> None:
@@ -86,8 +106,10 @@ def _tracking(claim) -> str:
     if not s1:
         return claim.detail
     u = value.get(EFFORT, {})
-    return (f"max |s1| {fmt(s1['ours'])} vs {fmt(s1['baseline'])}; max |u| {fmt(u.get('ours'))} vs "
-            f"{fmt(u.get('baseline'))}")
+    open_search = "" if value.get("converged", True) else " (rests on a not-converged search)"
+    return (f"max |s1| {accuracy.shown(s1['ours'], s1.get('floor_ours'), fmt)} vs "
+            f"{accuracy.shown(s1['baseline'], s1.get('floor_baseline'), fmt)}; max |u| {fmt(u.get('ours'))} vs "
+            f"{fmt(u.get('baseline'))}{open_search}")
 
 
 def _gains_rows(case) -> list[list[str]]:
@@ -97,12 +119,28 @@ def _gains_rows(case) -> list[list[str]]:
             feasible = sum(r["feasible"] for r in tuning.rows)
             lost = sum(r["status"] != "ok" for r in tuning.rows)
             if tuning.best is None:
-                rows.append([fmt(outcome.budget), label, "— (none within budget)", "—", "—", f"{feasible}", f"{lost}"])
+                rows.append([fmt(outcome.budget), label, "— (none within budget)", "—", "—", "—",
+                             f"{feasible}", f"{lost}"])
                 continue
             gains = ", ".join(f"{k} = {v:.4g}" for k, v in tuning.best_gains().items())
-            rows.append([fmt(outcome.budget), label, gains, fmt(tuning.best[OBJECTIVE]), fmt(tuning.best[EFFORT]),
-                         f"{feasible}", f"{lost}"])
+            rows.append([fmt(outcome.budget), label, gains, tune.objective_text(tuning),
+                         f"{fmt(tuning.best[EFFORT])} ({100 * tuning.best[EFFORT] / outcome.budget:.0f} % of the budget)",
+                         _evidence(tuning), f"{feasible}", f"{lost}"])
     return rows
+
+
+def _evidence(tuning) -> str:
+    """The seeds' spread of the best and the convergence mark, in a cell."""
+    spread = tuning.spread()
+    marks = ", ".join(f"seed {s.seed} not converged" for s in tuning.searches if not s.converged)
+    if spread is None:
+        text = "not every seed found gains within the budget"
+    elif spread["below_floor"]:
+        text = f"every seed below the floor {fmt(tuning.floor)}"
+    else:
+        text = f"{fmt(spread['min'])} – {fmt(spread['max'])}"
+    restarts = sum(s.restarts for s in tuning.searches)
+    return text + (f"; **{marks}**" if marks else "; converged") + (f"; {restarts} restart(s)" if restarts else "")
 
 
 def _options_rows(case) -> list[list[str]]:
@@ -135,8 +173,9 @@ def markdown(fair, figure_names: Iterable[str], overrides: Iterable[str] = ()) -
     s = fair.settings
     lines = ["# flexlab fair comparison", "",
              "Every controller of each comparison is tuned for its own gains under the **same effort budget** "
-             f"(max |u| over the whole run) and the **same search effort** ({s.trials} trials of Optuna's TPE, "
-             f"seed {s.seed}, {s.startup_trials} random start-up trials, trial 0 at the option's own gains), on "
+             f"(max |u| over the whole run) and the **same search effort** ({s.trials} trials of Optuna's TPE for each "
+             f"of {s.seeds} seeds from {s.seed}, {s.startup_trials} random start-up trials, trial 0 at the option's "
+             "own gains, then the smaller budgets' best), on "
              "the same plant, reference and horizon; then the tuned controllers are compared with the metrics, "
              "P6–P8 of `+experiment=baselines`. **P7 at equal effort** is judged beside P7 at the options' gains. "
              "The objective is the final-window max |s1|; a trial over the budget, or one that does not finish, "
@@ -153,8 +192,14 @@ def markdown(fair, figure_names: Iterable[str], overrides: Iterable[str] = ()) -
                   "### At the options' gains", "",
                   table(["variant", "status", "final max |s1| [rad]", "max |u|"], _options_rows(case)), "",
                   "### Tuned gains", "",
-                  table(["budget", "variant", "tuned gains", "final max |s1| [rad]", "max |u|",
-                         "trials within budget", "trials lost"], _gains_rows(case)), "",
+                  f"Each variant's best over {s.seeds} seeds × {s.trials} trials; a larger budget's searches start "
+                  "from every smaller budget's best gains (so they never do worse). The objective is shown against "
+                  "its accuracy floor (`< floor`: below what the integrator resolves); the spread column gives "
+                  "the best of each seed's search, and a search whose best still improved by more than "
+                  f"{100 * s.converged_tol:g} % over its last quarter is marked not converged.", "",
+                  table(["budget", "variant", "tuned gains", "final max |s1| [rad]", "max |u| used",
+                         "best over the seeds (spread), convergence", "trials within budget", "trials lost"],
+                        _gains_rows(case)), "",
                   "### P7: at the options' gains and at equal effort", "",
                   table(["baseline", "P7, options' gains", *(f"P7 at equal effort, max |u| ≤ {fmt(b.budget)}"
                                                                for b in case.budgets)], _p7_rows(case)), "",
@@ -172,9 +217,10 @@ def markdown(fair, figure_names: Iterable[str], overrides: Iterable[str] = ()) -
               "by construction.",
               "- A search is a finite sample: with more trials a controller may do better; the number of trials "
               "within budget and lost (diverged/failed) says how hard its space was.",
-              f"- Final-window errors below 100 · rtol (here {100 * fair.cases[0].case.base.sim.rtol:.0e} rad) are of "
-              "the order of the integrator's own error: two such values are a tie, whatever their digits (the "
-              "search then chose among equals).", ""]
+              "- An error below its accuracy floor (written `< floor`: 10 × the difference from the run repeated "
+              "at 100 × tighter tolerances when `sim.crosscheck` is set, else 10 × the tolerances) is of the order "
+              "of the integrator's own error: two such values are a tie whatever their digits, a P7 they decide is "
+              "inconclusive, and a search chose among them the one with the least effort.", ""]
     lines += ["## Figures", ""] + [f"![{n}](figures/{n})" for n in figure_names]
     lines += ["", "## Timing", "", table(["stage", "seconds"], fair.timings.items())]
     return "\n".join(lines)

@@ -15,7 +15,7 @@ from flexlab.config import ConfigError
 from flexlab.jobs.fair import equal_effort as fair, report as fair_report
 
 SMALL = ["fair.cases=[{label: paper, experiment: baselines, budgets: [15.5, 155.0], "
-         "overrides: ['comparison.mismatch=[0.2]']}]", "fair.trials=3", "fair.startup_trials=2", "sim.T=2",
+         "overrides: ['comparison.mismatch=[0.2]']}]", "fair.trials=3", "fair.seeds=2", "fair.startup_trials=2", "sim.T=2",
          "metrics.final_window_s=1"]
 
 
@@ -42,7 +42,7 @@ def test_every_variant_gets_the_same_budget_trials_and_seed(small):
         assert list(outcome.tunings) == ["nn_dsc", "backstepping_state", "eso", "backstepping_observer"]
         for tuning in outcome.tunings.values():
             assert (tuning.settings.budget, tuning.settings.trials, tuning.settings.seed) == (outcome.budget, 3, 0)
-            assert len(tuning.rows) == 3
+            assert len(tuning.rows) == 6 and [s.seed for s in tuning.searches] == [0, 1]
             assert tuning.cfg.sim.integrator == "bdf" and tuning.cfg.sim.rtol == 1e-7  # the fair job's overrides
             if tuning.best is not None:
                 assert tuning.best["max_abs_u"] <= outcome.budget and tuning.best["status"] == "ok"
@@ -74,18 +74,36 @@ def test_p7_at_equal_effort_is_p7_on_the_tuned_runs_or_inconclusive_without_gain
                 assert claim.verdict is Verdict.INCONCLUSIVE and "no gains within" in claim.detail
                 continue
             metrics = {x: outcome.comparison.outcomes[x].metrics for x in ("nn_dsc", label)}
-            assert claim.verdict is p7_superiority("nn_dsc", metrics)[0].verdict
+            floors = {x: outcome.comparison.floors()[x] for x in ("nn_dsc", label)}
+            assert claim.verdict is p7_superiority("nn_dsc", metrics, floors)[0].verdict
     # backstepping on the Luenberger estimate peaks at ~700 N m whatever its gains (the observer's start)
     assert outcome.tunings["backstepping_observer"].best is None
+
+
+def test_a_larger_budget_starts_from_the_smaller_ones_best_and_is_never_worse(small):
+    result, _ = small
+    small_budget, large_budget = result.cases[0].budgets
+    for label, tuning in small_budget.tunings.items():
+        if tuning.best is None:
+            continue
+        larger = large_budget.tunings[label]
+        assert larger.settings.start_from == [tuning.best_gains()]
+        for search in larger.searches:  # trial 0 or (after the option's own gains, when they differ) trial 1
+            starts = [{k: r[f"controller.{k}"] for k in tuning.search} for r in search.rows if r["trial"] < 2]
+            assert tuning.best_gains() in starts
+        assert max(larger.best["objective"], larger.floor) <= max(tuning.best["objective"], tuning.floor), label
 
 
 def test_the_report_and_the_gains_files(small):
     result, folder = small
     report = (folder / "report.md").read_text()
-    for text in ("same effort budget", "3 trials of Optuna's TPE", "### Search spaces", "c1 ∈ [1, 20] log",
+    for text in ("same effort budget", "3 trials of Optuna's TPE for each of 2 seeds", "### Search spaces",
+                 "c1 ∈ [1, 20] log", "best over the seeds (spread), convergence", "% of the budget)",
                  "### Tuned gains", "P7 at equal effort, max \\|u\\| ≤ 15.5", "P7, options' gains"):
         assert text in report, text
-    assert (folder / "figures" / "tradeoff_paper.png").exists()
+    assert (folder / "figures" / "tradeoff_paper.png").exists() and (folder / "figures" / "convergence_paper.png").exists()
+    converged = [t.converged for b in result.cases[0].budgets for t in b.tunings.values() if t.best is not None]
+    assert ("not converged" in report) == (not all(converged))
     assert (folder / "paper" / "options" / "report.md").exists()
     saved = yaml.safe_load((folder / "gains" / "paper_budget_155.yaml").read_text())
     outcome = result.cases[0].budgets[1]
