@@ -23,8 +23,8 @@ for a in tau rbf nn gains adaptation observer controllers; do
 done
 run +experiment=montecarlo                                                   # reports/montecarlo
 fair=experiments/runs/fair_comparison_for_reports   # its gains file feeds the scenarios comparison
-run +experiment=fair_comparison hydra.run.dir=$fair                          # reports/fair_comparison
-checked +experiment=scenarios comparison.tuned_gains=$fair/gains/paper_budget_15.5.yaml   # reports/scenarios
+checked +experiment=fair_comparison hydra.run.dir=$fair                      # reports/fair_comparison
+checked +experiment=scenarios comparison.tuned_gains=$fair/gains/paper_budget_15.5.yaml comparison.budget=15.5   # reports/scenarios
 if [ "${1:-}" != "--no-bench" ]; then
   echo "+ python -m flexlab.bench --publish"; python -m flexlab.bench --publish > /dev/null   # reports/bench
 fi

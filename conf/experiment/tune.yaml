@@ -28,4 +28,6 @@ tune:
   budget: 15.5      # [N m] max|u|: the paper NN-DSC's own peak (15.06 N m on the paper plant), so its gains are feasible
   trials: 30
   seed: 0
+  seeds: 3          # the search repeated with seeds seed, seed+1, ...: the report gives the spread of the best
   startup_trials: 10
+  converged_tol: 0.05  # best improved by more than 5 % over the last quarter of trials: "not converged"
