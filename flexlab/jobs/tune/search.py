@@ -7,7 +7,8 @@ budget is infeasible, and TPE ranks it behind every feasible one.
 
 Why Optuna (>= 4): TPE with constraints, a seeded sampler, and an RDB storage — the study lives in
 ``study.db`` (SQLite) in the job folder, so a job killed half-way resumes there (run it again with the same
-``hydra.run.dir``) and only the missing trials run.  Not hydra-optuna-sweeper: its released versions pin
+``hydra.run.dir``) and only the missing trials run, exactly as they would have (:func:`search_one`).  The
+search is repeated over ``tune.seeds`` seeds; each seed's best-so-far curve says whether it converged.  Not hydra-optuna-sweeper: its released versions pin
 optuna < 3 and SQLAlchemy 1.3, have no constraints, and run one Hydra job (one loop build and library load)
 per trial, where gains are runtime parameters and one built loop serves every trial (``loop.with_params``).
 
@@ -289,7 +290,7 @@ def search_one(cfg: FlexlabConfig, storage, seed: int, evaluator: Evaluator, sta
 
 def sampler(seed: int, index: int, settings: TuneConfig):
     """TPE for trial ``index`` of the study with ``seed``: its random state from (seed, index) alone."""
-    import optuna
+    import optuna  # slow to import: only a tuning job pays for it
 
     state = int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
     native = hasattr(optuna.trial.Trial, "set_constraint")  # Optuna 5; Optuna 4 takes the sampler's constraints_func

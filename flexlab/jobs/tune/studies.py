@@ -50,7 +50,7 @@ def check(path: Path, name: str) -> None:
 
 def open_storage(path: Path):
     """Optuna's SQLite storage on ``path``."""
-    import optuna
+    import optuna  # slow to import: only a tuning job pays for it
 
     return optuna.storages.RDBStorage(f"sqlite:///{Path(path).absolute()}")
 
