@@ -136,7 +136,7 @@ def _evidence(tuning) -> str:
     if spread is None:
         text = "not every seed found gains within the budget"
     elif spread["below_floor"]:
-        text = f"every seed below the floor {fmt(tuning.floor)}"
+        text = f"every seed below the trials' floor {fmt(tuning.trial_floor)}"
     else:
         text = f"{fmt(spread['min'])} – {fmt(spread['max'])}"
     restarts = sum(s.restarts for s in tuning.searches)

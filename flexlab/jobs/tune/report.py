@@ -68,7 +68,7 @@ def convergence_figure(tuning, ax=None, label: str | None = None):
         mark = "" if search.converged else ", not converged"
         ax.step(np.arange(len(search.curve)), search.curve, where="post", lw=1.3,
                 label=f"{label + ' ' if label else ''}seed {search.seed}{mark}")
-    ax.axhline(tuning.floor, color="k", ls=":", lw=1, label=f"accuracy floor {tuning.floor:.2g}")
+    ax.axhline(tuning.trial_floor, color="k", ls=":", lw=1, label=f"accuracy floor {tuning.trial_floor:.2g}")
     ax.set(yscale="log", xlabel="trial", ylabel="best final-window max |s1| so far [rad]",
            title=f"Best so far: {tuning.cfg.controller.name}, max |u| ≤ {tuning.settings.budget:g}")
     ax.grid(alpha=0.3, which="both")
@@ -83,7 +83,7 @@ def searches_table(tuning) -> str:
     tol = tuning.settings.converged_tol
     rows = []
     for s in tuning.searches:
-        best = "—" if s.best is None else accuracy.shown(s.best["objective"], tuning.floor, fmt)
+        best = "—" if s.best is None else accuracy.shown(s.best["objective"], tuning.trial_floor, fmt)
         improvement = "—" if s.improvement is None else "first feasible in the last quarter" \
             if math.isinf(s.improvement) else f"{100 * s.improvement:.2g} %"
         rows.append((s.seed, sum(r["feasible"] for r in s.rows), best,
@@ -100,8 +100,8 @@ def spread_line(tuning) -> str:
     if spread is None:
         return "Spread of the best over the seeds: not every seed found a trial within the budget."
     if spread["below_floor"]:
-        return (f"Every seed's best is below the accuracy floor ({fmt(tuning.floor)} rad): the seeds agree to "
-                "what the integrator resolves.")
+        return (f"Every seed's best is below the trials' accuracy floor ({fmt(tuning.trial_floor)} rad): the seeds "
+                "agree to what the integrator resolves.")
     return (f"Spread of the best over the seeds: {fmt(spread['min'])} to {fmt(spread['max'])} rad "
             f"({100 * spread['relative']:.3g} % of the lowest).")
 
@@ -125,7 +125,7 @@ def trials_table(tuning, limit: int = 10) -> str:
                                                  r["trial"]))[:limit]
     return table(["seed", "trial", *names, "status", "within budget", "final max |s1| [rad]", "max |u|"],
                  [(r.get("seed", "—"), r["trial"], *(fmt(r[f"controller.{n}"]) for n in names), r["status"],
-                   "yes" if r["feasible"] else "no", accuracy.shown(r["objective"], tuning.floor, fmt),
+                   "yes" if r["feasible"] else "no", accuracy.shown(r["objective"], tuning.trial_floor, fmt),
                    fmt(r.get(EFFORT))) for r in ordered])
 
 
@@ -140,9 +140,9 @@ def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/trade
              f"subject to max |u| ≤ **{s.budget:g}** over the whole run, with Optuna's TPE sampler "
              f"(seeds {s.seed}–{s.seed + s.seeds - 1}, {s.trials} trials each, {s.startup_trials} random start-up "
              f"trials, then the model; trials over the budget are infeasible and ranked behind every feasible one; a "
-             f"run that did not finish is a result, infeasible, never chosen; objectives below the accuracy floor "
-             f"({fmt(tuning.floor)} rad, {floor_source(tuning)}) are equals, and among them the least effort is "
-             f"chosen). Reference `{cfg.reference.kind}`, scenario `{cfg.scenario.name}`, "
+             f"run that did not finish is a result, infeasible, never chosen; objectives below the trials' accuracy "
+             f"floor ({fmt(tuning.trial_floor)} rad, from the tolerances) are equals, and among them the least effort "
+             f"is chosen; the chosen objective's floor: {fmt(tuning.floor)} rad, {floor_source(tuning)}). Reference `{cfg.reference.kind}`, scenario `{cfg.scenario.name}`, "
              f"sim.integrator {cfg.sim.integrator} rtol {cfg.sim.rtol:g}.", "",
              f"**Outcome:** {summary_line(tuning)}.", "", "## Search space", "", search_table(tuning.search), "",
              "## Searches", "", f"Each seed's search; trial 0 onwards: {start_line(tuning)}. A search whose best "
@@ -208,7 +208,7 @@ def searches_summary(tuning) -> dict:
                        "best_objective": None if s.best is None else s.best["objective"], "curve": s.curve,
                        "improvement_last_quarter": s.improvement, "converged": s.converged,
                        "restarts": s.restarts, "interrupted": s.interrupted} for s in tuning.searches],
-            "spread": tuning.spread(), "floor": tuning.floor, "confirmed": tuning.confirmed,
+            "spread": tuning.spread(), "floor": tuning.floor, "trial_floor": tuning.trial_floor, "confirmed": tuning.confirmed,
             "converged": tuning.converged}
 
 

@@ -101,14 +101,20 @@ class Tuning:
         """Every seed's search converged (the best stopped improving over its last quarter)."""
         return all(s.converged for s in self.searches)
 
+    @property
+    def trial_floor(self) -> float:
+        """The accuracy floor of a trial (none is cross-checked but the chosen one): from the tolerances."""
+        return accuracy.tolerance_floor(self.cfg.sim)
+
     def spread(self) -> dict | None:
-        """The best objective of each seed's search: min, max and (max - min) / min (None: a seed found none)."""
+        """The best objective of each seed's search: min, max and (max - min) / min, and whether every one is
+        below the trials' floor (None: a seed found none)."""
         bests = [s.best["objective"] for s in self.searches if s.best is not None]
         if len(bests) != len(self.searches) or not bests:
             return None
         lo, hi = min(bests), max(bests)
         return {"min": lo, "max": hi, "relative": (hi - lo) / lo if lo > 0 else math.inf,
-                "below_floor": hi < self.floor}
+                "below_floor": hi < self.trial_floor}
 
 
 def gain_column(name: str) -> str:
@@ -222,8 +228,11 @@ def run(cfg: FlexlabConfig, folder: Path, evaluator: Evaluator | None = None) ->
     storage = studies.open_storage(storage_path)
     starts = start_trials(cfg, evaluator.search)
     start = time.perf_counter()
-    searches = [search_one(cfg, storage, seed, evaluator, starts)
-                for seed in range(settings.seed, settings.seed + settings.seeds)]
+    try:
+        searches = [search_one(cfg, storage, seed, evaluator, starts)
+                    for seed in range(settings.seed, settings.seed + settings.seeds)]
+    finally:
+        studies.close(storage)
     ran = time.perf_counter() - start
     rows = [r for s in searches for r in s.rows]
     floor = accuracy.tolerance_floor(cfg.sim)

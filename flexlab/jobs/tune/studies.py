@@ -49,10 +49,27 @@ def check(path: Path, name: str) -> None:
 
 
 def open_storage(path: Path):
-    """Optuna's SQLite storage on ``path``."""
+    """Optuna's SQLite storage on ``path``, journaled in WAL mode with ``synchronous=NORMAL``: a commit no
+    longer waits for the disk (an Optuna trial is a dozen commits), and a killed process still loses nothing
+    committed (only a power cut may lose the last commits, and a resumed study re-runs what is missing)."""
     import optuna  # slow to import: only a tuning job pays for it
+    from sqlalchemy import event  # Optuna's own dependency: only a tuning job pays for it
 
-    return optuna.storages.RDBStorage(f"sqlite:///{Path(path).absolute()}")
+    storage = optuna.storages.RDBStorage(f"sqlite:///{Path(path).absolute()}")
+
+    def pragmas(connection, _record):
+        connection.execute("PRAGMA journal_mode=WAL")
+        connection.execute("PRAGMA synchronous=NORMAL")
+
+    event.listen(storage.engine, "connect", pragmas)
+    storage.engine.dispose()  # connections opened before the listener: closed, the next ones get the pragmas
+    return storage
+
+
+def close(storage) -> None:
+    """Close the storage's connections: the last one checkpoints the WAL into ``study.db``, which is then whole
+    on its own (copied or moved without its ``-wal`` file)."""
+    storage.engine.dispose()
 
 
 def stored_row(trial) -> dict:
@@ -63,4 +80,4 @@ def stored_row(trial) -> dict:
     return {k: (math.nan if v is None and k in ("objective", "budget_violation") else v) for k, v in row.items()}
 
 
-__all__ = ["check", "open_storage", "stored_row"]
+__all__ = ["check", "close", "open_storage", "stored_row"]
