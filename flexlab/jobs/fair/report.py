@@ -144,7 +144,9 @@ def _evidence(tuning) -> str:
 
 
 def _options_rows(case) -> list[list[str]]:
-    return [[label, m["status"], fmt(m[OBJECTIVE]), fmt(m[EFFORT])] for label, m in case.options.variant_metrics().items()]
+    floors = case.options.floors()
+    return [[label, m["status"], accuracy.shown(m[OBJECTIVE], floors[label][OBJECTIVE], fmt), fmt(m[EFFORT])]
+            for label, m in case.options.variant_metrics().items()]
 
 
 def _search_rows(case) -> list[list[str]]:
