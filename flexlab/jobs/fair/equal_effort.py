@@ -179,7 +179,8 @@ def equal_effort(case: Case, budget: float, tunings: dict[str, tune.Tuning],
     """P7 against each baseline with both tuned under max |u| <= budget: the same tracking test as P7, or
     ``inconclusive`` when either side found no gains within the budget."""
     claimed, out = case.claimed, []
-    trials = next(iter(tunings.values())).settings.trials
+    settings = next(iter(tunings.values())).settings
+    trials = settings.trials
     for k, label in enumerate(lbl for lbl in case.variants if lbl != claimed):
         claim_id = f"P7{chr(ord('a') + k)}@{budget:g}"
         statement = f"{EQUAL_EFFORT_STATEMENT}: {claimed} vs {label}, each tuned under max |u| ≤ {budget:g}"
@@ -187,8 +188,8 @@ def equal_effort(case: Case, budget: float, tunings: dict[str, tune.Tuning],
         if missing or comparison is None:
             out.append(Claim(claim_id, statement, "as P7, at the tuned gains", Verdict.INCONCLUSIVE, None,
                              f"{claimed} lower on both final-window max |s1| and RMS s1",
-                             f"no gains within max |u| ≤ {budget:g} found for {' and '.join(missing)} in {trials} "
-                             "trials: no comparison at this effort"))
+                             f"no gains within max |u| ≤ {budget:g} found for {' and '.join(missing)} in "
+                             f"{settings.seeds} x {trials} trials: no comparison at this effort"))
             continue
         metrics = {lbl: comparison.outcomes[lbl].metrics for lbl in (claimed, label)}
         floors = {lbl: comparison.floors()[lbl] for lbl in (claimed, label)}
@@ -197,7 +198,7 @@ def equal_effort(case: Case, budget: float, tunings: dict[str, tune.Tuning],
                          if not s.converged]
         detail = judged.detail + (f"; rests on a search that did not converge ({', '.join(open_searches)}): more "
                                   "trials may change it" if open_searches else "")
-        seeds = tunings[claimed].settings.seeds
+        seeds = settings.seeds
         out.append(dataclasses.replace(judged, id=claim_id, statement=statement, detail=detail,
                                        check=f"as P7; both tuned by TPE, {seeds} seeds x {trials} trials, "
                                              f"max |u| ≤ {budget:g}",
