@@ -9,7 +9,7 @@ from flexlab.jobs.tune.search import choose
 
 
 def _trial(number, objective, feasible):
-    row = {"trial": number, "objective": objective, "feasible": feasible}
+    row = {"trial": number, "objective": objective, "feasible": feasible, "max_abs_u": 1.0}
     return SimpleNamespace(number=number, user_attrs={progress.ROW_ATTR: row})
 
 
