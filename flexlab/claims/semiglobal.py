@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from scipy.stats import binomtest
+
 from flexlab.claims.claim import Claim, Verdict
 
 if TYPE_CHECKING:
@@ -28,18 +30,12 @@ if TYPE_CHECKING:
 STATEMENT = "all the signals of the closed-loop system are semiglobally uniformly bounded (Sec. 4)"
 
 
-def wilson_interval(bounded: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial fraction bounded / n; always low <= bounded / n <= high.
-
-    At f = 0 or 1 the interval ends exactly at f in exact arithmetic; in floating point
-    centre ± half can miss it by an ulp (e.g. 0.9999999999999999 for 10/10), so it is clamped.
-    """
+def wilson_interval(bounded: int, n: int) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial fraction bounded / n (scipy's ``binomtest``); NaN for n = 0."""
     if n == 0:
         return (math.nan, math.nan)
-    f = bounded / n
-    centre = (f + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(f * (1 - f) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (min(f, max(0.0, centre - half)), max(f, min(1.0, centre + half)))
+    ci = binomtest(bounded, n).proportion_ci(confidence_level=0.95, method="wilson")
+    return (float(ci.low), float(ci.high))
 
 
 def judge_semiglobal(per_radius: pd.DataFrame, bounded_means: str) -> Claim:

@@ -209,6 +209,17 @@ def test_wilson_interval_known_values():
     assert math.isclose(low, 0.23659, abs_tol=1e-5) and math.isclose(high, 0.76341, abs_tol=1e-5)
 
 
+@pytest.mark.parametrize("bounded, n", [(0, 1), (1, 1), (0, 10), (3, 10), (10, 10), (17, 57), (199, 200), (5000, 10000)])
+def test_wilson_interval_is_the_score_formula(bounded, n):
+    """scipy's interval against Wilson's closed form (centre +- half-width, z the normal's 97.5 % point)."""
+    z, f = 1.959963984540054, bounded / n
+    centre = (f + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(f * (1 - f) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    low, high = wilson_interval(bounded, n)
+    assert math.isclose(low, max(0.0, centre - half), abs_tol=1e-12)
+    assert math.isclose(high, min(1.0, centre + half), abs_tol=1e-12)
+
+
 @settings(max_examples=400, deadline=None)
 @given(st.integers(1, 500).flatmap(lambda n: st.tuples(st.just(n), st.sampled_from([0, n]) | st.integers(0, n))))
 def test_wilson_interval_contains_the_fraction(case):
