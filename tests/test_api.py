@@ -28,7 +28,8 @@ def written(tmp_path_factory):
     """(outcome of a short paper run, the complete run folder it wrote)."""
     outcome = flexlab.run(PAPER)
     folder = tmp_path_factory.mktemp("api") / "paper"
-    outcome.write(folder)
+    written = outcome.write(folder)
+    assert written.root == folder
     return outcome, folder
 
 
@@ -60,6 +61,13 @@ def test_load_reads_back_what_write_wrote(written):
 
 
 @pytest.mark.slow
+def test_load_accepts_what_write_returns(written):
+    """The README's ``flexlab.load(outcome.write(...))``: the RunFolder write returns, as well as its path."""
+    outcome, folder = written
+    assert flexlab.load(runfiles.RunFolder(folder)).metrics == outcome.metrics
+    assert flexlab.load(str(folder)).metrics == outcome.metrics
+
+
 def test_load_reads_a_folder_written_by_the_command_line(tmp_path):
     run_dir = tmp_path / "cli"
     out = subprocess.run([sys.executable, "-m", "flexlab", *PAPER, "controller=eso", "run.figures=false",
@@ -158,6 +166,22 @@ def test_the_examples_of_docs_api_run_as_written(tmp_path, monkeypatch, capsys):
     assert namespace["mine"].cfg.controller.omega0 == 80.0
     assert (tmp_path / "tracking.png").stat().st_size > 1000
     assert (tmp_path / "runs" / "paper_eso" / runfiles.PROVENANCE).exists()
+
+
+@pytest.mark.slow
+def test_the_python_example_of_the_readme_runs_as_written(tmp_path, monkeypatch, capsys):
+    """The README's ```python block, on the 2-s horizon, from an empty folder: it writes and reads back a run."""
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert len(blocks) == 1
+    monkeypatch.chdir(tmp_path)
+    real_run = api.run
+    monkeypatch.setattr(api, "run", lambda overrides=(): real_run([*overrides, *SHORT]))
+    namespace: dict = {}
+    exec(compile(blocks[0], "README.md", "exec"), namespace)  # noqa: S102 - the README's own code
+    assert namespace["again"].metrics == namespace["outcome"].metrics
+    assert provenance.config_hash(namespace["again"].cfg) == provenance.config_hash(namespace["outcome"].cfg)
+    assert (tmp_path / "my_runs" / "eso" / runfiles.PROVENANCE).exists()
+    assert str(namespace["outcome"].metrics["max_abs_s1_final"]) in capsys.readouterr().out
 
 
 @pytest.mark.slow

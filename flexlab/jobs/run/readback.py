@@ -39,9 +39,10 @@ class LoadError(ValueError):
     """A folder that is not a finished run, or whose files disagree; the message names the file."""
 
 
-def load(run_dir: Path | str) -> RunOutcome:
-    """The finished run in ``run_dir``, read back from its files and checked (see the module's docstring)."""
-    folder = Path(run_dir)
+def load(run_dir: runfiles.RunFolder | Path | str) -> RunOutcome:
+    """The finished run in ``run_dir`` (a path, or the folder ``outcome.write`` returned), read back from its
+    files and checked (see the module's docstring)."""
+    folder = run_dir.root if isinstance(run_dir, runfiles.RunFolder) else Path(run_dir)
     kind = runfiles.folder_kind(folder)
     if kind != runfiles.RUN:
         what = KIND_WORDS.get(kind, f"not a run folder (no {runfiles.CONFIG} with {runfiles.TIMESERIES})"
