@@ -206,8 +206,10 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     scenario = getattr(cfg, "scenario", None)
     if dataclasses.is_dataclass(scenario):  # what the scenario kind asks of the rest (the plant, the grid)
         SCENARIOS.for_schema(scenario)(scenario).check(cfg)
-    if cfg.metrics.final_window_s > cfg.sim.T:
-        raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
+    if cfg.metrics.final_window_s > cfg.sim.T:  # [choice] refused and named, never shortened silently
+        raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s,
+                          f"must be <= sim.T = {cfg.sim.T:g}: with a horizon this short set the window too, "
+                          f"e.g. sim.T={cfg.sim.T:g} metrics.final_window_s={cfg.sim.T / 4:g} (a quarter of it)")
     check_specs(cfg)
     if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:
         raise ConfigError("sim.crosscheck", cfg.sim.crosscheck, "must be null in a Monte Carlo job (montecarlo is set): "

@@ -128,3 +128,14 @@ def test_a_whole_number_of_steps_and_tight_enough_tolerances_pass():
     cfg = paper_config("sim.T=2.1", "sim.dt=0.3", "metrics.final_window_s=1", "sim.rtol=1e-4", "sim.atol=1e-6",
                        "run.name=my-run_2.a")
     assert (cfg.sim.T, cfg.sim.dt) == (2.1, 0.3)
+
+
+def test_a_short_horizon_is_refused_with_both_keys_and_a_window_that_fits():
+    """sim.T=3 alone (the 5-s default window does not fit): the message names the window key, sim.T and a
+    value that works; the value it names is accepted."""
+    with pytest.raises(ConfigError) as err:
+        to_typed(compose(["+experiment=paper", "sim.T=3"]))
+    message = str(err.value)
+    assert "metrics.final_window_s" in message and "sim.T = 3" in message
+    assert "sim.T=3 metrics.final_window_s=0.75" in message
+    assert to_typed(compose(["+experiment=paper", "sim.T=3", "metrics.final_window_s=0.75"])).sim.T == 3.0
