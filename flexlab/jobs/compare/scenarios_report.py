@@ -126,8 +126,10 @@ def _opening(sc) -> list[str]:
     """Title, what every scenario shares, and each scenario's own settings."""
     first = next(iter(sc.comparisons.values()))
     cfg = next(iter(first.outcomes.values())).cfg
+    options = ", ".join(f"{v.label} `{' '.join(v.overrides)}`" for v in sc.settings.variants)
     gains = (f"tuned gains from `{sc.settings.tuned_gains}` for {', '.join(sc.gains) or 'no variant'}; the others at "
              "their options' gains" if sc.settings.tuned_gains else "every variant at its option's gains")
+    gains = f"{gains} (variants: {options})"
     return [f"# flexlab comparison across scenarios: {cfg.run.name}", "",
             f"Plant `{cfg.plant.name}`, reference `{cfg.reference.kind}`, T = {cfg.sim.T:g} s, final window "
             f"{cfg.metrics.final_window_s:g} s, sim.integrator {cfg.sim.integrator} rtol {cfg.sim.rtol:g}; {gains}. "
