@@ -26,10 +26,11 @@ from flexlab.runs import lifeline
 from flexlab.sim.result import SimResult
 
 
-def _draw(result: SimResult, layout, final_window_s: float, T: float, folder: Path, names=None) -> list[str]:
+def _draw(result: SimResult, layout, final_window_s: float, T: float, tracking_tol: float, folder: Path,
+          names=None) -> list[str]:
     from flexlab.report import figures as figs  # matplotlib: imported in the child, while the parent works
 
-    builders = figs.run_figures(result, layout, final_window_s, T)
+    builders = figs.run_figures(result, layout, final_window_s, T, tracking_tol)
     figs._write(builders, list(builders) if names is None else names, folder)
     return list(builders)
 
@@ -98,10 +99,11 @@ def release() -> None:
 class FigureProcess:
     """The figures of one run being drawn by a forked child; ``finish()`` returns their names."""
 
-    def __init__(self, result: SimResult, layout, final_window_s: float, T: float, folder: Path,
-                 child_timeout_s: float = 120.0):
+    def __init__(self, result: SimResult, layout, final_window_s: float, T: float, tracking_tol: float,
+                 folder: Path, child_timeout_s: float = 120.0):
         global _standing_by
-        self.args, self.started = (result, layout, final_window_s, T, Path(folder)), time.perf_counter()
+        self.args = (result, layout, final_window_s, T, tracking_tol, Path(folder))
+        self.started = time.perf_counter()
         self.timeout, self.child, self._names = child_timeout_s, None, None
         if _standing_by is None:
             stand_by()

@@ -41,9 +41,13 @@ def plain_log_ticks(axis) -> None:
 
 
 def _finish(ax, result: SimResult, legend: bool = True) -> None:
-    """Mark where a diverged/failed run stopped; grid and legend (placed where it covers least)."""
+    """Mark where a diverged/failed run stopped, and show only the time it was simulated (the grid up to the
+    stop, not the empty rest of the horizon); grid and legend (placed where it covers least)."""
     if result.status.value != "ok" and result.t_stop is not None:
-        ax.axvline(result.t_stop, color="crimson", ls=":", lw=1.2, label=f"{result.status.value} at {result.t_stop:.3g} s")
+        ax.axvline(result.t_stop, color="crimson", ls=":", lw=1.2,
+                   label=f"{result.status.value} at {result.t_stop:.3g} s ({len(result.t)} output samples)")
+        start = float(result.t[0]) if len(result.t) else 0.0
+        ax.set_xlim(start, start + 1.05 * max(result.t_stop - start, 1e-9))
     ax.grid(alpha=0.3, which="both")
     if legend:
         ax.legend(loc="best", fontsize=8)
@@ -53,8 +57,9 @@ def estimate_figure(result: SimResult, pair, number: int | None):
     """One estimated quantity with its estimate (top) and |true − estimate| on a log axis (bottom)."""
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.2), sharex=True)
     unit = f" [{pair.unit}]" if pair.unit else ""
-    top.plot(result.t, result.signals[pair.true], lw=1.6, label=f"{pair.true} (true)")
-    top.plot(result.t, result.signals[pair.estimate], "--", lw=1.4, label=f"{pair.estimate} (estimate)")
+    top.plot(result.t, result.signals[pair.true], lw=1.6, marker=_marker(result), label=f"{pair.true} (true)")
+    top.plot(result.t, result.signals[pair.estimate], "--", lw=1.4, marker=_marker(result),
+             label=f"{pair.estimate} (estimate)")
     top.set_ylabel(f"{pair.true}, {pair.estimate}{unit}")
     prefix = f"Fig. {number}: " if number is not None else ""
     top.set_title(f"{prefix}{pair.label or pair.true} and its estimate")
@@ -87,12 +92,21 @@ def plant_states_figure(result: SimResult, layout):
     return fig
 
 
+def _marker(result: SimResult) -> str | None:
+    """Dots on the output samples of a run with few of them (one that stopped early), so none is hidden."""
+    return "." if len(result.t) < 100 else None
+
+
 def tracking_figure(result: SimResult, layout):
-    """Fig. 6: every output y against its reference yr."""
+    """Fig. 6: every output y against its reference yr; on an arm each joint's pair in its own colour."""
     fig, ax = plt.subplots(figsize=(7.5, 3.4))
-    for y, r in zip(layout.outputs, layout.references):
-        ax.plot(result.t, result.signals[r], "k--", lw=1.2, label=f"{r} (reference)")
-        ax.plot(result.t, result.signals[y], lw=1.6, label=f"{y} (output)")
+    single = len(layout.outputs) == 1
+    for i, (y, r) in enumerate(zip(layout.outputs, layout.references)):
+        colour = f"C{i}"
+        ax.plot(result.t, result.signals[r], ls="--", color="k" if single else colour, lw=1.2, alpha=0.9,
+                label=f"{r} (reference)")
+        ax.plot(result.t, result.signals[y], color=colour, lw=1.6, alpha=0.8 if not single else 1.0,
+                marker=_marker(result), label=f"{y} (output)")
     unit = layout.output_signals[0].unit
     ax.set(xlabel="time t [s]", ylabel=f"output [{unit}]", title="Fig. 6: tracking of the reference")
     _finish(ax, result)
@@ -100,13 +114,17 @@ def tracking_figure(result: SimResult, layout):
     return fig
 
 
-def tracking_error_figure(result: SimResult, layout, final_window_s: float, T: float):
-    """Fig. 7: s1 = y - yr per output, with the final window shaded."""
+def tracking_error_figure(result: SimResult, layout, final_window_s: float, T: float, tracking_tol: float):
+    """Fig. 7: s1 = y - yr per output, with the final window shaded and P4's tolerance ± tracking_tol."""
     fig, ax = plt.subplots(figsize=(7.5, 3.4))
     for y, r in zip(layout.outputs, layout.references):
-        ax.plot(result.t, result.signals[y] - result.signals[r], lw=1.4, label=f"s1 = {y} − {r}")
+        ax.plot(result.t, result.signals[y] - result.signals[r], lw=1.4, marker=_marker(result),
+                label=f"s1 = {y} − {r}")
     ax.axvspan(T - final_window_s, T, color="0.85", alpha=0.6, label="final window")
     unit = layout.output_signals[0].unit
+    for sign in (1, -1):
+        ax.axhline(sign * tracking_tol, color="tab:green", ls="-.", lw=1.0,
+                   label=f"tolerance ±{tracking_tol:g} {unit} (claims.tracking_tol)" if sign > 0 else None)
     ax.set(xlabel="time t [s]", ylabel=f"tracking error [{unit}]", title="Fig. 7: tracking error")
     _finish(ax, result)
     fig.tight_layout()
@@ -117,7 +135,7 @@ def control_figure(result: SimResult, layout):
     """The control input u (not in the paper, but the first thing to check)."""
     fig, ax = plt.subplots(figsize=(7.5, 3.0))
     for name in layout.inputs:
-        ax.plot(result.t, result.signals[name], lw=1.2, label=name)
+        ax.plot(result.t, result.signals[name], lw=1.2, marker=_marker(result), label=name)
     unit = layout.input_signals[0].unit
     ax.set(xlabel="time t [s]", ylabel=f"input [{unit}]", title="Control input")
     _finish(ax, result)
@@ -125,7 +143,8 @@ def control_figure(result: SimResult, layout):
     return fig
 
 
-def run_figures(result: SimResult, layout, final_window_s: float, T: float) -> dict[str, Callable[[], "plt.Figure"]]:
+def run_figures(result: SimResult, layout, final_window_s: float, T: float,
+                tracking_tol: float) -> dict[str, Callable[[], "plt.Figure"]]:
     """All figures of one run, by file name, each built when its entry is called.
 
     The Luenberger observer's estimates are the paper's Figs. 2–5 (``fig2_x1.png`` ...);
@@ -143,7 +162,8 @@ def run_figures(result: SimResult, layout, final_window_s: float, T: float) -> d
     else:
         builders["plant_states.png"] = functools.partial(plant_states_figure, result, layout)
     builders["fig6_tracking.png"] = functools.partial(tracking_figure, result, layout)
-    builders["fig7_tracking_error.png"] = functools.partial(tracking_error_figure, result, layout, final_window_s, T)
+    builders["fig7_tracking_error.png"] = functools.partial(tracking_error_figure, result, layout, final_window_s, T,
+                                                        tracking_tol)
     builders["control_input.png"] = functools.partial(control_figure, result, layout)
     return builders
 

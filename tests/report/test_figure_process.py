@@ -23,7 +23,8 @@ def outcome():
 
 def _draw(outcome, folder):
     cfg = outcome.cfg
-    return FigureProcess(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T, folder)
+    return FigureProcess(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T, cfg.claims.tracking_tol,
+                         folder)
 
 
 @pytest.mark.slow
@@ -32,7 +33,7 @@ def test_the_child_draws_every_figure(outcome, tmp_path):
     assert job.child is not None and job.child.pid != os.getpid()
     names = job.finish()
     cfg = outcome.cfg
-    assert names == list(figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T))
+    assert names == list(figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T, cfg.claims.tracking_tol))
     assert len(names) == 7 and all((tmp_path / n).read_bytes()[:8] == PNG for n in names)
     assert job.child.exitcode == 0
 
@@ -74,7 +75,7 @@ def test_a_single_run_draws_its_figures_while_judging(outcome, tmp_path):
 def test_log_error_axes_are_labelled_in_plain_text(outcome):
     """The |error| panels label their decades as text (no mathtext to parse), several of them."""
     cfg = outcome.cfg
-    builders = figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T)
+    builders = figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T, cfg.claims.tracking_tol)
     fig = builders["fig3_x2.png"]()
     try:
         fig.canvas.draw()

@@ -73,7 +73,8 @@ def execute(cfg: FlexlabConfig, figures_to: Path | None = None) -> RunOutcome:
     metrics = compute_metrics(result, cfg, loop.layout)
     timings = {"symbolic build + integrator setup": built - start, "simulation": result.wall_time_s}
     judged = time.perf_counter()
-    figures = (FigureProcess(result, loop.layout, cfg.metrics.final_window_s, cfg.sim.T, figures_to)
+    figures = (FigureProcess(result, loop.layout, cfg.metrics.final_window_s, cfg.sim.T,
+                             cfg.claims.tracking_tol, figures_to)
                if figures_to is not None and cfg.run.figures else None)
     claims = judge_run(cfg, loop, result, metrics)
     timings["claims"] = time.perf_counter() - judged
@@ -133,7 +134,7 @@ def render(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (), for
 
         start = time.perf_counter()
         names = figs.write_figures(figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s,
-                                                    cfg.sim.T), run.figures, fork=fork_figures)
+                                                    cfg.sim.T, cfg.claims.tracking_tol), run.figures, fork=fork_figures)
         outcome.timings["figures"] = time.perf_counter() - start
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
     report = run_report(cfg, outcome.metrics, names, outcome.timings, overrides, verdicts=verdicts,

@@ -80,7 +80,7 @@ def test_figures_are_written_whole_even_when_the_forked_half_fails(tmp_path, pap
 
     cfg, result = paper_outcome.cfg, paper_outcome.result
     parent = os.getpid()
-    builders = figs.run_figures(result, paper_outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T)
+    builders = figs.run_figures(result, paper_outcome.loop.layout, cfg.metrics.final_window_s, cfg.sim.T, cfg.claims.tracking_tol)
 
     def fails_in_the_child(build):
         def wrapped():
