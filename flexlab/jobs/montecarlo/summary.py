@@ -88,11 +88,15 @@ def fraction_figure(table: pd.DataFrame):
     # Error bar lengths; clipped at 0 so an interval end an ulp inside the fraction cannot break the plot.
     err = np.clip(np.vstack([table["fraction"] - table["ci95_low"], table["ci95_high"] - table["fraction"]]), 0, None)
     ax.errorbar(table["radius"], table["fraction"], yerr=err, fmt="o-", capsize=4, label="fraction bounded (95% CI)")
-    ax.set(xlabel="box radius r of the initial plant state", ylabel="fraction of runs bounded",
-           ylim=(-0.05, 1.05), title="P3: runs that stay bounded, by initial-condition radius")
+    ax.set(xlabel="box radius r: |x(0) − x0|∞ ≤ r, in each plant state's unit (rad, rad/s)",
+           ylabel="fraction of runs bounded", ylim=(-0.05, 1.05),
+           title="P3: runs that stay bounded, by initial-condition radius")
     if (table["radius"] > 0).all() and table["radius"].max() / table["radius"].min() >= 10:
         ax.set_xscale("log")
         plain_log_ticks(ax.xaxis)
+        radii = sorted(float(r) for r in table["radius"])  # every tested radius labelled, not only the decades
+        ax.set_xticks(radii, [f"{r:g}" for r in radii])
+        ax.set_xticks([], minor=True)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -30,6 +30,7 @@ from flexlab.jobs.sweep.labels import key_label, metric_label  # noqa: E402
 from flexlab.report.figures import plain_log_ticks  # noqa: E402
 
 MAX_LINES = 8
+FONT = 9  # [pt] the smallest text of the metric panels, readable with two panels a row at page width
 LOG_SPAN = 30.0  # values (outliers aside) spanning this factor or more get a log axis
 OUTLIER_IQR = 3.0  # an outlier lies this many interquartile ranges beyond the quartiles ...
 CLIP_FACTOR = 3.0  # ... and is clipped only if showing it would stretch the axis by more than this factor
@@ -146,7 +147,7 @@ def _draw_panel(ax, series, numeric: bool, many: bool) -> None:
             ax.plot([x], [edge], "^" if side == "high" else "v", color=line.get_color(), ms=8, mec="black",
                     mew=0.6, clip_on=False, zorder=5, label="outside the range shown (value written beside it)")
             ax.annotate(f"{y:.3g}", (x, edge), xytext=(5, -9 if side == "high" else 3), textcoords="offset points",
-                        fontsize=7, annotation_clip=False)
+                        fontsize=FONT, annotation_clip=False)
     if axis.low is not None:
         ax.set_ylim(axis.low, axis.high)
 
@@ -158,9 +159,9 @@ def metric_figure(table: SweepTable, param: str, metrics: list[str], units: dict
     frame, others = table.frame, [p for p in table.swept if p != param]
     numeric = _is_numeric_param(frame[param])
     groups = list(_groups(frame, others))
-    cols = min(3, len(metrics))
+    cols = min(2, len(metrics))  # two panels a row: a figure shown at page width keeps its text readable
     rows = math.ceil(len(metrics) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.8 * cols, 3.4 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.6 * cols, 3.8 * rows), squeeze=False)
     categories = sorted(frame[param].astype(str).unique()) if not numeric else None
     for ax, metric in zip(axes.flat, metrics):
         # Only completed runs give values: a diverged run's partial maxima are not comparable.
@@ -173,11 +174,12 @@ def metric_figure(table: SweepTable, param: str, metrics: list[str], units: dict
             ax.set_xscale("log")
             plain_log_ticks(ax.xaxis)
         if not numeric:
-            ax.set_xticks(range(len(categories)), categories, rotation=20, ha="right", fontsize=8)
+            ax.set_xticks(range(len(categories)), categories, rotation=20, ha="right", fontsize=FONT)
             ax.set_xlim(-0.6, len(categories) - 0.4)
-        ax.set_xlabel(key_label(param, units), fontsize=8)
-        ax.set_ylabel(metric_label(metric, units), fontsize=7, wrap=True)
-        ax.set_title(metric, fontsize=9)
+        ax.set_xlabel(key_label(param, units), fontsize=FONT + 1)
+        ax.set_ylabel(metric_label(metric, units), fontsize=FONT, wrap=True)
+        ax.set_title(metric, fontsize=FONT + 1)
+        ax.tick_params(which="both", labelsize=FONT)
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(metrics):]:
         ax.set_visible(False)
@@ -186,13 +188,13 @@ def metric_figure(table: SweepTable, param: str, metrics: list[str], units: dict
         for handle, label in zip(*ax.get_legend_handles_labels()):
             legend.setdefault(label, handle)
     labels, handles = list(legend), list(legend.values())
-    fig.suptitle(f"metrics against {key_label(param, units)}")
+    fig.suptitle(f"metrics against {key_label(param, units)}", fontsize=FONT + 3)
     fig.tight_layout()
     if handles:  # below the panels, never over a curve
-        rows_of_legend = math.ceil(len(handles) / 3)
+        rows_of_legend = math.ceil(len(handles) / 2)
         fig.subplots_adjust(bottom=min(0.4, (0.35 + 0.22 * rows_of_legend) / fig.get_figheight()
                                         + fig.subplotpars.bottom))
-        fig.legend(handles, labels, loc="lower center", ncol=min(3, len(handles)), fontsize=8, frameon=False)
+        fig.legend(handles, labels, loc="lower center", ncol=min(2, len(handles)), fontsize=FONT, frameon=False)
     return fig
 
 

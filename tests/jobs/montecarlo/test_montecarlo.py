@@ -240,6 +240,20 @@ def test_fraction_figure_draws_every_sample_count(n):
     plt.close(fig)
 
 
+def test_fraction_figure_labels_every_radius_with_its_unit():
+    """On the log axis every tested radius carries its label (not only 0.1 and 1), and the axis says its unit."""
+    radii = [0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
+    samples = pd.DataFrame({"radius": np.repeat(radii, 4), "status": "ok", "sup_x": 1.0, "sup_u": 1.0,
+                            "bounded": True})
+    fig = mc_summary.fraction_figure(mc_summary.per_radius(samples))
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    assert ax.get_xscale() == "log"
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["0.02", "0.05", "0.1", "0.2", "0.5", "1"]
+    assert "rad" in ax.get_xlabel() and "rad/s" in ax.get_xlabel()
+    plt.close(fig)
+
+
 def test_bad_montecarlo_config_names_the_key():
     with pytest.raises(config.ConfigError, match=r"montecarlo.params = .* keys must be parameters of plant 'paper'"):
         resolve(typed([*TINY_MC, "+montecarlo.params.Q=[1,2]"]))

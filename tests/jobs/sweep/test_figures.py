@@ -98,3 +98,18 @@ def test_units_come_from_the_loop_a_job_ran(job_dir, tmp_path):
     assert labels.key_label("plant.K", units) == "plant.K [N m/rad]"
     assert labels.key_label("controller.c1", units) == "controller.c1"  # no unit known: none invented
     assert labels.loop_units([tmp_path]) == {}
+
+
+def test_a_ten_panel_figure_keeps_its_text_readable():
+    """Ten metrics (as +experiment=ablate_* report them): two panels a row, no text below 9 pt, a figure no
+    wider than 11.5 in (it is shown at page width; three panels a row at 7 pt were unreadable)."""
+    names = [f"metric_{k}" for k in range(10)]
+    fig = figures.metric_figure(table({n: [0.1 * (k + 1), 0.2, 0.3, 0.4, 0.5] for k, n in enumerate(names)}),
+                                "controller.tau3", names, {})
+    fig.canvas.draw()
+    visible = [a for a in fig.axes if a.get_visible()]
+    assert len(visible) == 10 and fig.get_figwidth() <= 11.5
+    assert len({round(a.get_position().x0, 3) for a in visible}) == 2
+    texts = [t for t in fig.findobj(plt.Text) if t.get_visible() and t.get_text().strip()]
+    assert texts and min(t.get_fontsize() for t in texts) >= 9
+    plt.close(fig)
