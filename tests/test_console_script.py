@@ -106,7 +106,8 @@ tab "flexlab +experiment=paper controller=nn_dsc_t"
     out = run(["bash", "-c", tab], cwd=ROOT)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split("---\n")[:2] == ["+experiment=paper\n",
-                                             "controller=nn_dsc_tied\ncontroller=nn_dsc_twolink\n"]
+                                             "controller=nn_dsc_tied\ncontroller=nn_dsc_tuned_15.5\n"
+                                             "controller=nn_dsc_twolink\n"]
 
 
 def test_python_m_refuses_to_install_completion_and_names_the_command():
