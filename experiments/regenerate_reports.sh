@@ -22,9 +22,11 @@ for a in tau rbf nn gains adaptation observer controllers; do
   checked -m +experiment=ablate_$a                                               # reports/ablations/<a>
 done
 run +experiment=montecarlo                                                   # reports/montecarlo
-run +experiment=fair_comparison                                              # reports/fair_comparison
-# At the gains the fair comparison tuned for 15.5 N m, committed as conf/controller/*_tuned_15.5.yaml
-# (copy them from a new fair comparison's gains/paper_budget_15.5.yaml when it changes them).
+fair=$(mktemp -d)/fair_comparison
+run +experiment=fair_comparison hydra.run.dir=$fair                          # reports/fair_comparison
+# The scenarios comparison runs at the gains the fair comparison tuned for 15.5 N m, committed as
+# conf/controller/*_tuned_15.5.yaml; stop here if this fair comparison tuned others (copy them first).
+python experiments/check_tuned_options.py $fair/gains/paper_budget_15.5.yaml
 checked +experiment=scenarios                                                # reports/scenarios
 if [ "${1:-}" != "--no-bench" ]; then
   echo "+ python -m flexlab.bench --publish"; python -m flexlab.bench --publish > /dev/null   # reports/bench

@@ -7,6 +7,7 @@ be the committed report's."""
 
 from __future__ import annotations
 
+import importlib.util
 import re
 
 import pytest
@@ -14,6 +15,10 @@ import pytest
 from flexlab.config import compose, to_typed
 from tests.support import ROOT
 from tests.support.cli import run_flexlab
+
+_SPEC = importlib.util.spec_from_file_location("check_tuned_options", ROOT / "experiments" / "check_tuned_options.py")
+check_options = importlib.util.module_from_spec(_SPEC)  # the regeneration script's own check
+_SPEC.loader.exec_module(check_options)
 
 RUNS = "experiments/runs/"
 TUNED = {"nn_dsc": "controller=nn_dsc_tuned_15.5", "backstepping_state": "controller=backstepping_tuned_15.5",
@@ -30,7 +35,24 @@ def test_no_committed_report_names_a_run_folder():
 def test_the_regeneration_script_reads_nothing_under_experiments_runs():
     script = (ROOT / "experiments" / "regenerate_reports.sh").read_text()
     assert RUNS not in script and "tuned_gains" not in script
-    assert "+experiment=scenarios" in script and "+experiment=fair_comparison" in script
+    fair, check, scenarios = (script.index(s) for s in ("+experiment=fair_comparison", "check_tuned_options.py",
+                                                         "+experiment=scenarios"))
+    assert fair < check < scenarios  # a fair comparison that tuned other gains stops the script before scenarios
+
+
+def test_the_options_check_names_a_gain_the_committed_options_do_not_hold(tmp_path):
+    """Gains as the committed options hold them pass; one changed gain fails, named."""
+    import yaml
+
+    gains = {label: {f"controller.{k}": v for k, v in yaml.safe_load(
+        (ROOT / "conf" / "controller" / f"{option}.yaml").read_text()).items() if isinstance(v, float)}
+        for label, option in check_options.OPTIONS.items()}
+    assert check_options.differences(gains) == [] and len(gains["nn_dsc"]) == 6
+    gains["eso"]["controller.omega0"] = 290.0
+    assert check_options.differences(gains) == ["eso: controller.omega0 293.87270836389825 != 290.0"]
+    path = tmp_path / "gains.yaml"
+    path.write_text(yaml.safe_dump(gains))
+    assert check_options.main([str(path)]) == 1
 
 
 def test_the_scenarios_experiment_runs_at_the_committed_tuned_options():
