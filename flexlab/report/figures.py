@@ -120,7 +120,8 @@ def tracking_error_figure(result: SimResult, layout, final_window_s: float, T: f
     for y, r in zip(layout.outputs, layout.references):
         ax.plot(result.t, result.signals[y] - result.signals[r], lw=1.4, marker=_marker(result),
                 label=f"s1 = {y} − {r}")
-    ax.axvspan(T - final_window_s, T, color="0.85", alpha=0.6, label="final window")
+    if len(result.t) and result.t[-1] >= T - final_window_s:  # a run that stopped before it has no final window
+        ax.axvspan(T - final_window_s, T, color="0.85", alpha=0.6, label="final window")
     unit = layout.output_signals[0].unit
     for sign in (1, -1):
         ax.axhline(sign * tracking_tol, color="tab:green", ls="-.", lw=1.0,

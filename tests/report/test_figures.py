@@ -75,13 +75,15 @@ def test_a_stopped_run_is_drawn_over_the_time_it_was_simulated(paper):
         drawn = [line for line in ax.get_lines() if len(line.get_xdata()) == 27]
         assert drawn and all(line.get_marker() == "." for line in drawn if line.get_label().endswith("(output)")
                              or line.get_label().startswith(("s1", "u")))
-        assert any("diverged at 0.26 s (27 output samples)" in t.get_text() for t in ax.get_legend().get_texts())
+        legend = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert any("diverged at 0.26 s (27 output samples)" in text for text in legend)
+        assert "final window" not in legend  # never reached
         plt.close(fig)
 
 
 def test_a_complete_run_is_drawn_over_the_horizon_without_markers(paper):
     fig = figs.tracking_error_figure(_result(paper, 20.0), paper, 5.0, 20.0, 0.05)
     ax = fig.axes[0]
-    assert ax.get_xlim()[1] >= 20.0
+    assert ax.get_xlim()[1] >= 20.0 and "final window" in [t.get_text() for t in ax.get_legend().get_texts()]
     assert all(line.get_marker() in (None, "None", "") for line in ax.get_lines())
     plt.close(fig)
