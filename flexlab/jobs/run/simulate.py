@@ -74,13 +74,13 @@ class RunOutcome:
         """The run's figures (the ones its folder's ``figures/`` holds), by file name, as matplotlib figures."""
         from flexlab.report import figures as figs  # matplotlib: only a caller that draws pays for it
 
-        builders = figs.run_figures(self.result, self.loop.layout, self.cfg.metrics.final_window_s, self.cfg.sim.T)
+        builders = figs.run_figures(self.result, self.loop.layout, self.cfg.metrics.final_window_s, self.cfg.sim.T,
+                                    self.cfg.claims.tracking_tol)
         return {name: build() for name, build in builders.items()}
 
     def write(self, folder: Path) -> runfiles.RunFolder:
         """Write a complete run folder, as ``python -m flexlab`` leaves it (see :func:`write_complete`)."""
         return write_complete(self, Path(folder))
-
 
 
 def execute(cfg: FlexlabConfig, figures_to: Path | None = None) -> RunOutcome:
@@ -102,7 +102,8 @@ def execute(cfg: FlexlabConfig, figures_to: Path | None = None) -> RunOutcome:
         metrics = compute_metrics(result, cfg, loop.layout)
     timings = {"symbolic build + integrator setup": built - start, "simulation": result.wall_time_s}
     judged = time.perf_counter()
-    figures = (FigureProcess(result, loop.layout, cfg.metrics.final_window_s, cfg.sim.T, figures_to)
+    figures = (FigureProcess(result, loop.layout, cfg.metrics.final_window_s, cfg.sim.T,
+                             cfg.claims.tracking_tol, figures_to)
                if figures_to is not None and cfg.run.figures else None)
     with phase("judging the claims", talk):
         claims = judge_run(cfg, loop, result, metrics)
@@ -165,9 +166,9 @@ def render(outcome: RunOutcome, folder: Path, overrides: Sequence[str] = (), for
 
         start = time.perf_counter()
         with phase("drawing the figures", cfg.run.progress):
-            names = figs.write_figures(figs.run_figures(outcome.result, outcome.loop.layout,
-                                                        cfg.metrics.final_window_s, cfg.sim.T),
-                                       run.figures, fork=fork_figures)
+            names = figs.write_figures(figs.run_figures(outcome.result, outcome.loop.layout, cfg.metrics.final_window_s,
+                                                        cfg.sim.T, cfg.claims.tracking_tol), run.figures,
+                                       fork=fork_figures)
         outcome.timings["figures"] = time.perf_counter() - start
     verdicts = verdict_table(outcome.claims) if outcome.claims else ""
     report = run_report(cfg, outcome.metrics, names, outcome.timings, overrides, verdicts=verdicts,

@@ -210,6 +210,17 @@ def test_wilson_interval_known_values():
     assert math.isclose(low, 0.23659, abs_tol=1e-5) and math.isclose(high, 0.76341, abs_tol=1e-5)
 
 
+@pytest.mark.parametrize("bounded, n", [(0, 1), (1, 1), (0, 10), (3, 10), (10, 10), (17, 57), (199, 200), (5000, 10000)])
+def test_wilson_interval_is_the_score_formula(bounded, n):
+    """scipy's interval against Wilson's closed form (centre +- half-width, z the normal's 97.5 % point)."""
+    z, f = 1.959963984540054, bounded / n
+    centre = (f + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(f * (1 - f) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    low, high = wilson_interval(bounded, n)
+    assert math.isclose(low, max(0.0, centre - half), abs_tol=1e-12)
+    assert math.isclose(high, min(1.0, centre + half), abs_tol=1e-12)
+
+
 @settings(max_examples=400, deadline=None)
 @given(st.integers(1, 500).flatmap(lambda n: st.tuples(st.just(n), st.sampled_from([0, n]) | st.integers(0, n))))
 def test_wilson_interval_contains_the_fraction(case):
@@ -227,6 +238,20 @@ def test_fraction_figure_draws_every_sample_count(n):
     table = mc_summary.per_radius(samples)
     assert list(table["bounded"]) == [n, 0, (n + 1) // 2]
     fig = mc_summary.fraction_figure(table)
+    plt.close(fig)
+
+
+def test_fraction_figure_labels_every_radius_with_its_unit():
+    """On the log axis every tested radius carries its label (not only 0.1 and 1), and the axis says its unit."""
+    radii = [0.02, 0.05, 0.1, 0.2, 0.5, 1.0]
+    samples = pd.DataFrame({"radius": np.repeat(radii, 4), "status": "ok", "sup_x": 1.0, "sup_u": 1.0,
+                            "bounded": True})
+    fig = mc_summary.fraction_figure(mc_summary.per_radius(samples))
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    assert ax.get_xscale() == "log"
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["0.02", "0.05", "0.1", "0.2", "0.5", "1"]
+    assert "rad" in ax.get_xlabel() and "rad/s" in ax.get_xlabel()
     plt.close(fig)
 
 
