@@ -119,7 +119,7 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
                                 overrides=overrides)
         return
     jobstate.record_provenance(folder, typed, complete=True, status=status, seeds=kind.seeds(typed),
-                               wall_time_s=time.perf_counter() - start, overrides=overrides)
+                               wall_time_s=time.perf_counter() - start, overrides=overrides, kind=kind.name)
     print(f"flexlab: {typed.run.name} -> {folder}")
     if typed.run.publish and not sweeping:
         try:

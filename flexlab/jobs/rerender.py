@@ -3,8 +3,9 @@
 A run folder (``config.yaml``, ``timeseries.parquet``, ...): its figures and
 ``report.md`` are drawn again from the files (read back and checked by
 ``flexlab.load``), figures included even if the run was made with
-``run.figures=false``; ``--csv`` also writes ``timeseries.csv``.  A sweep
-folder (``multirun.yaml``, ``0/``, ``1/``, ...): its comparison report, table and
+``run.figures=false``; ``--csv`` also writes ``timeseries.csv``; ``--out DIR``
+draws into another folder (a run folder that cannot be written: read-only).  A sweep
+folder (``multirun.yaml`` and its jobs): its comparison report, table and
 figures, jobs ranked by ``--primary``.  Anything else, or a metric no job
 reports, is one line on stderr and exit status 2.
 """
@@ -12,6 +13,7 @@ reports, is one line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from pathlib import Path
 
@@ -21,7 +23,7 @@ from flexlab.jobs.run import simulate
 from flexlab.jobs.run.readback import KIND_WORDS, LoadError, load, write_csv
 from flexlab.jobs.sweep.aggregate import sweep_table
 from flexlab.jobs.sweep.report import PRIMARY_METRIC, write_sweep_report
-from flexlab.runs import publish, runfiles, runlock
+from flexlab.runs import infolder, jobstate, provenance, publish, runfiles, runlock
 
 RERENDERED = ("Re-rendered from this folder's files by `python -m flexlab.rerender`; the timing table holds what "
               "the files record (the simulation's and the whole job's wall time).")
@@ -31,22 +33,45 @@ class Refused(Exception):
     """Bad input: the message is the one line printed."""
 
 
-def rerender_run(folder: Path, csv: bool) -> list[Path]:
-    """Draw a run's figures and report again from its files; the files written."""
+def rerender_run(folder: Path, csv: bool, out: Path | None = None) -> list[Path]:
+    """Draw a run's figures and report again from its files; the files written.
+
+    ``out``: into that folder instead, made a complete run folder of its own (the run's files copied,
+    the report and figures drawn there, its manifest recorded), the run's folder left untouched."""
     try:
         outcome = load(folder)
     except LoadError as err:
         raise Refused(str(err)) from None
+    dest = folder if out is None else out
     try:
-        with runlock.FolderLock(folder):
-            runfiles.remove_stale_tmp(folder)
-            names = simulate.render(outcome, folder, outcome.overrides, figures=True, note=RERENDERED)
-            written = [runfiles.RunFolder(folder).report, *(runfiles.RunFolder(folder).figures / n for n in names)]
+        with runlock.FolderLock(dest):
+            runfiles.remove_stale_tmp(dest)
+            if out is not None:
+                _copy_run(runfiles.RunFolder(folder), runfiles.RunFolder(out))
+            names = simulate.render(outcome, dest, outcome.overrides, figures=True, note=RERENDERED)
+            written = [runfiles.RunFolder(dest).report, *(runfiles.RunFolder(dest).figures / n for n in names)]
             if csv:
-                written.append(write_csv(outcome, folder))
+                written.append(write_csv(outcome, dest))
+            jobstate.refresh_manifest(dest)
     except runlock.FolderBusy as busy:
         raise Refused(f"{busy}; try again when it is done") from None
+    except infolder.LinkRefused as err:
+        raise Refused(str(err)) from None
+    except OSError as err:
+        if err.errno not in (errno.EROFS, errno.EACCES, errno.EPERM):
+            raise
+        hint = "; render it into another folder with --out DIR" if out is None else ""
+        raise Refused(f"cannot write {dest}: {err.strerror or err}{hint}") from None
     return written
+
+
+def _copy_run(source: runfiles.RunFolder, dest: runfiles.RunFolder) -> None:
+    """The run's own files (all its manifest lists but the report and figures, drawn again), then its provenance."""
+    record = runfiles.read_json(source.provenance)
+    for name in record.get(provenance.MANIFEST) or {}:
+        if name != runfiles.REPORT and not name.startswith(f"{runfiles.FIGURES}/"):
+            runfiles.copy_file(source.root / name, dest.root / name)
+    runfiles.copy_file(source.provenance, dest.provenance)
 
 
 def check_primary(sweep_dir: Path, primary: str) -> None:
@@ -66,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"sweeps: the metric to rank jobs by, smaller is better (default {PRIMARY_METRIC})")
     parser.add_argument("--maximize", action="store_true", help="sweeps: larger primary metric is better")
     parser.add_argument("--csv", action="store_true", help=f"runs: also write {runfiles.TIMESERIES_CSV}")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="runs: render into this folder (a complete copy of the run), the run's own untouched")
     parser.add_argument("--publish", type=Path, default=None,
                         help="then publish the report to this folder (as python -m flexlab.publish DIR --to TARGET)")
     args = parser.parse_args(argv)
@@ -75,15 +102,24 @@ def main(argv: list[str] | None = None) -> int:
         if kind == runfiles.RUN:
             if args.primary is not None or args.maximize:
                 raise Refused(f"{folder} is a run folder: --primary and --maximize rank the jobs of a sweep")
-            for path in rerender_run(folder, args.csv):
+            for path in rerender_run(folder, args.csv, args.out):
                 print(f"flexlab.rerender: {path}")
         elif kind == runfiles.SWEEP:
+            if args.out is not None:
+                raise Refused(f"{folder} is a sweep folder: --out renders a run elsewhere (give a job folder)")
             if args.csv:
                 raise Refused(f"{folder} is a sweep folder: --csv writes a run's time series "
                               f"(the sweep's table is {runfiles.SUMMARY_CSV}; give a job folder, e.g. {folder / '0'})")
             if args.primary is not None:
                 check_primary(folder, args.primary)
-            written = write_sweep_report(folder, args.primary or PRIMARY_METRIC, maximize=args.maximize)
+            try:
+                written = write_sweep_report(folder, args.primary or PRIMARY_METRIC, maximize=args.maximize)
+            except infolder.LinkRefused as err:
+                raise Refused(str(err)) from None
+            except OSError as err:
+                if err.errno not in (errno.EROFS, errno.EACCES, errno.EPERM):
+                    raise
+                raise Refused(f"cannot write {folder}: {err.strerror or err}") from None
             print(f"flexlab.rerender: {written.report}")
         else:
             if not folder.is_dir():

@@ -22,7 +22,7 @@ import threading
 import time
 from pathlib import Path
 
-from flexlab.runs import lifeline
+from flexlab.runs import infolder, lifeline
 from flexlab.sim.result import SimResult
 
 
@@ -132,8 +132,8 @@ class FigureProcess:
             if self.child.exitcode != 0:
                 names = None
         if names is None:
-            for tmp in self.args[-1].glob(".*.png.*.tmp"):  # a write cut short leaves its temporary file
-                tmp.unlink(missing_ok=True)
+            for tmp in infolder.listing(self.args[-1], ".*.png.*.tmp"):  # a write cut short leaves its temporary file
+                infolder.remove(tmp)
             names = _draw(*self.args)
         self._names = names
         return names

@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import LogFormatter  # noqa: E402
 
-from flexlab.runs import lifeline, runfiles  # noqa: E402
+from flexlab.runs import infolder, lifeline, runfiles  # noqa: E402
 from flexlab.sim.result import SimResult  # noqa: E402
 
 TINY = 1e-300  # |error| floor on a log axis (an exact zero has no logarithm)
@@ -174,8 +174,8 @@ def write_figures(builders: dict[str, Callable[[], "plt.Figure"]], folder: Path,
             child.join()
         if child.exitcode != 0:
             for name in theirs:  # a write cut short leaves its temporary file
-                for tmp in Path(folder).glob(f".{name}.*.tmp"):
-                    tmp.unlink(missing_ok=True)
+                for tmp in infolder.listing(Path(folder), f".{name}.*.tmp"):
+                    infolder.remove(tmp)
             _write(builders, theirs, folder)
     return names
 

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from flexlab.config.schema import FlexlabConfig
-from flexlab.runs import provenance, runfiles, runlock
+from flexlab.runs import infolder, provenance, runfiles, runlock
 
 INVALID = "invalid"
 ERROR = "error"
@@ -57,7 +57,7 @@ def claimed(folder: Path) -> Iterator[bool]:
 
 def begin(folder: Path) -> None:
     """Remove the folder's completion marker before the job writes anything."""
-    runfiles.RunFolder(Path(folder)).provenance.unlink(missing_ok=True)
+    infolder.remove(runfiles.RunFolder(Path(folder)).provenance)
 
 
 def already_done(folder: Path, cfg: FlexlabConfig) -> bool:
@@ -83,8 +83,21 @@ def exception_message(err: BaseException) -> str:
 
 def record_provenance(folder: Path, cfg: FlexlabConfig | None, *, complete: bool, status: str,
                       wall_time_s: float, overrides: list[str] | None = None,
-                      seeds: dict[str, Any] | None = None) -> None:
-    """Write ``provenance.json`` last: with ``complete`` it marks the result as reusable."""
+                      seeds: dict[str, Any] | None = None, kind: str | None = None) -> None:
+    """Write ``provenance.json`` last: with ``complete`` it marks the result as reusable.
+
+    It names the job's kind (``kind``: the folder's marker, :func:`flexlab.runs.runfiles.folder_kind`) and
+    holds the manifest of every file the job wrote (what publishing and ``flexlab.load`` check)."""
     record = provenance.provenance(cfg, complete=complete, wall_time_s=wall_time_s, seeds=seeds,
                                    overrides=overrides, status=status)
+    record[runfiles.KIND_KEY] = kind
+    record[provenance.MANIFEST] = provenance.manifest(folder)
     runfiles.write_json(runfiles.RunFolder(Path(folder)).provenance, record)
+
+
+def refresh_manifest(folder: Path) -> None:
+    """Record the folder's files again in its ``provenance.json`` (after a re-render rewrote its report)."""
+    run = runfiles.RunFolder(Path(folder))
+    record = runfiles.read_json(run.provenance)
+    record[provenance.MANIFEST] = provenance.manifest(folder)
+    runfiles.write_json(run.provenance, record)

@@ -14,8 +14,10 @@ them would make every run after the first publication dirty.
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import hashlib
 import json
+import os
 import platform
 import socket
 import subprocess
@@ -110,3 +112,48 @@ def implementation(cfg: FlexlabConfig) -> dict[str, str]:
 def comparable(metrics: dict[str, Any]) -> dict[str, Any]:
     """Metrics without the timing keys: what must be bit-identical on a rerun."""
     return {k: v for k, v in metrics.items() if k not in TIMING_KEYS}
+
+
+MANIFEST = "manifest"  # provenance.json: file name (relative, "/"-separated) -> sha256 of every file of the result
+MANIFEST_LEFT_OUT = ("provenance.json", "*.log")  # the record itself, and Hydra's log (written after it)
+
+
+def file_sha256(path: Path) -> str:
+    """The sha256 (hex) of the file at ``path``."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def manifest(folder: Path) -> dict[str, str]:
+    """Name -> sha256 of every file of the result in ``folder``: all but hidden names (Hydra's ``.hydra/``,
+    locks, temporary files) and :data:`MANIFEST_LEFT_OUT`; links are not followed."""
+    folder = Path(folder)
+    found = {}
+    for root, dirs, files in os.walk(folder):
+        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+        for name in sorted(files):
+            path = Path(root) / name
+            rel = path.relative_to(folder).as_posix()
+            if name.startswith(".") or path.is_symlink() or any(fnmatch.fnmatch(rel, p) for p in MANIFEST_LEFT_OUT):
+                continue
+            found[rel] = file_sha256(path)
+    return found
+
+
+def manifest_mismatch(folder: Path, record: dict[str, Any]) -> str | None:
+    """What in ``folder`` differs from the manifest its provenance ``record`` holds (one line), or None."""
+    listed = record.get(MANIFEST)
+    if not isinstance(listed, dict):
+        return f"{Path(folder) / 'provenance.json'} holds no manifest of the result's files (made by an older flexlab?)"
+    missing = [name for name in listed if not (Path(folder) / name).is_file()]
+    if missing:
+        return (f"{Path(folder)}: {', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''} "
+                f"{'is' if len(missing) == 1 else 'are'} missing (listed in its provenance.json)")
+    changed = [name for name, digest in listed.items() if file_sha256(Path(folder) / name) != digest]
+    if changed:
+        return (f"{Path(folder)}: {', '.join(changed[:3])}{', ...' if len(changed) > 3 else ''} "
+                "changed since the run recorded it (sha256 differs from its provenance.json)")
+    return None

@@ -4,8 +4,9 @@ The one place that names a run's files; writers and readers (reports, sweep
 aggregation, resume) both use it.  Every file is written to a temporary name
 in the same folder and renamed, so a crash never leaves a half-written result;
 the temporary files a killed writer leaves are removed by the next writer of
-the folder (:func:`remove_stale_tmp`).  Files get the permissions the umask
-allows, as ``open()`` would give them.
+the folder (:func:`remove_stale_tmp`).  Nothing is written, created or deleted
+through a symbolic link inside the folder (:mod:`flexlab.runs.infolder`).  Files
+get the permissions the umask allows, as ``open()`` would give them.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 import threading
@@ -22,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 from omegaconf import OmegaConf
 
-from flexlab.runs import runlock, testhook
+from flexlab.runs import infolder, runlock, testhook
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -156,9 +158,32 @@ class SweepFolder:
         return self.root / FIGURES
 
     def jobs(self) -> dict[int, RunFolder]:
-        """Job folders by job number: every numbered sub-folder Hydra created, finished or not."""
-        found = {int(p.name): RunFolder(p) for p in self.root.iterdir() if p.is_dir() and p.name.isdigit()}
+        """Job folders by job number, finished or not, wherever ``hydra.sweep.subdir`` put them: a folder with
+        Hydra's ``.hydra/hydra.yaml`` is a job (its number is the ``hydra.job.num`` recorded there); a
+        numbered sub-folder without one is the job of that number (killed before Hydra wrote it)."""
+        found: dict[int, RunFolder] = {}
+        for root, dirs, _ in os.walk(self.root):
+            here = Path(root)
+            if here != self.root and (num := _job_number(here, here.parent == self.root)) is not None:
+                found.setdefault(num, RunFolder(here))
+                dirs[:] = []  # a job's own sub-folders are its own (figures, variants)
+                continue
+            dirs[:] = sorted(d for d in dirs if not d.startswith(".") and d != FIGURES)
         return dict(sorted(found.items()))
+
+
+_HYDRA_JOB_NUM = re.compile(r"^  job:\n(?:    .*\n)*?    num: (\d+)$", re.MULTILINE)
+
+
+def _job_number(folder: Path, direct: bool) -> int | None:
+    """The job number Hydra recorded in ``folder/.hydra/hydra.yaml``; else the folder's own number, if a
+    direct sub-folder of the sweep (``direct``) is named by one; else None (not a job folder)."""
+    try:
+        text = (folder / ".hydra" / "hydra.yaml").read_text(encoding="utf-8")
+    except OSError:
+        return int(folder.name) if direct and folder.name.isdigit() else None
+    found = _HYDRA_JOB_NUM.search(text)
+    return int(found.group(1)) if found else None
 
 
 COMPARISON = "comparison.json"
@@ -192,19 +217,31 @@ class ComparisonFolder:
 
 
 RUN, SWEEP, COMPARISON_JOB, MONTECARLO_JOB, CERTIFICATE = "run", "sweep", "comparison", "montecarlo", "certificate"
+KIND_KEY = "kind"  # provenance.json: the kind of job that wrote the folder (flexlab.jobs.kinds), its marker
+FOLDER_OF_JOB = {"simulate": RUN, "certify": CERTIFICATE, "montecarlo": MONTECARLO_JOB, "compare": COMPARISON_JOB}
 
 
 def folder_kind(folder: Path) -> str | None:
-    """What a result folder holds, told by its files: one of the kinds above, or None (none of them)."""
+    """What a result folder holds, told by its own marker: ``multirun.yaml`` (Hydra's, a sweep), else the job
+    kind its ``provenance.json`` names (one of the kinds above, or the job kind's own name).
+
+    A folder whose provenance names no kind (written before provenance did, or by a job killed before it
+    finished) is told by its files; sub-folders never make a sweep (``mkdir RUN/0`` leaves a run a run).
+    """
     root = Path(folder)
     if not root.is_dir():
         return None
-    sweep = SweepFolder(root)
-    if sweep.multirun.exists() or sweep.jobs():
+    if SweepFolder(root).multirun.exists():
         return SWEEP
+    run = RunFolder(root)
+    try:
+        record = read_json(run.provenance)
+    except (OSError, ValueError):
+        record = None
+    if isinstance(record, dict) and record.get(KIND_KEY):
+        return FOLDER_OF_JOB.get(record[KIND_KEY], record[KIND_KEY])
     if ComparisonFolder(root).summary.exists():
         return COMPARISON_JOB
-    run = RunFolder(root)
     if run.samples.exists():
         return MONTECARLO_JOB
     if run.config.exists() and run.timeseries.exists():
@@ -239,8 +276,8 @@ def _tmp_beside(path: Path) -> Path:
 
 def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it over ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = infolder.check(path)
+    infolder.makedirs(path.parent)
     tmp = _tmp_beside(path)
     try:
         write(tmp)
@@ -265,7 +302,7 @@ def remove_stale_tmp(folder: Path) -> list[Path]:
         dirs[:] = [d for d in dirs if not (Path(root) / d / runlock.LOCK_NAME).exists()]
         for name in files:
             if name.startswith(".") and name.endswith(TMP_SUFFIX):
-                (Path(root) / name).unlink(missing_ok=True)
+                infolder.remove(Path(root) / name)
                 removed.append(Path(root) / name)
     return removed
 
@@ -319,8 +356,8 @@ class TableStream:
     def __init__(self, path: Path, flush_every: int = 50):
         import pyarrow.parquet as pq  # slow to import: only a streamed table (Monte Carlo) needs it
 
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = infolder.check(path)
+        infolder.makedirs(self.path.parent)
         self._tmp, self._pq, self._writer = _tmp_beside(self.path), pq, None
         self._rows: list[dict] = []
         self.flush_every, self.count = max(1, int(flush_every)), 0
@@ -350,7 +387,7 @@ class TableStream:
         if self._writer is None:
             raise ValueError(f"no rows were written to {self.path}")
         self._writer.close()
-        os.replace(self._tmp, self.path)
+        os.replace(self._tmp, infolder.check(self.path))
         testhook.reached(f"wrote:{self.path.name}")
         return self.path
 

@@ -2,7 +2,10 @@
 
 The kernel drops the lock when the process holding it ends, however it ends
 (SIGKILL included), so a lock never outlives a killed run and never needs
-clearing by hand.  The lock file holds the holder's pid, for messages.
+clearing by hand.  The lock file holds the holder's pid, for messages, and is removed
+when the holder lets go (a finished folder keeps no lock file): a process that
+locked a file just removed sees that it is no longer the folder's and takes the new one.
+The lock file is never opened through a link (:mod:`flexlab.runs.infolder`).
 """
 
 from __future__ import annotations
@@ -11,7 +14,9 @@ import fcntl
 import os
 from pathlib import Path
 
-LOCK_NAME = ".flexlab.lock"
+from flexlab.runs import infolder
+
+LOCK_NAME = infolder.LOCK_NAME
 
 
 class FolderBusy(Exception):
@@ -39,22 +44,27 @@ class FolderLock:
     def acquire(self, wait: bool = False) -> "FolderLock":
         """Take the lock (creating the folder); ``wait``: block until the holder lets go."""
         self.folder.mkdir(parents=True, exist_ok=True)
-        file = open(self.path, "a+", encoding="utf-8")  # noqa: SIM115 - held until release()
-        try:
-            fcntl.flock(file.fileno(), fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except BlockingIOError:
-            file.close()
-            raise FolderBusy(self.folder, holder(self.folder)) from None
-        file.truncate(0)
-        file.write(f"{os.getpid()}\n")
-        file.flush()
-        self._file = file
+        while True:
+            fd = infolder.open_lock(self.path)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            except BlockingIOError:
+                os.close(fd)
+                raise FolderBusy(self.folder, holder(self.folder)) from None
+            if _same_file(fd, self.path):
+                break
+            os.close(fd)  # the holder removed it as we waited: lock the folder's current lock file
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._file = fd
         return self
 
     def release(self) -> None:
-        """Let go of the lock (nothing if it is not held)."""
+        """Remove the lock file and let go of the lock (nothing if it is not held)."""
         if self._file is not None:
-            self._file.close()  # closing the descriptor drops the lock
+            if _same_file(self._file, self.path):
+                infolder.remove(self.path)
+            os.close(self._file)  # closing the descriptor drops the lock
             self._file = None
 
     def __enter__(self) -> "FolderLock":
@@ -64,11 +74,19 @@ class FolderLock:
         self.release()
 
 
+def _same_file(fd: int, path: Path) -> bool:
+    try:
+        here, there = os.fstat(fd), os.lstat(path)
+    except OSError:
+        return False
+    return (here.st_dev, here.st_ino) == (there.st_dev, there.st_ino)
+
+
 def holder(folder: Path) -> int | None:
     """The pid holding ``folder``'s lock, or None if nobody holds it."""
     path = Path(folder) / LOCK_NAME
     try:
-        file = open(path, encoding="utf-8")  # noqa: SIM115
+        file = os.fdopen(os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC), encoding="utf-8")
     except OSError:
         return None
     with file:

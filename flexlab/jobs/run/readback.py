@@ -1,7 +1,8 @@
 """A finished run read back from its folder (``flexlab.load``), checked to be what it says.
 
 A folder is read back only if it is what it says: a finished run
-(``provenance.json`` marks it complete) whose ``config.yaml`` has the config hash
+(``provenance.json`` marks it complete) whose files are those its provenance's
+manifest lists (names and sha256), whose ``config.yaml`` has the config hash
 the provenance recorded, whose time series holds the signals of the loop that
 config builds, and whose ``metrics.json`` is what those signals give.  The
 loop is rebuilt from the config rather than stored: it is the code's own
@@ -25,7 +26,7 @@ from flexlab.jobs.run.simulate import RunOutcome
 from flexlab.metrics import compute_metrics
 from flexlab.registry import load_plugins
 from flexlab.runs import runfiles
-from flexlab.runs.provenance import comparable, config_hash
+from flexlab.runs.provenance import comparable, config_hash, manifest_mismatch
 from flexlab.sim import build_closed_loop
 from flexlab.sim.result import SimResult, Status
 
@@ -54,6 +55,8 @@ def load(run_dir: Path | str) -> RunOutcome:
     record = runfiles.read_json(files.provenance)
     if not record.get("complete"):
         raise LoadError(f"{files.provenance}: the run did not complete (status {record.get('status')!r})")
+    if problem := manifest_mismatch(folder, record):
+        raise LoadError(problem)
     load_plugins()
     try:
         cfg = read_config(files.config)

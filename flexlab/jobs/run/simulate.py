@@ -157,5 +157,6 @@ def write_complete(outcome: RunOutcome, folder: Path) -> runfiles.RunFolder:
         jobstate.begin(folder)
         run = write(outcome, folder, overrides=outcome.overrides)
         jobstate.record_provenance(folder, outcome.cfg, complete=True, status=outcome.metrics["status"],
-                                   wall_time_s=sum(outcome.timings.values()), overrides=outcome.overrides)
+                                   wall_time_s=sum(outcome.timings.values()), overrides=outcome.overrides,
+                                   kind="simulate")
     return run

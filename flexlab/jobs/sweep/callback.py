@@ -31,7 +31,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from flexlab.jobs.sweep import plan
-from flexlab.runs import provenance, publish, runfiles, runguard
+from flexlab.runs import infolder, provenance, publish, runfiles, runguard
 
 SHOWN = 10  # invalid jobs listed in the error
 REPORT_INPUTS = ".report_inputs.json"  # what the sweep report in the folder was made from
@@ -73,7 +73,7 @@ class SweepReportCallback(Callback):
             else:
                 from flexlab.jobs.sweep.report import write_sweep_report  # pandas, matplotlib: here, not in every job
 
-                stamp.unlink(missing_ok=True)
+                infolder.remove(stamp)
                 folder = write_sweep_report(sweep_dir, self.primary_metric, maximize=self.maximize,
                                             expected=expected or {})
                 if inputs is not None:

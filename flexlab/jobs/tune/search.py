@@ -34,7 +34,7 @@ import pandas as pd
 from flexlab.config.schema import FlexlabConfig, SearchRange, TuneConfig
 from flexlab.config.validate import ConfigError, validate
 from flexlab.metrics import compute_metrics
-from flexlab.runs import runfiles
+from flexlab.runs import infolder, runfiles
 from flexlab.runs.provenance import config_hash
 from flexlab.sim import ClosedLoop, build_closed_loop
 from flexlab.sim.integrate import Simulator
@@ -154,7 +154,7 @@ def run(cfg: FlexlabConfig, folder: Path, evaluator: Evaluator | None = None) ->
     evaluator = evaluator or Evaluator(cfg)
     search, budget = evaluator.search, settings.budget
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    Path(folder).mkdir(parents=True, exist_ok=True)
+    infolder.makedirs(Path(folder))
     storage = optuna.storages.RDBStorage(f"sqlite:///{Path(folder).absolute() / STUDY_FILE}")
     # Optuna 5 takes a trial's constraint from Trial.set_constraint; Optuna 4 from the sampler's constraints_func.
     native = hasattr(optuna.trial.Trial, "set_constraint")
