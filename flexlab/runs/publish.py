@@ -11,21 +11,29 @@ target is the folder the result's config declares — ``run.publish_dir``,
 A published folder says where it came from: ``provenance.json`` (source
 folder, git commit(s), dirty flag, the source's own provenance) and a line
 under the report's title.  Results of uncommitted code are refused unless
-``--allow-dirty``, and then marked as such at the top of the report.  The
-copy is locked against a concurrent publisher, its old ``provenance.json`` is
-removed first and the new one written last, so a publication cut short never
-looks complete.
+``--allow-dirty``, and then marked as such at the top of the report.  A result
+is published only if its files are those its provenance's manifest lists
+(names and sha256).  The new set is assembled beside the target and swapped in
+by rename, so a publication cut short leaves the complete old set or the
+complete new one; a second publisher of the same target is refused while the
+first works.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import datetime as dt
+import errno
+import fnmatch
+import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
-from flexlab.runs import provenance, runfiles, runlock
+from flexlab.runs import infolder, provenance, runfiles, runlock, testhook
 
 PUBLISHED_FILES = (runfiles.REPORT, runfiles.CLAIMS, runfiles.RADIUS_SUMMARY, runfiles.SUMMARY_CSV,
                    runfiles.SUMMARY_PARQUET)
@@ -107,9 +115,9 @@ def refuse_dirty_tree() -> None:
 
 
 def check_target(target: Path) -> None:
-    """Raise :class:`PublishError` naming ``target`` unless files can be written there."""
+    """Raise :class:`PublishError` naming ``target`` unless it can be written: created or replaced in its folder."""
     try:
-        runfiles.check_writable(target)
+        runfiles.check_writable(Path(os.path.abspath(target)).parent)
     except OSError as err:
         raise PublishError(f"cannot write the publish folder {target}: {err.strerror or err}") from None
 
@@ -135,7 +143,12 @@ def stamp(report: str, state: dict[str, Any]) -> str:
 
 
 def publish(folder: Path, target: Path | None = None, allow_dirty: bool = False) -> Path:
-    """Copy the finished result in ``folder`` to ``target`` (default: the folder its config declares)."""
+    """Copy the finished result in ``folder`` to ``target`` (default: the folder its config declares).
+
+    The new set is assembled in a folder beside ``target`` and swapped in by one rename
+    (:func:`swap_in`): a publication cut short at any point leaves the complete old set or the complete
+    new one.  One publisher per target at a time: a second is refused while the first works.
+    """
     folder = Path(folder)
     if not folder.is_dir():
         raise PublishError(f"no result folder at {folder}")
@@ -144,37 +157,147 @@ def publish(folder: Path, target: Path | None = None, allow_dirty: bool = False)
         if not declared:
             raise PublishError(f"{folder} declares no publish folder: name one with --to DIR")
         target = Path(declared)
-    target = Path(target)
+    shown, target = Path(target), Path(os.path.abspath(target))
     records, record = git_records(folder)
     state = source_state(records)
     if not allow_dirty:
         refuse_dirty(state, str(folder))
-    check_target(target)
     files = sources(folder)
-    with runlock.FolderLock(target).acquire(wait=True):
-        runfiles.remove_stale_tmp(target)
-        marker = target / runfiles.PROVENANCE
-        marker.unlink(missing_ok=True)
-        for name, source in files.items():
-            if name == runfiles.REPORT:
-                runfiles.write_text(target / name, stamp(source.read_text(encoding="utf-8"), state))
-            else:
-                runfiles.copy_file(source, target / name)
-        _remove_unpublished(target, set(files))
-        runfiles.write_json(marker, {
-            "published_from": str(folder.resolve()),
-            "published_at": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-            "git": state, "allow_dirty": allow_dirty, "files": sorted(files),
-            "source_provenance": record})
-    return target
+    check_sources(folder, record, files)
+    check_target(target)
+    try:
+        with runlock.FolderLock(target.parent, lock_name=_lock_name(target)):
+            _remove_leftovers(target)
+            kept = _kept_files(target)
+            staging = Path(tempfile.mkdtemp(prefix=f".{target.name}{STAGING}", dir=target.parent))
+            os.chmod(staging, 0o777 & ~_umask())
+            try:
+                _assemble(staging, folder, files, kept, state, record, allow_dirty)
+                testhook.reached("publish:staged")
+                swap_in(staging, target)
+                testhook.reached("publish:swapped")
+            finally:
+                shutil.rmtree(staging, ignore_errors=True)  # after the swap: the old set
+    except runlock.FolderBusy as busy:
+        raise PublishError(f"{shown} is being published by another process (pid {busy.pid}); "
+                           "try again when it is done") from None
+    except infolder.LinkRefused as err:
+        raise PublishError(str(err)) from None
+    return shown
 
 
-def _remove_unpublished(target: Path, published: set[str]) -> None:
-    """Drop files an earlier publication left that this one does not have (e.g. a figure no longer made)."""
-    old = [target / n for n in PUBLISHED_FILES] + list((target / runfiles.FIGURES).glob(FIGURE_GLOB))
-    for path in old:
-        if path.relative_to(target).as_posix() not in published:
-            path.unlink(missing_ok=True)
+STAGING = ".new-"  # .<target>.new-XXXX beside the target: a publication being assembled (or its old set)
+
+
+def _lock_name(target: Path) -> str:
+    return f".{target.name}.publish.lock"
+
+
+def _umask() -> int:
+    return 0o666 ^ runfiles.file_mode()
+
+
+def check_sources(folder: Path, record: dict | None, files: dict[str, Path]) -> None:
+    """Raise :class:`PublishError` unless the result's files are those its provenance's manifest lists
+    (for a sweep: every finished job's), and every file to publish is one of them (a sweep's own report,
+    tables and figures are made from its jobs' files by the sweep report)."""
+    if record is None:
+        for job in runfiles.SweepFolder(Path(folder)).jobs().values():
+            if job.provenance.exists() and (problem := provenance.manifest_mismatch(
+                    job.root, runfiles.read_json(job.provenance))):
+                raise PublishError(f"not published: {problem}")
+        return
+    if problem := provenance.manifest_mismatch(folder, record):
+        raise PublishError(f"not published: {problem}")
+    if unlisted := sorted(set(files) - set(record[provenance.MANIFEST])):
+        raise PublishError(f"not published: {folder}: {', '.join(unlisted[:3])} not in the manifest of its "
+                           "provenance.json (added after the run?)")
+
+
+def _kept_files(target: Path) -> dict[str, Path]:
+    """Files in the old ``target`` that publishing does not manage (kept as they are); a link refused."""
+    if not target.exists() and not target.is_symlink():
+        return {}
+    if target.is_symlink() or not target.is_dir():
+        raise PublishError(f"the publish folder {target} is {'a symbolic link' if target.is_symlink() else 'not a folder'}")
+    kept = {}
+    for root, dirs, names in os.walk(target):
+        for name in [*dirs, *names]:
+            path = Path(root) / name
+            if path.is_symlink():
+                raise infolder.LinkRefused(path, target)
+        dirs[:] = [d for d in dirs if not d.startswith(".")]
+        for name in names:
+            rel = (Path(root) / name).relative_to(target).as_posix()
+            if not (name.startswith(".") or rel == runfiles.PROVENANCE or rel in PUBLISHED_FILES
+                    or fnmatch.fnmatch(rel, f"{runfiles.FIGURES}/{FIGURE_GLOB}")):
+                kept[rel] = Path(root) / name
+    return kept
+
+
+def _assemble(staging: Path, folder: Path, files: dict[str, Path], kept: dict[str, Path], state: dict[str, Any],
+              record: dict | None, allow_dirty: bool) -> None:
+    """The complete new set in ``staging``: the files kept, the result's, then ``provenance.json``."""
+    for name, source in {**kept, **files}.items():
+        if name == runfiles.REPORT and name in files:
+            runfiles.write_text(staging / name, stamp(source.read_text(encoding="utf-8"), state))
+        else:
+            runfiles.copy_file(source, staging / name)
+    runfiles.write_json(staging / runfiles.PROVENANCE, {
+        "published_from": str(folder.resolve()),
+        "published_at": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "git": state, "allow_dirty": allow_dirty, "files": sorted(files),
+        provenance.MANIFEST: provenance.manifest(staging),
+        "source_provenance": record})
+
+
+def swap_in(new: Path, target: Path) -> None:
+    """Put the folder ``new`` at ``target`` by rename; the old ``target``, if any, ends at ``new``.
+
+    On Linux one ``renameat2(RENAME_EXCHANGE)`` swaps the two atomically.  Elsewhere (or on a file
+    system without it) the old folder is renamed aside first; a publication killed between the two
+    renames leaves the old set complete beside the target, put back by the next publisher
+    (:func:`_remove_leftovers`)."""
+    if not target.exists():
+        os.rename(new, target)
+        return
+    if _exchange(new, target):
+        return
+    aside = target.parent / f".{target.name}{ASIDE}"
+    os.rename(target, aside)
+    os.rename(new, target)
+    os.rename(aside, new)
+
+
+ASIDE = ".old"  # .<target>.old: the old set, renamed aside for the instant of a swap without RENAME_EXCHANGE
+_RENAME_EXCHANGE, _AT_FDCWD = 2, -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the paths ``a`` and ``b`` atomically; False where the system cannot."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    renameat2 = getattr(libc, "renameat2", None)
+    if renameat2 is None:
+        return False
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _remove_leftovers(target: Path) -> None:
+    """What a publication cut short left beside ``target``: its old set put back if the target is missing,
+    half-assembled folders removed."""
+    aside = target.parent / f".{target.name}{ASIDE}"
+    if aside.is_dir() and not aside.is_symlink() and not target.exists():
+        os.rename(aside, target)
+    for path in target.parent.glob(f".{target.name}{STAGING}*"):
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+    if aside.is_dir() and not aside.is_symlink():
+        shutil.rmtree(aside, ignore_errors=True)
 
 
 def main(argv: list[str] | None = None) -> int:

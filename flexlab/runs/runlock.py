@@ -30,16 +30,17 @@ class FolderBusy(Exception):
 
 class FolderLock:
     """``with FolderLock(folder):`` holds the folder's lock, or raises :class:`FolderBusy` at once
-    (``with FolderLock(folder).acquire(wait=True):`` waits for it instead)."""
+    (``with FolderLock(folder).acquire(wait=True):`` waits for it instead).  ``lock_name``: another lock
+    file in the folder (a publisher locks its target from beside it, as it replaces the target whole)."""
 
-    def __init__(self, folder: Path):
-        self.folder = Path(folder)
-        self._file = None
+    def __init__(self, folder: Path, lock_name: str = LOCK_NAME):
+        self.folder, self.lock_name = Path(folder), lock_name
+        self._file: int | None = None
 
     @property
     def path(self) -> Path:
         """The lock file in the folder."""
-        return self.folder / LOCK_NAME
+        return self.folder / self.lock_name
 
     def acquire(self, wait: bool = False) -> "FolderLock":
         """Take the lock (creating the folder); ``wait``: block until the holder lets go."""
@@ -50,7 +51,7 @@ class FolderLock:
                 fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
             except BlockingIOError:
                 os.close(fd)
-                raise FolderBusy(self.folder, holder(self.folder)) from None
+                raise FolderBusy(self.folder, holder(self.folder, self.lock_name)) from None
             if _same_file(fd, self.path):
                 break
             os.close(fd)  # the holder removed it as we waited: lock the folder's current lock file
@@ -82,9 +83,9 @@ def _same_file(fd: int, path: Path) -> bool:
     return (here.st_dev, here.st_ino) == (there.st_dev, there.st_ino)
 
 
-def holder(folder: Path) -> int | None:
+def holder(folder: Path, lock_name: str = LOCK_NAME) -> int | None:
     """The pid holding ``folder``'s lock, or None if nobody holds it."""
-    path = Path(folder) / LOCK_NAME
+    path = Path(folder) / lock_name
     try:
         file = os.fdopen(os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC), encoding="utf-8")
     except OSError:
