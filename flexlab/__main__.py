@@ -34,7 +34,7 @@ from flexlab.jobs.base import Job
 from flexlab.jobs.kinds import kind_of
 from flexlab.registry import load_plugins
 from flexlab.report import figure_process
-from flexlab.runs import jobstate, publish, runguard
+from flexlab.runs import infolder, jobstate, publish, runguard
 from flexlab.sim.cache import CacheError
 from flexlab.system import resolve
 
@@ -104,12 +104,14 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
     except flexlab_config.ConfigError as err:  # the config, or a config the job composed (a variant), is invalid
         print(f"flexlab: invalid configuration: {err}", file=sys.stderr)
         if not sweeping:
+            runguard.refused(folder)
             sys.exit(2)
         jobstate.record_failure(folder, jobstate.INVALID, str(err), overrides=overrides)
         return
     except Exception as err:  # noqa: BLE001 - a sweep records the failure and goes on
-        if not sweeping and isinstance(err, CacheError):  # the compile cache's folder: the environment's fault
+        if not sweeping and isinstance(err, (CacheError, infolder.LinkRefused)):  # the environment's fault
             print(f"flexlab: {err}", file=sys.stderr)
+            runguard.refused(folder)
             sys.exit(2)
         if not sweeping or typed is None:
             raise
@@ -126,6 +128,7 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
             print(f"flexlab: published -> {publish.publish(folder, Path(publish.declared_target(cfg)))}")
         except publish.PublishError as err:
             print(f"flexlab: not published: {err}", file=sys.stderr)
+            runguard.refused(folder)  # the result stays: only the lock and an empty log go
             sys.exit(2)
 
 

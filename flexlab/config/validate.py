@@ -39,6 +39,15 @@ def _words(names: list[str], conjunction: str) -> str:
     return f" {conjunction} ".join(filter(None, [", ".join(names[:-1]), names[-1]])) if names else "(none)"
 
 
+RUN_NAME = ("must be a name of letters, digits, '_', '.' or '-' (it names the run's folder: no path separators, "
+            "no '..')")
+
+
+def valid_run_name(name: Any) -> bool:
+    """Can ``name`` name a run's folder (the run guard checks it before Hydra makes the folder, too)?"""
+    return isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9_.-]+", name) is not None and ".." not in name
+
+
 # The run-level sections' rules (each kind's come with its class, from the registry).
 _RULES: dict[type, list[Rule]] = {
     S.ComparisonVariant: [Rule("label", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None,
@@ -108,10 +117,7 @@ _RULES: dict[type, list[Rule]] = {
         one_of("lmi_solver", ["CLARABEL", "SCS"]),
         Rule("lmi_max_condition", lambda v, _: v > 1, "must be > 1"),
     ],
-    S.RunConfig: [one_of("mode", ["simulate", "certify"]),
-                  Rule("name", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None and ".." not in v,
-                       "must be a name of letters, digits, '_', '.' or '-' (it names the run's folder: no path "
-                       "separators, no '..')")],
+    S.RunConfig: [one_of("mode", ["simulate", "certify"]), Rule("name", lambda v, _: valid_run_name(v), RUN_NAME)],
     S.MonteCarloConfig: [
         Rule("samples", lambda v, _: v >= 1, "must be >= 1"),
         Rule("radii", lambda v, _: all(r >= 0 for r in v), "must be a list of radii >= 0"),
