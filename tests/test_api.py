@@ -196,3 +196,18 @@ def test_report_refuses_what_it_cannot_render_in_one_line(written, tmp_path, cap
         assert message in err and len(err.strip().splitlines()) == 1, (args, err)
     assert report_main([str(sweep), "--primary", "max_abs_u"]) == 0
     assert "Primary metric: `max_abs_u`" in (sweep / runfiles.REPORT).read_text()
+
+
+def test_load_refuses_a_run_missing_a_file_or_with_a_file_changed(written, tmp_path):
+    folder = copy_of(written[1], tmp_path)
+    (folder / runfiles.CLAIMS).unlink()
+    with pytest.raises(api.LoadError, match=r"no claims.json: the run did not finish"):
+        flexlab.load(folder)
+    folder = copy_of(written[1], tmp_path / "b")
+    (folder / runfiles.FIGURES / "fig6_tracking.png").unlink()
+    with pytest.raises(api.LoadError, match=r"figures/fig6_tracking.png is missing \(listed in its provenance.json\)"):
+        flexlab.load(folder)
+    folder = copy_of(written[1], tmp_path / "c")
+    (folder / runfiles.REPORT).write_text("# another report\n")
+    with pytest.raises(api.LoadError, match=r"report.md changed since the run recorded it"):
+        flexlab.load(folder)

@@ -143,8 +143,9 @@ def manifest(folder: Path) -> dict[str, str]:
     return found
 
 
-def manifest_mismatch(folder: Path, record: dict[str, Any]) -> str | None:
-    """What in ``folder`` differs from the manifest its provenance ``record`` holds (one line), or None."""
+def manifest_mismatch(folder: Path, record: dict[str, Any], digests: bool = True) -> str | None:
+    """What in ``folder`` differs from the manifest its provenance ``record`` holds (one line), or None;
+    without ``digests``, only the files missing (a reader checking contents its own way first)."""
     listed = record.get(MANIFEST)
     if not isinstance(listed, dict):
         return f"{Path(folder) / 'provenance.json'} holds no manifest of the result's files (made by an older flexlab?)"
@@ -152,7 +153,7 @@ def manifest_mismatch(folder: Path, record: dict[str, Any]) -> str | None:
     if missing:
         return (f"{Path(folder)}: {', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''} "
                 f"{'is' if len(missing) == 1 else 'are'} missing (listed in its provenance.json)")
-    changed = [name for name, digest in listed.items() if file_sha256(Path(folder) / name) != digest]
+    changed = [name for name, digest in listed.items() if digests and file_sha256(Path(folder) / name) != digest]
     if changed:
         return (f"{Path(folder)}: {', '.join(changed[:3])}{', ...' if len(changed) > 3 else ''} "
                 "changed since the run recorded it (sha256 differs from its provenance.json)")

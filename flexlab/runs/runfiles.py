@@ -160,18 +160,22 @@ class SweepFolder:
     def jobs(self) -> dict[int, RunFolder]:
         """Job folders by job number, finished or not, wherever ``hydra.sweep.subdir`` put them: a folder with
         Hydra's ``.hydra/hydra.yaml`` is a job (its number is the ``hydra.job.num`` recorded there); a
-        numbered sub-folder without one is the job of that number (killed before Hydra wrote it)."""
+        numbered sub-folder without one is the job of that number (killed before Hydra wrote it).  A folder
+        without ``multirun.yaml`` (a sweep made before Hydra kept one) is searched one level deep only."""
         found: dict[int, RunFolder] = {}
+        deepest = len(self.root.parts) + (JOB_DEPTH if self.multirun.exists() else 1)
         for root, dirs, _ in os.walk(self.root):
             here = Path(root)
             if here != self.root and (num := _job_number(here, here.parent == self.root)) is not None:
                 found.setdefault(num, RunFolder(here))
                 dirs[:] = []  # a job's own sub-folders are its own (figures, variants)
                 continue
-            dirs[:] = sorted(d for d in dirs if not d.startswith(".") and d != FIGURES)
+            keep = len(here.parts) < deepest
+            dirs[:] = sorted(d for d in dirs if keep and not d.startswith(".") and d != FIGURES)
         return dict(sorted(found.items()))
 
 
+JOB_DEPTH = 8  # how deep below a sweep folder its jobs are looked for (a subdir of overrides may hold '/')
 _HYDRA_JOB_NUM = re.compile(r"^  job:\n(?:    .*\n)*?    num: (\d+)$", re.MULTILINE)
 
 
@@ -226,7 +230,7 @@ def folder_kind(folder: Path) -> str | None:
     kind its ``provenance.json`` names (one of the kinds above, or the job kind's own name).
 
     A folder whose provenance names no kind (written before provenance did, or by a job killed before it
-    finished) is told by its files; sub-folders never make a sweep (``mkdir RUN/0`` leaves a run a run).
+    finished) is told by its files; a job's own folder is never a sweep (``mkdir RUN/0`` leaves a run a run).
     """
     root = Path(folder)
     if not root.is_dir():
@@ -242,6 +246,8 @@ def folder_kind(folder: Path) -> str | None:
         return FOLDER_OF_JOB.get(record[KIND_KEY], record[KIND_KEY])
     if ComparisonFolder(root).summary.exists():
         return COMPARISON_JOB
+    if any(job.provenance.exists() for job in SweepFolder(root).jobs().values()):
+        return SWEEP  # numbered job folders of a sweep that kept no multirun.yaml
     if run.samples.exists():
         return MONTECARLO_JOB
     if run.config.exists() and run.timeseries.exists():

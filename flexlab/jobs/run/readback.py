@@ -55,7 +55,7 @@ def load(run_dir: Path | str) -> RunOutcome:
     record = runfiles.read_json(files.provenance)
     if not record.get("complete"):
         raise LoadError(f"{files.provenance}: the run did not complete (status {record.get('status')!r})")
-    if problem := manifest_mismatch(folder, record):
+    if problem := manifest_mismatch(folder, record, digests=False):
         raise LoadError(problem)
     load_plugins()
     try:
@@ -75,6 +75,8 @@ def load(run_dir: Path | str) -> RunOutcome:
     _check_metrics(files, result, cfg, loop, metrics)
     claims = [Claim.from_dict(c) for c in runfiles.read_json(files.claims)]
     checked = CrossCheck.from_dict(runfiles.read_json(files.crosscheck)) if files.crosscheck.exists() else None
+    if problem := manifest_mismatch(folder, record):  # last: the checks above say more about what differs
+        raise LoadError(problem)
     timings = {"simulation (metrics.json)": metrics.get("sim_wall_time_s") or 0.0,
                "whole job (provenance.json)": record.get("wall_time_s") or 0.0}
     return RunOutcome(cfg, loop, result, metrics, timings, claims, overrides=list(record.get("overrides") or []),
