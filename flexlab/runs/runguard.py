@@ -132,6 +132,11 @@ class RunGuard(Callback):
         except infolder.LinkRefused as err:
             refuse(str(err))
         RunGuard.active = self
+        hydras = [folder / str(OmegaConf.select(config, "hydra.output_subdir", default=".hydra") or ".hydra"),
+                  *infolder.listing(folder, "*.log")]  # what Hydra writes next, itself
+        if linked := next((p for p in hydras if p.is_symlink()), None):
+            self._lock.release()
+            refuse(str(infolder.LinkRefused(linked, folder)))
         runfiles.remove_stale_tmp(folder)
 
     def on_job_end(self, config: DictConfig, job_return: Any = None, **kwargs: Any) -> None:
