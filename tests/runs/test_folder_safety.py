@@ -228,3 +228,32 @@ def test_a_sweep_report_finds_jobs_wherever_the_subdir_puts_them(tmp_path):
     assert sorted(jobs) == [0, 1] and all("controller.c1=" in job.root.name for job in jobs.values())
     report = (sweep / runfiles.REPORT).read_text()
     assert "missing" not in report and "| 0 | 3.5 | ok |" in report and "| 1 | 4.5 | ok |" in report
+
+
+def test_a_folder_kind_is_its_marker_not_its_shape(tmp_path):
+    run = tmp_path / "run"
+    runfiles.write_json(run / runfiles.PROVENANCE, {runfiles.KIND_KEY: "simulate", "complete": True})
+    (run / "0").mkdir()
+    runfiles.write_json(run / "0" / runfiles.PROVENANCE, {runfiles.KIND_KEY: "simulate"})  # even a job-like one
+    assert runfiles.folder_kind(run) == runfiles.RUN
+    runfiles.write_json(run / runfiles.PROVENANCE, {runfiles.KIND_KEY: "tune"})
+    assert runfiles.folder_kind(run) == "tune"  # a kind rerender does not draw, named as such
+    (run / runfiles.MULTIRUN).write_text("hydra: {}\n")
+    assert runfiles.folder_kind(run) == runfiles.SWEEP  # Hydra's own marker of a sweep
+
+
+def test_a_folder_is_in_the_source_tree_unless_git_ignores_it(tmp_path):
+    from flexlab.runs.runguard import in_source_tree
+
+    repo = tmp_path / "repo"
+    (repo / "conf").mkdir(parents=True)
+    (repo / "conf" / "config.yaml").write_text("a: 1\n")
+    (repo / ".gitignore").write_text("/experiments/*\n")
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    assert in_source_tree(repo / "conf", root=repo) and in_source_tree(repo, root=repo)
+    assert in_source_tree(repo / "reports" / "paper", root=repo)  # not there yet, and not ignored
+    assert not in_source_tree(repo / "experiments" / "runs" / "x", root=repo)
+    assert not in_source_tree(tmp_path / "elsewhere", root=repo)
+    (tmp_path / "link").symlink_to(repo / "conf")
+    assert in_source_tree(tmp_path / "link", root=repo)  # reached through a link: still the tree
