@@ -226,6 +226,9 @@ def test_a_sweep_report_finds_jobs_wherever_the_subdir_puts_them(tmp_path):
     assert out.returncode == 0, out.stderr
     jobs = runfiles.SweepFolder(sweep).jobs()
     assert sorted(jobs) == [0, 1] and all("controller.c1=" in job.root.name for job in jobs.values())
+    for job in jobs.values():  # tidy: no stale lock, no empty log
+        names = {p.name for p in job.root.iterdir()}
+        assert runlock.LOCK_NAME not in names and not any(n.endswith(".log") for n in names), names
     report = (sweep / runfiles.REPORT).read_text()
     assert "missing" not in report and "| 0 | 3.5 | ok |" in report and "| 1 | 4.5 | ok |" in report
 

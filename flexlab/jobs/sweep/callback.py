@@ -94,7 +94,8 @@ class SweepReportCallback(Callback):
     def report_inputs(self, sweep_dir: Path, expected: dict[int, str | None] | None) -> dict | None:
         """What the report is made of, when that is fully known: every planned job complete for its
         hash, the ranking options, a clean commit of flexlab (None otherwise: the report is made)."""
-        if not expected or any(h is None or runfiles.RunFolder(sweep_dir / str(n)).complete_hash() != h
+        found = runfiles.SweepFolder(sweep_dir).jobs() if expected else {}  # wherever hydra.sweep.subdir put them
+        if not expected or any(h is None or n not in found or found[n].complete_hash() != h
                                for n, h in expected.items()):
             return None
         git = provenance.git_state()
