@@ -136,3 +136,17 @@ def test_files_publishing_does_not_manage_are_kept(tmp_path):
     assert (target / "README.txt").read_text() == "written by hand"
     assert sorted(digests(target)) == ["README.txt", runfiles.CLAIMS, "figures/a.png", "figures/only_new.png",
                                        runfiles.PROVENANCE, runfiles.REPORT]
+
+
+def test_without_an_atomic_exchange_a_swap_cut_short_is_put_back(tmp_path, monkeypatch):
+    old, new, target = finished_result(tmp_path / "old", "old"), finished_result(tmp_path / "new", "new"), tmp_path / "X"
+    publish.publish(old, target, allow_dirty=True)
+    before = digests(target)
+    monkeypatch.setattr(publish, "_exchange", lambda a, b: False)  # a system without renameat2's exchange
+    aside = tmp_path / f".X{publish.ASIDE}"
+    os.rename(target, aside)  # the first rename of swap_in, then killed
+    publish._remove_leftovers(target)  # what the next publisher does first
+    assert digests(target) == before and not aside.exists()
+    publish.publish(new, target, allow_dirty=True)
+    assert complete_set(target) and runfiles.read_json(target / runfiles.PROVENANCE)["published_from"] == str(new)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["X", "new", "old"]
