@@ -41,10 +41,13 @@ STALE = "stale"
 
 @contextmanager
 def claimed(folder: Path) -> Iterator[bool]:
-    """Hold the job folder's lock while the job runs; False if another process holds it."""
+    """Hold the job folder's lock while the job runs; False if another process holds it, or if the folder
+    is a link (a sweep's jobs are written inside the sweep folder)."""
     try:
+        if Path(folder).is_symlink():
+            raise infolder.LinkRefused(Path(folder), Path(folder).parent)
         lock = runlock.FolderLock(Path(folder)).acquire()
-    except runlock.FolderBusy as busy:
+    except (runlock.FolderBusy, infolder.LinkRefused) as busy:
         print(f"flexlab: {busy}; skipped", file=sys.stderr)
         yield False
         return

@@ -260,3 +260,15 @@ def test_a_folder_is_in_the_source_tree_unless_git_ignores_it(tmp_path):
     assert not in_source_tree(tmp_path / "elsewhere", root=repo)
     (tmp_path / "link").symlink_to(repo / "conf")
     assert in_source_tree(tmp_path / "link", root=repo)  # reached through a link: still the tree
+
+
+def test_a_sweep_job_folder_that_is_a_link_is_skipped_not_written(tmp_path, capsys):
+    from flexlab.runs import jobstate
+
+    elsewhere, sweep = tmp_path / "elsewhere", tmp_path / "sweep"
+    elsewhere.mkdir()
+    sweep.mkdir()
+    (sweep / "0").symlink_to(elsewhere)
+    with jobstate.claimed(sweep / "0") as ours:
+        assert ours is False
+    assert list(elsewhere.iterdir()) == [] and "is a symbolic link" in capsys.readouterr().err
