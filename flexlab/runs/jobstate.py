@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from flexlab.config.schema import FlexlabConfig
-from flexlab.runs import provenance, runfiles, runlock
+from flexlab.runs import infolder, provenance, runfiles, runlock
 
 INVALID = "invalid"
 ERROR = "error"
@@ -43,10 +43,13 @@ STALE = "stale"
 
 @contextmanager
 def claimed(folder: Path) -> Iterator[bool]:
-    """Hold the job folder's lock while the job runs; False if another process holds it."""
+    """Hold the job folder's lock while the job runs; False if another process holds it, or if the folder
+    is a link (a sweep's jobs are written inside the sweep folder)."""
     try:
+        if Path(folder).is_symlink():
+            raise infolder.LinkRefused(Path(folder), Path(folder).parent)
         lock = runlock.FolderLock(Path(folder)).acquire()
-    except runlock.FolderBusy as busy:
+    except (runlock.FolderBusy, infolder.LinkRefused) as busy:
         print(f"flexlab: {busy}; skipped", file=sys.stderr)
         yield False
         return
@@ -59,7 +62,7 @@ def claimed(folder: Path) -> Iterator[bool]:
 
 def begin(folder: Path) -> None:
     """Remove the folder's completion marker before the job writes anything."""
-    runfiles.RunFolder(Path(folder)).provenance.unlink(missing_ok=True)
+    infolder.remove(runfiles.RunFolder(Path(folder)).provenance)
 
 
 def already_done(folder: Path, cfg: FlexlabConfig) -> bool:
@@ -85,10 +88,15 @@ def exception_message(err: BaseException) -> str:
 
 def record_provenance(folder: Path, cfg: FlexlabConfig | None, *, complete: bool, status: str,
                       wall_time_s: float, overrides: list[str] | None = None,
-                      seeds: dict[str, Any] | None = None) -> None:
-    """Write ``provenance.json`` last: with ``complete`` it marks the result as reusable."""
+                      seeds: dict[str, Any] | None = None, kind: str | None = None) -> None:
+    """Write ``provenance.json`` last: with ``complete`` it marks the result as reusable.
+
+    It names the job's kind (``kind``: the folder's marker, :func:`flexlab.runs.runfiles.folder_kind`) and
+    holds the manifest of every file the job wrote (what publishing and ``flexlab.load`` check)."""
     record = provenance.provenance(cfg, complete=complete, wall_time_s=wall_time_s, seeds=seeds,
                                    overrides=overrides, status=status)
+    record[runfiles.KIND_KEY] = kind
+    record[provenance.MANIFEST] = provenance.manifest(folder)
     runfiles.write_json(runfiles.RunFolder(Path(folder)).provenance, record)
 
 
@@ -119,3 +127,11 @@ def record_full_disk(folder: Path, err: OSError, sweeping: bool = False, **recor
     except OSError:
         pass  # nothing fits: the folder has no provenance, so it never reads as a result
     return line
+
+
+def refresh_manifest(folder: Path) -> None:
+    """Record the folder's files again in its ``provenance.json`` (after a re-render rewrote its report)."""
+    run = runfiles.RunFolder(Path(folder))
+    record = runfiles.read_json(run.provenance)
+    record[provenance.MANIFEST] = provenance.manifest(folder)
+    runfiles.write_json(run.provenance, record)

@@ -32,7 +32,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from flexlab.config import ConfigError
 from flexlab.jobs.sweep import plan
-from flexlab.runs import provenance, publish, runfiles, runguard
+from flexlab.runs import infolder, provenance, publish, runfiles, runguard
 
 SHOWN = 10  # invalid jobs listed in the error
 REPORT_INPUTS = ".report_inputs.json"  # what the sweep report in the folder was made from
@@ -77,7 +77,7 @@ class SweepReportCallback(Callback):
             else:
                 from flexlab.jobs.sweep.report import write_sweep_report  # pandas, matplotlib: here, not in every job
 
-                stamp.unlink(missing_ok=True)
+                infolder.remove(stamp)
                 folder = write_sweep_report(sweep_dir, self.primary_metric, maximize=self.maximize,
                                             expected=expected or {})
                 if inputs is not None:
@@ -98,7 +98,8 @@ class SweepReportCallback(Callback):
     def report_inputs(self, sweep_dir: Path, expected: dict[int, str | None] | None) -> dict | None:
         """What the report is made of, when that is fully known: every planned job complete for its
         hash, the ranking options, a clean commit of flexlab (None otherwise: the report is made)."""
-        if not expected or any(h is None or runfiles.RunFolder(sweep_dir / str(n)).complete_hash() != h
+        found = runfiles.SweepFolder(sweep_dir).jobs() if expected else {}  # wherever hydra.sweep.subdir put them
+        if not expected or any(h is None or n not in found or found[n].complete_hash() != h
                                for n, h in expected.items()):
             return None
         git = provenance.git_state()

@@ -40,7 +40,7 @@ from flexlab.jobs.phases import phase
 from flexlab.jobs.tune import progress
 from flexlab.metrics import compute_metrics
 from flexlab.jobs.tune import studies
-from flexlab.runs import runfiles, testhook
+from flexlab.runs import infolder, runfiles, testhook
 from flexlab.runs.provenance import config_hash
 from flexlab.sim import ClosedLoop, build_closed_loop
 from flexlab.sim.integrate import Simulator
@@ -227,7 +227,7 @@ def run(cfg: FlexlabConfig, folder: Path, evaluator: Evaluator | None = None) ->
     studies.check(storage_path, study_name(cfg))  # a damaged or foreign study.db: one line, before any trial
     with phase("tuning: building and compiling the closed loop", cfg.run.progress):
         evaluator = evaluator or Evaluator(cfg)
-    folder.mkdir(parents=True, exist_ok=True)
+    infolder.makedirs(folder)
     storage = studies.open_storage(storage_path)
     starts = start_trials(cfg, evaluator.search)
     start = time.perf_counter()
