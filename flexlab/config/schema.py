@@ -187,6 +187,41 @@ class MonteCarloConfig:
 
 
 @dataclass
+class FalsifyConfig:
+    """A falsification job (``+experiment=falsify``): search a declared box for inputs that violate a spec.
+
+    Every entry of ``spec`` is searched with every entry of ``method`` for every radius, ``repetitions``
+    times (repetition i of a method seeded by ``[seed, i]``), each search minimising the spec's robustness
+    over at most ``budget`` simulations (docs/falsification.md).
+    """
+
+    # Claims' names (P3, P4, P5) or formulas over the loop's logged signals, one search each.
+    spec: List[str] = field(default_factory=lambda: ["P3"])
+    # Samplers: uniform (the Monte Carlo job's), sobol (scrambled quasi-random), cmaes and tpe (Optuna's).
+    method: List[str] = field(default_factory=lambda: ["uniform", "sobol", "cmaes", "tpe"])
+    budget: int = 100  # simulations per search
+    repetitions: int = 1  # searches per (spec, radius, method), each with its own seed
+    seed: int = 0
+    stop: str = "first"  # "first": a search ends at its first falsifying batch; "budget": runs it all
+    # The search box.  Initial states: |x(0) - plant.x0|_inf <= r for each r (one search per radius); empty:
+    # the configured start.  `box` as montecarlo.box: "plant" or "plant_and_observer" (x̂(0) too).
+    radii: List[float] = field(default_factory=list)
+    box: str = "plant"
+    # Scales of the true plant parameters, {K: [0.8, 1.2]} (true = nominal x scale; needs scenario=mismatch).
+    scale: Dict[str, List[float]] = field(default_factory=dict)
+    # Ranges of the disturbance's runtime parameters, {amplitude: [0, 1], omega: [0.5, 5], phase: [0, 6.28]}
+    # (needs scenario=disturbance), and of the reference's, {amplitude: [0.5, 1.5], omega: [0.5, 2]}.
+    disturbance: Dict[str, List[float]] = field(default_factory=dict)
+    reference: Dict[str, List[float]] = field(default_factory=dict)
+    # Simulations per round: a sampler proposes this many, the batch engine runs them on `threads` threads.
+    batch: int = 32
+    threads: int = 2
+    # Counterexamples replayed as child runs (each a run folder with its report): the best of each
+    # (spec, radius, method), at most this many in all.
+    replays: int = 8
+
+
+@dataclass
 class TuneConfig:
     """A tuning job (``+experiment=tune``): Optuna's TPE over the controller's ``search`` space.
 
@@ -274,6 +309,7 @@ class FlexlabConfig:
     montecarlo: Optional[MonteCarloConfig] = None  # set by +experiment=montecarlo*
     tune: Optional[TuneConfig] = None  # set by +experiment=tune
     fair: Optional[FairConfig] = None  # set by +experiment=fair_comparison
+    falsify: Optional[FalsifyConfig] = None  # set by +experiment=falsify
     # The user's specifications: name -> a signal temporal logic formula over the loop's logged signals
     # (docs/claims.md, "Specifications"), judged on every simulated run as claim "spec:<name>".
     specs: Dict[str, str] = field(default_factory=dict)

@@ -34,6 +34,10 @@ from flexlab.registry.rules import (
 from flexlab.specs import SpecSyntaxError, check
 
 
+FALSIFY_METHODS = ["uniform", "sobol", "cmaes", "tpe"]
+CLAIM_SPECS = ("P3", "P4", "P5")
+
+
 def _words(names: list[str], conjunction: str) -> str:
     """'a, b or c' (``conjunction`` "or") for a message that lists registered names in a sentence."""
     return f" {conjunction} ".join(filter(None, [", ".join(names[:-1]), names[-1]])) if names else "(none)"
@@ -112,6 +116,22 @@ _RULES: dict[type, list[Rule]] = {
                   Rule("name", lambda v, _: re.fullmatch(r"[A-Za-z0-9_.-]+", v) is not None and ".." not in v,
                        "must be a name of letters, digits, '_', '.' or '-' (it names the run's folder: no path "
                        "separators, no '..')")],
+    S.FalsifyConfig: [
+        Rule("spec", lambda v, _: len(v) >= 1 and len(set(v)) == len(v),
+             "must list at least one spec (P3, P4, P5 or a formula), each once"),
+        Rule("method", lambda v, _: len(v) >= 1 and len(set(v)) == len(v) and set(v) <= set(FALSIFY_METHODS),
+             f"must list at least one of {FALSIFY_METHODS}, each once"),
+        Rule("budget", lambda v, _: v >= 1, "must be >= 1 (simulations per search)"),
+        Rule("repetitions", lambda v, _: v >= 1, "must be >= 1"), Rule("seed", lambda v, _: v >= 0, "must be >= 0"),
+        one_of("stop", ["first", "budget"]),
+        Rule("radii", lambda v, _: all(r > 0 for r in v) and len(set(v)) == len(v), "must list distinct radii > 0"),
+        one_of("box", ["plant", "plant_and_observer"]),
+        *(Rule(k, lambda v, _: all(len(r) == 2 and r[0] < r[1] for r in v.values()),
+               "each range must be [low, high] with low < high") for k in ("scale", "disturbance", "reference")),
+        Rule("scale", lambda v, _: all(r[0] > 0 for r in v.values()), "each scale's range must be > 0"),
+        Rule("batch", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
+        Rule("replays", lambda v, _: v >= 0, "must be >= 0"),
+    ],
     S.MonteCarloConfig: [
         Rule("samples", lambda v, _: v >= 1, "must be >= 1"),
         Rule("radii", lambda v, _: all(r >= 0 for r in v), "must be a list of radii >= 0"),
@@ -192,6 +212,25 @@ def check_specs(cfg: S.FlexlabConfig) -> None:
             raise ConfigError(f"specs.{name}", text, str(err)) from None
 
 
+def check_falsify(cfg: S.FlexlabConfig) -> None:
+    """A falsification job's specs parse (their signals are checked once the loop is built), its box has a
+    dimension, and the scenario it varies is the loop's."""
+    f = cfg.falsify
+    for text in f.spec:
+        if text not in CLAIM_SPECS:
+            try:
+                check(str(text), cfg.sim.dt)
+            except SpecSyntaxError as err:
+                raise ConfigError("falsify.spec", text, f"must be {', '.join(CLAIM_SPECS)} or a formula: {err}") from None
+    if not (f.radii or f.scale or f.disturbance or f.reference):
+        raise ConfigError("falsify.radii", list(f.radii), "must be set, or one of falsify.scale, falsify.disturbance, "
+                          "falsify.reference: the search box has no dimension")
+    for key, needs in (("scale", "mismatch"), ("disturbance", "disturbance")):
+        if getattr(f, key) and getattr(cfg.scenario, key, None) is None:  # the scenario's section it varies
+            raise ConfigError(f"falsify.{key}", dict(getattr(f, key)),
+                              f"needs scenario={needs} (the scenario is {getattr(cfg.scenario, 'name', None)})")
+
+
 def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     """Raise :class:`ConfigError` on the first invalid value; return ``cfg``.
 
@@ -209,6 +248,8 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     if cfg.metrics.final_window_s > cfg.sim.T:
         raise ConfigError("metrics.final_window_s", cfg.metrics.final_window_s, f"must be <= sim.T = {cfg.sim.T}")
     check_specs(cfg)
+    if cfg.falsify is not None:
+        check_falsify(cfg)
     if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:
         raise ConfigError("sim.crosscheck", cfg.sim.crosscheck, "must be null in a Monte Carlo job (montecarlo is set): "
                           "its rows are not cross-checked")

@@ -8,7 +8,7 @@ declares its ``KIND``, and one line here (docs/extending.md, "Adding a job kind"
 from __future__ import annotations
 
 from flexlab.config.schema import FlexlabConfig
-from flexlab.jobs import compare, fair, montecarlo, run, tune
+from flexlab.jobs import compare, fair, falsify, montecarlo, run, tune
 from flexlab.jobs.base import JobKind
 
 JOB_KINDS: tuple[JobKind, ...] = (
@@ -17,6 +17,7 @@ JOB_KINDS: tuple[JobKind, ...] = (
     tune.KIND,
     run.CERTIFY,
     montecarlo.KIND,
+    falsify.KIND,
     run.SIMULATE,  # the default: selected by every config, so it comes last
 )
 

@@ -1,0 +1,161 @@
+"""What a falsification job writes: every search, the ARCH-style table, the convergence figure, the replays.
+
+``searches.csv``: one row per search (spec, radius, method, repetition: simulations run, simulations to
+the first falsification, least robustness and where).  ``falsification.csv``: per (spec, radius, method)
+over the repetitions, the falsification rate, the mean and median simulations to falsify (over the
+falsified repetitions) and the least robustness.  ``figures/robustness.png``: the least robustness found
+against simulations run, per method.  ``report.md`` says all of it, with each replay's command.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+from flexlab.config.schema import FlexlabConfig
+from flexlab.jobs.falsify.replay import Replay
+from flexlab.jobs.falsify.search import Result
+from flexlab.report.markdown import table as md_table
+from flexlab.report.run_report import config_yaml, configuration_section
+from flexlab.runs import runfiles
+
+FIGURE = "robustness.png"
+SEARCHES, TABLE = "searches.csv", "falsification.csv"
+
+
+def search_rows(result: Result) -> pd.DataFrame:
+    rows = []
+    for s in result.searches:
+        rows.append({"spec": s.spec, "radius": np.nan if s.radius is None else s.radius, "method": s.method,
+                     "repetition": s.repetition, "simulations": s.simulations,
+                     "to_falsify": np.nan if s.to_falsify is None else s.to_falsify, "best_rho": s.best_rho,
+                     **{f"at_{d}": float(v) for d, v in zip(s.dims, s.points[s.best])}, "wall_s": s.wall_s})
+    return pd.DataFrame(rows)
+
+
+def arch_table(searches: pd.DataFrame) -> pd.DataFrame:
+    """Per (spec, radius, method): repetitions, falsification rate, mean and median simulations to falsify, least ρ."""
+    rows = []
+    keys = ["spec", searches["radius"].fillna(-1.0), "method"]
+    for (spec, radius, method), g in searches.groupby(keys, sort=False):
+        hit = g["to_falsify"].dropna()
+        rows.append({"spec": spec, "radius": np.nan if radius < 0 else radius, "method": method,
+                     "repetitions": len(g), "falsification_rate": len(hit) / len(g),
+                     "mean_sims_to_falsify": float(hit.mean()) if len(hit) else np.nan,
+                     "median_sims_to_falsify": float(hit.median()) if len(hit) else np.nan,
+                     "best_rho": float(g["best_rho"].min()), "simulations": int(g["simulations"].sum())})
+    return pd.DataFrame(rows)
+
+
+def figure(result: Result):
+    """Least robustness so far against simulations, per method (median over repetitions; thin: each one)."""
+    import matplotlib  # only a falsification job's report draws
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # (as above)
+
+    panels = list(dict.fromkeys((s.spec, s.radius) for s in result.searches))
+    methods = list(dict.fromkeys(s.method for s in result.searches))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
+    for ax, (spec, radius) in zip(axes[0], panels):
+        for k, method in enumerate(methods):
+            runs = [s.best_so_far() for s in result.searches if (s.spec, s.radius, s.method) == (spec, radius, method)]
+            colour = f"C{k}"
+            for r in runs:
+                ax.step(np.arange(1, len(r) + 1), np.maximum(r, -1e6), where="post", color=colour, alpha=0.25, lw=0.7)
+            n = max(len(r) for r in runs)
+            padded = np.array([np.pad(r, (0, n - len(r)), mode="edge") for r in runs])
+            ax.step(np.arange(1, n + 1), np.maximum(np.median(padded, axis=0), -1e6), where="post", color=colour,
+                    lw=1.6, label=method)
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_yscale("symlog", linthresh=1e-2)
+        title = spec if len(spec) <= 24 else spec[:21] + "..."
+        ax.set(xlabel="simulations", ylabel="least robustness so far",
+               title=title + ("" if radius is None else f", r = {radius:g}"))
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig, plt
+
+
+def _num(x) -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.4g}"
+
+
+def write(cfg: FlexlabConfig, result: Result, replays: list[Replay], run: runfiles.RunFolder,
+          overrides: Sequence[str] = ()) -> None:
+    searches = search_rows(result)
+    table = arch_table(searches)
+    runfiles.write_csv(run.root / SEARCHES, searches)
+    runfiles.write_csv(run.root / TABLE, table)
+    fig, plt = figure(result)
+    runfiles.write_figure(run.figures / FIGURE, fig)
+    plt.close(fig)
+    metrics = {"status": "ok", "message": "", "searches": len(result.searches), "simulations": result.simulations,
+               "simulations_per_s": result.simulations / result.wall_s if result.wall_s else None,
+               "falsified_searches": int(searches["to_falsify"].notna().sum()),
+               "best_rho": {spec: float(g["best_rho"].min()) for spec, g in searches.groupby("spec", sort=False)},
+               "replays": [{"folder": r.folder, "command": r.command, "rho_search": r.search.best_rho, "rho": r.rho,
+                            "crosscheck": r.crosscheck, "rho_crosscheck": r.rho_crosscheck, "fragile": r.fragile}
+                           for r in replays]}
+    runfiles.write_json(run.metrics, metrics)
+    runfiles.write_json(run.claims, [])
+    runfiles.write_text(run.config, config_yaml(cfg))
+    runfiles.write_text(run.report, report(cfg, result, searches, table, replays, overrides))
+
+
+def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, replays: list[Replay],
+           overrides) -> str:
+    f = cfg.falsify
+    dims = result.searches[0].dims if result.searches else []
+    lines = [f"# flexlab falsification: {cfg.run.name}", "",
+             f"`{cfg.controller.name}` on `{cfg.plant.name}`, scenario `{cfg.scenario.name}`, T = {cfg.sim.T:g} s "
+             f"on the {cfg.sim.dt:g}-s grid, simulated by `{result.engine}` (rtol {cfg.sim.rtol:g}).",
+             "", "Each search minimises a spec's robustness over the box below with at most "
+             f"{f.budget} simulations ({f.batch} a round), {f.repetitions} repetitions per method "
+             f"(repetition i seeded [{f.seed}, i]), stopping {'at the first round with robustness < 0' if f.stop == 'first' else 'at the budget'}. "
+             "A repetition is falsified when a simulation's robustness is < 0 (robustness on the output grid: "
+             "a peak between two samples is not seen, so a grid value is optimistic by at most the signal's "
+             "change over one step).",
+             "", "## Specs", "", md_table(["spec", "formula"], [(k, f"`{v}`") for k, v in result.formulas.items()]),
+             "", "## Search box", ""]
+    box = []
+    if f.radii:
+        where = "x(0) and x̂(0)" if f.box == "plant_and_observer" else "x(0)"
+        box.append(f"{where} within |· − start|∞ ≤ r of the configured start, r in {list(f.radii)}")
+    for key, what in (("scale", "true plant parameter = nominal × scale"), ("disturbance", "disturbance"),
+                      ("reference", "reference")):
+        for name, (lo, hi) in sorted(getattr(f, key).items()):
+            box.append(f"{key}.{name} in [{lo:g}, {hi:g}] ({what})")
+    lines += [f"- {b}" for b in box] + ["", f"Dimensions: {', '.join(dims)}."]
+    cols = ["spec", "radius", "method", "repetitions", "falsification_rate", "mean_sims_to_falsify",
+            "median_sims_to_falsify", "best_rho", "simulations"]
+    lines += ["", "## Falsification per method", "",
+              "Falsification rate: falsified repetitions / repetitions; simulations to falsify: up to and including "
+              "the first with robustness < 0, over the falsified repetitions (— when none was); best_rho: the least "
+              "robustness over every repetition. Uniform random search is the Monte Carlo job's sampler on the same "
+              "box and budget.", "",
+              md_table(cols, table[cols].itertuples(index=False)),
+              "", f"Every search is a row of `{SEARCHES}` (with its least-robust point); this table is `{TABLE}`.",
+              "", f"![robustness]({runfiles.FIGURES}/{FIGURE})"]
+    if replays:
+        lines += ["", "## Counterexamples replayed", "",
+                  "Per spec and radius, the least-robust point found, rerun as a single run (its folder has its "
+                  "report) by the command below; `rho` is the replay's robustness, `rho_search` the search's."
+                  + (f" `{replays[0].crosscheck}` replays each at tolerances 100 x tighter: *fragile* when the sign "
+                     "changes." if replays[0].crosscheck else ""), ""]
+        rows = [(r.search.spec if len(r.search.spec) <= 24 else r.search.spec[:21] + "...",
+                 _num(r.search.radius), r.search.method, _num(r.search.best_rho), _num(r.rho),
+                 _num(r.rho_crosscheck), {None: "—", True: "**fragile**", False: "no"}[r.fragile],
+                 f"[{r.folder}]({r.folder}/report.md)") for r in replays]
+        lines += [md_table(["spec", "radius", "method", "rho_search", "rho", "rho_crosscheck", "fragile", "folder"],
+                           rows)]
+        for r in replays:
+            lines += ["", f"`{r.folder}`:", "", "```", r.command, "```"]
+    lines += ["", f"{result.simulations} simulations in {result.wall_s:.1f} s "
+              f"({result.simulations / result.wall_s:.0f} per second), the batch engine built in {result.build_s:.1f} s.",
+              "", configuration_section(cfg, overrides)]
+    return "\n".join(lines)

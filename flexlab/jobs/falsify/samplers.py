@@ -1,0 +1,91 @@
+"""The falsification job's samplers: each proposes points of the unit cube and is told their robustness.
+
+``uniform`` draws independent uniform points (the Monte Carlo job's sampler), ``sobol`` a scrambled Sobol
+sequence (scipy.stats.qmc: fills the cube more evenly than random points), ``cmaes`` and ``tpe`` are
+Optuna's CMA-ES (through the ``cmaes`` package) and tree-structured Parzen estimator, which move towards
+the points of low robustness they have been told about.  The box maps the cube to the search space
+(:class:`flexlab.jobs.falsify.space.Box`), so every sampler sees the same problem.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+# What an optimiser is told for a robustness of -inf (a run whose state became non-finite): the ranking
+# is what counts, and a finite number keeps CMA-ES's mean and step size finite.
+FLOOR = -1e12
+
+
+class Uniform:
+    """Independent uniform points, from ``default_rng(seed)``."""
+
+    def __init__(self, dim: int, seed, batch: int):
+        self.dim, self.rng = dim, np.random.default_rng(seed)
+
+    def ask(self, n: int) -> np.ndarray:
+        return self.rng.random((n, self.dim))
+
+    def tell(self, U: np.ndarray, rho: np.ndarray) -> None:
+        """Random search learns nothing."""
+
+
+class Sobol(Uniform):
+    """A scrambled Sobol sequence, continued from one round to the next."""
+
+    def __init__(self, dim: int, seed, batch: int):
+        from scipy.stats import qmc  # only a Sobol search pays for the import
+
+        self.dim, self.engine = dim, qmc.Sobol(dim, scramble=True, seed=np.random.default_rng(seed))
+
+    def ask(self, n: int) -> np.ndarray:
+        with warnings.catch_warnings():  # a round that is not a power of 2 loses balance, not validity
+            warnings.simplefilter("ignore", UserWarning)
+            return self.engine.random(n)
+
+
+class OptunaSampler:
+    """An Optuna sampler in ask-and-tell form over the unit cube (coordinates u0, u1, ...)."""
+
+    def __init__(self, dim: int, seed, batch: int, kind: str):
+        import optuna  # slow to import: only a CMA-ES or TPE search pays for it
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        seed = int(np.random.default_rng(seed).integers(2**31))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            if kind == "cmaes":  # one generation per round: a round's points are its population
+                sampler = optuna.samplers.CmaEsSampler(seed=seed, popsize=max(batch, 2),
+                                                       warn_independent_sampling=False)
+            else:  # a round's points are asked before any is told: the liar keeps them apart
+                sampler = optuna.samplers.TPESampler(seed=seed, constant_liar=True,
+                                                     n_startup_trials=min(10, max(batch, 2)))
+        self.optuna, self.dim = optuna, dim
+        self.study = optuna.create_study(sampler=sampler, direction="minimize")
+        self.space = {f"u{i}": optuna.distributions.FloatDistribution(0.0, 1.0) for i in range(dim)}
+        self.pending: list = []
+
+    def ask(self, n: int) -> np.ndarray:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", self.optuna.exceptions.ExperimentalWarning)
+            self.pending = [self.study.ask(self.space) for _ in range(n)]
+        return np.array([[t.params[f"u{i}"] for i in range(self.dim)] for t in self.pending])
+
+    def tell(self, U: np.ndarray, rho: np.ndarray) -> None:
+        for trial, value in zip(self.pending, rho):
+            if math.isnan(value):
+                self.study.tell(trial, state=self.optuna.trial.TrialState.FAIL)
+            else:
+                self.study.tell(trial, float(min(max(value, FLOOR), -FLOOR)))
+        self.pending = []
+
+
+def sampler(method: str, dim: int, seed, batch: int):
+    """The sampler ``method`` (one of flexlab.config.validate.FALSIFY_METHODS) over a cube of ``dim`` dimensions."""
+    if method == "uniform":
+        return Uniform(dim, seed, batch)
+    if method == "sobol":
+        return Sobol(dim, seed, batch)
+    return OptunaSampler(dim, seed, batch, method)
