@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"flexlab.bench: {err}", file=sys.stderr)
             return 2
     sizes = dict(repeat=5, alt_repeat=1, batch_n=200, mc_n=1_000, mc_cvodes_n=200, cli_repeat=1,
-                 mc_job_n=1_000, gain_values=4,
+                 mc_job_n=1_000, gain_values=4, falsify_n=500,
                  sweep_grid=("hydra.sweeper.params=null", "controller.tau3=1.0,3.0", "controller.tau4=0.5,2.0")
                  ) if args.quick else {}
     if args.mc_runs is not None:

@@ -103,6 +103,7 @@ def markdown(r: dict) -> str:
         *_twolink(r.get("twolink")),
         *_sweeps(r.get("sweeps")),
         *_specs(r.get("specs")),
+        *_falsify(r.get("falsify")),
         "## `python -m flexlab +experiment=paper`, end to end in a fresh process",
         "",
         "Wall times: " + ", ".join(f"{t:.2f} s" for t in r["cli"]["wall_s"]) + " (start-up, config, build, simulation, "
@@ -128,6 +129,17 @@ def _specs(sp: dict | None) -> list[str]:
             f"A batch of {sp['batch']} such trajectories ({sp['batch_bytes'] / 2**20:.0f} MiB of arrays): "
             f"{sp['batch_s'] * 1e3:.0f} ms, {sp['batch_per_trajectory_s'] * 1e6:.0f} µs per trajectory (reading "
             "arrays from memory; a trajectory evaluated as it is simulated is still in cache).", ""]
+
+
+def _falsify(fa: dict | None) -> list[str]:
+    if fa is None:
+        return []
+    return ["## A falsification search on the batch engine", "",
+            f"P3 over the r = 0.2 box of the paper loop, {fa['runs']} uniform points in rounds of {fa['round']} "
+            f"({fa['integrator']}, {fa['workers']} threads): {fa['sims_per_s']:.0f} simulations per second with the "
+            f"robustness of every round, against {fa['engine_sims_per_s']:.0f} per second for the batch engine alone "
+            f"on the same points (ratio {fa['ratio']:.2f}); {fa['wall_s']:.1f} s in all with the build "
+            f"({fa['build_s']:.1f} s). Least robustness {fa['best_rho']:.4g}.", ""]
 
 
 def _twolink(t: dict | None) -> list[str]:

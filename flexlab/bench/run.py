@@ -400,14 +400,43 @@ def spec_evaluation(cfg: FlexlabConfig, repeat: int = 200, batch: int = 1000) ->
             "batch_bytes": int(sum(x.nbytes for x in batches)), "runs": repeat}
 
 
+def falsification_search(n: int = 10_000, workers: int = 2, engine: str = "bdf") -> dict:
+    """A falsification search of the paper loop (P3, uniform points of the r = 0.2 box, ``n`` simulations, no
+    stop at a falsification) against the batch engine alone on the same loop and points: the search's
+    simulations per second over the engine's, and the search's wall time with its build."""
+    from flexlab.jobs.falsify import search  # the falsification job: only this section needs it
+    from flexlab.jobs.falsify.space import Box
+
+    cfg = to_typed(compose(["+experiment=falsify", f"sim.integrator={engine}", "falsify.spec=[P3]",
+                            "falsify.method=[uniform]", "falsify.radii=[0.2]", "falsify.repetitions=1",
+                            f"falsify.budget={n}", "falsify.stop=budget", f"falsify.threads={workers}",
+                            "falsify.replays=0"]))
+    start = time.perf_counter()
+    result = search.run(cfg)
+    wall = time.perf_counter() - start
+    done = result.searches[0]
+    loop = build_closed_loop(cfg)
+    batch = Batch(loop, cfg, engine=engine, workers=workers, block=max(cfg.falsify.batch, workers))
+    P, X0 = Box(cfg, loop, 0.2).inputs(done.points)
+    began = time.perf_counter()
+    for _ in batch.solver.batch(P, X0, workers, batch.block):
+        pass
+    engine_s = time.perf_counter() - began
+    search_rate, engine_rate = done.simulations / done.wall_s, len(P) / engine_s
+    return {"runs": done.simulations, "integrator": result.engine, "workers": workers, "round": cfg.falsify.batch,
+            "wall_s": wall, "build_s": result.build_s, "search_s": done.wall_s, "sims_per_s": search_rate,
+            "engine_sims_per_s": engine_rate, "ratio": search_rate / engine_rate,
+            "falsified": done.to_falsify is not None, "best_rho": done.best_rho}
+
+
 SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "twolink", "batch", "monte_carlo",
-            "monte_carlo_cvodes", "monte_carlo_job", "specs", "cli", "sweeps")  # measured in this order
+            "monte_carlo_cvodes", "monte_carlo_job", "specs", "falsify", "cli", "sweeps")  # measured in this order
 
 
 def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: int = 10_000,
               mc_cvodes_n: int = 2_000, workers: int = 2, cli_repeat: int = 2, mc_job_n: int = 10_000,
               progress: Callable[[str, dict, float], None] | None = None, gain_values: int = 25,
-              sweep_grid: tuple[str, ...] = ()) -> dict:
+              sweep_grid: tuple[str, ...] = (), falsify_n: int = 10_000) -> dict:
     """Every measurement; ``progress(section, its numbers, seconds)`` is called as each section of
     :data:`SECTIONS` completes (the whole run takes minutes).  ``gain_values``, ``sweep_grid``: see
     :func:`sweep_runs`."""
@@ -422,7 +451,8 @@ def benchmark(repeat: int = 20, alt_repeat: int = 3, batch_n: int = 512, mc_n: i
                 "monte_carlo_cvodes": lambda: monte_carlo_in_fresh_process(mc_cvodes_n, workers, "cvodes"),
                 "monte_carlo_job": lambda: monte_carlo_job(mc_job_n), "cli": lambda: cli_wall(cli_repeat),
                 "sweeps": lambda: sweep_runs(gain_values, sweep_grid),
-                "specs": lambda: spec_evaluation(cfg, repeat=max(repeat, 20) * 10)}
+                "specs": lambda: spec_evaluation(cfg, repeat=max(repeat, 20) * 10),
+                "falsify": lambda: falsification_search(falsify_n, workers)}
     for name in SECTIONS:
         start = time.perf_counter()
         result[name] = measures[name]()
@@ -482,6 +512,12 @@ def targets(r: dict) -> list[dict]:
         rows.append((f"P3+P4+P5 robustness of one paper trajectory ({sp['samples']} samples, {sp['signals']} signal "
                      "rows, from its SimResult) [ms]", sp["one_from_result_s"] * 1e3, "<= 0.2",
                      sp["one_from_result_s"] * 1e3 <= 0.2))
+    if "falsify" in r:
+        fa = r["falsify"]
+        rows += [(f"falsification search / batch engine alone, simulations per second ({fa['integrator']}, "
+                  f"{fa['workers']} threads)", fa["ratio"], ">= 0.8", fa["ratio"] >= 0.8),
+                 (f"{fa['runs']}-simulation falsification search of the paper loop, with its build [s]", fa["wall_s"],
+                  "< 10", fa["wall_s"] < 10)]
     rows.append((f"{r['monte_carlo']['runs']}-run streamed batch in one process, peak RSS [MiB]",
                  r["monte_carlo"]["peak_rss_mib"], "< 1024", r["monte_carlo"]["peak_rss_mib"] < 1024))
     return [{"target": name, "measured": value, "required": req, "met": bool(met)} for name, value, req, met in rows]

@@ -1,0 +1,196 @@
+"""The falsification job: its box, samplers and batched robustness, bad input refused, counterexamples that replay."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from flexlab import config
+from flexlab.claims.run_claims import claim_specs, signal_names
+from flexlab.jobs.falsify import replay, samplers, search
+from flexlab.jobs.falsify.report import arch_table, search_rows
+from flexlab.jobs.falsify.space import Box
+from flexlab.registry.rules import ConfigError
+from flexlab.sim import build_closed_loop
+from flexlab.sim.batch import Batch
+from tests.support import ROOT
+from tests.support.cli import run_flexlab
+
+TINY = ["+experiment=falsify", "sim.T=2", "metrics.final_window_s=1", "run.publish_dir=null", "falsify.budget=8",
+        "falsify.repetitions=1", "falsify.batch=4", "falsify.radii=[0.5]"]
+
+
+def typed(*overrides):
+    return config.to_typed(config.compose([*TINY, *overrides]))
+
+
+@pytest.mark.parametrize("override, key", [
+    ("falsify.spec=['always[0,2] (abs(s1) <= )']", "falsify.spec"),
+    ("falsify.budget=0", "falsify.budget"),
+    ("falsify.method=[uniform,annealing]", "falsify.method"),
+    ("falsify.radii=[]", "falsify.radii"),
+    ("falsify.radii=[-0.1]", "falsify.radii"),
+    ("+falsify.reference={amplitude:[2.0,1.0]}", "falsify.reference"),
+    ("+falsify.reference={amplitude:[1.0,1.0]}", "falsify.reference"),
+    ("+falsify.scale={K:[0.8,1.2]}", "falsify.scale"),  # the scenario is nominal: no scales to vary
+    ("falsify.stop=never", "falsify.stop"),
+])
+def test_bad_input_is_refused_by_the_config_check(override, key):
+    with pytest.raises(ConfigError) as err:
+        typed(override)
+    assert err.value.key.startswith(key) and "\n" not in str(err.value)
+
+
+def test_a_spec_over_a_signal_the_loop_does_not_log_is_refused_before_any_simulation():
+    cfg = typed("falsify.spec=['always[0,2] (abs(q7) <= 1)']")
+    with pytest.raises(ConfigError, match="unknown signal 'q7'"):
+        search.prepare(cfg)
+    cfg = typed("+falsify.reference={stiffness:[1.0,2.0]}")
+    with pytest.raises(ConfigError, match="falsify.reference.stiffness.*amplitude"):
+        search.prepare(cfg)
+
+
+def test_a_point_of_the_box_is_the_loop_its_overrides_compose():
+    """The batch engine's rows for a point equal the runtime parameters and start of the single run that the
+    point's overrides compose: a replay simulates the same loop from the same state."""
+    extra = ["scenario=mismatch", "falsify.box=plant_and_observer", "+falsify.scale={K:[0.5,1.5],MgL:[0.9,1.1]}",
+             "+falsify.reference={amplitude:[0.5,1.5]}"]
+    cfg = typed(*extra)
+    loop = build_closed_loop(cfg)
+    box = Box(cfg, loop, 0.5)
+    assert box.names == [*(f"x0[{i}]" for i in range(1, 5)), *(f"xhat0[{i}]" for i in range(1, 5)),
+                         "scale.K", "scale.MgL", "reference.amplitude"]
+    V = box.values(np.random.default_rng(3).random((2, len(box.dims))))
+    P, X0 = box.inputs(V)
+    for k in range(2):
+        single = config.to_typed(config.compose([*TINY, *extra, "falsify=null", *box.overrides(V[k])]))
+        other = build_closed_loop(single)
+        np.testing.assert_array_equal(P[k], other.p0)
+        np.testing.assert_array_equal(X0[k], other.x0)
+    assert P[0, loop.param("plant.K")] == pytest.approx(40.0 * V[0, 8])
+
+
+@pytest.mark.parametrize("method", ["uniform", "sobol", "cmaes", "tpe"])
+def test_samplers_propose_points_of_the_cube_reproducibly(method):
+    def points(seed):
+        s = samplers.sampler(method, 3, seed, 4)
+        out = []
+        for _ in range(3):
+            U = s.ask(4)
+            s.tell(U, np.sum((U - 0.3) ** 2, axis=1))
+            out.append(U)
+        return np.concatenate(out)
+
+    a, b, c = points([0, 0]), points([0, 0]), points([0, 1])
+    assert a.shape == (12, 3) and ((a >= 0) & (a <= 1)).all()
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_cmaes_finds_a_lower_minimum_than_random_search_on_a_smooth_function():
+    def best(method):
+        s = samplers.sampler(method, 4, [0, 0], 8)
+        low = np.inf
+        for _ in range(25):
+            U = s.ask(8)
+            f = np.sum((U - 0.71) ** 2, axis=1)
+            s.tell(U, f)
+            low = min(low, f.min())
+        return low
+
+    assert best("cmaes") < 0.1 * best("uniform")
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    cfg = typed("sim.divergence_bound=50")
+    loop = build_closed_loop(cfg)
+    box = Box(cfg, loop, 3.0)  # wide enough that some runs leave the bound of 50 and stop
+    V = box.values(np.random.default_rng(1).random((6, 4)))
+    batch = Batch(loop, cfg, engine=cfg.sim.integrator, workers=2, block=4)
+    return cfg, loop, list(batch.results(*box.inputs(V)))
+
+
+@pytest.mark.parametrize("spec", ["P3", "P4", "P5"])
+def test_batched_robustness_is_each_runs_claim_robustness(paper_runs, spec):
+    """One (trajectories, signals, samples) evaluation with ragged lengths = the claim's robustness run by run."""
+    cfg, loop, results = paper_runs
+    assert {r.status.value for r in results} == {"ok", "diverged"}
+    rho = search.Robustness(cfg, loop, spec).of(results)
+    one = claim_specs(cfg, loop.layout, signal_names(results[0]))[spec]
+    np.testing.assert_array_equal(rho, [one.robustness(r) for r in results])
+
+
+def test_a_search_stops_at_the_first_falsifying_round_or_runs_its_budget(paper_runs):
+    cfg, loop, _ = paper_runs
+    batch = Batch(loop, cfg, engine=cfg.sim.integrator, workers=2, block=4)
+    box, rho = Box(cfg, loop, 3.0), search.Robustness(cfg, loop, "P3")
+    points, first = search.search(batch, box, rho, "uniform", [0, 0], 12, 3, stop_first=True)
+    assert (first[-3:] < 0).any() and not (first[:-3] < 0).any() and len(first) < 12
+    points_all, every = search.search(batch, box, rho, "uniform", [0, 0], 12, 3, stop_first=False)
+    assert len(every) == 12
+    np.testing.assert_array_equal(every[:len(first)], first)  # the same seed proposes the same points
+    np.testing.assert_array_equal(rho.of(list(batch.results(*box.inputs(points_all)))), every)
+
+
+def test_the_arch_table_counts_falsified_repetitions_and_their_simulations():
+    def found(method, rep, rho):
+        return search.Search("P3", 0.2, method, rep, [0, rep], ["x0[1]"], np.zeros((len(rho), 1)),
+                             np.array(rho), 0.0)
+
+    result = search.Result([found("uniform", 0, [0.5, -0.1, -0.3]), found("uniform", 1, [0.4, 0.2]),
+                            found("uniform", 2, [-0.2]), found("cmaes", 0, [0.3, 0.1])], {}, "bdf", 0.0, 1.0)
+    table = arch_table(search_rows(result)).set_index("method")
+    assert table.loc["uniform", "falsification_rate"] == pytest.approx(2 / 3)
+    assert table.loc["uniform", "mean_sims_to_falsify"] == 1.5 and table.loc["uniform", "median_sims_to_falsify"] == 1.5
+    assert table.loc["uniform", "best_rho"] == -0.3
+    assert table.loc["cmaes", "falsification_rate"] == 0 and np.isnan(table.loc["cmaes", "mean_sims_to_falsify"])
+
+
+def test_replay_overrides_drop_the_search_and_keep_the_rest():
+    s = search.Search("always[0,2] (abs(s1) <= 0.3)", 0.5, "sobol", 0, [0, 0], ["x0[1]"], np.zeros((1, 1)),
+                      np.array([-1.0]), 0.0, overrides=["plant.x0=[0.1,0.0,0.0,0.0]"])
+    got = replay.replay_overrides(["+experiment=falsify", "falsify.budget=8", "sim.T=2", "plant.x0=[0,0,0,0]",
+                                   "hydra.run.dir=x"], s, "formula0_r0.5")
+    assert got == ["+experiment=falsify", "sim.T=2", "falsify=null", "run.name=formula0_r0.5",
+                   "plant.x0=[0.1,0.0,0.0,0.0]", "+specs.falsify='always[0,2] (abs(s1) <= 0.3)'"]
+
+
+@pytest.mark.slow
+def test_bad_input_is_one_line_and_exit_2(tmp_path):
+    done = run_flexlab(*TINY, "falsify.budget=0", run_dir=tmp_path / "run")
+    assert done.returncode == 2
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "falsify.budget" in lines[0]
+    assert not (tmp_path / "run" / "searches.csv").exists()
+
+
+@pytest.mark.slow
+def test_the_job_writes_its_tables_and_every_counterexample_replays_from_its_command(tmp_path):
+    formula = "always[0,2] (abs(s1) <= 0.3)"
+    done = run_flexlab(*TINY, f"falsify.spec=[P3,P4,'{formula}']", "falsify.method=[uniform,cmaes]",
+                       "sim.crosscheck=cvodes", run_dir=tmp_path / "job", timeout=600)
+    assert done.returncode == 0, done.stderr
+    job = tmp_path / "job"
+    searches = pd.read_csv(job / "searches.csv")
+    assert len(searches) == 6 and set(searches["method"]) == {"uniform", "cmaes"}
+    table = pd.read_csv(job / "falsification.csv")
+    assert len(table) == 6 and (job / "figures" / "robustness.png").stat().st_size > 0
+    metrics = json.loads((job / "metrics.json").read_text())
+    assert len(metrics["replays"]) == 3
+    for entry, spec in zip(metrics["replays"], ["P3", "P4", "spec:falsify"]):
+        assert replay.agrees(entry["rho"], entry["rho_search"])
+        assert entry["fragile"] is False and entry["rho_crosscheck"] is not None
+        args = shlex.split(entry["command"])[3:]  # python -m flexlab ARGS
+        rerun = subprocess.run([sys.executable, "-m", "flexlab", *args, f"hydra.run.dir={tmp_path / entry['folder']}"],
+                               cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert rerun.returncode in (0, 1), rerun.stderr  # 1: the run is a counterexample (a failed claim)
+        claims = {c["id"]: c for c in json.loads((tmp_path / entry["folder"] / "claims.json").read_text())}
+        assert replay.agrees(claims[spec]["robustness"], entry["rho_search"])
+        assert (job / entry["folder"] / "report.md").exists()
