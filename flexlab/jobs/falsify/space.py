@@ -52,8 +52,9 @@ class Box:
         for key, prefix in (("scale", "plant"), ("disturbance", "scenario.disturbance"), ("reference", "reference")):
             for name, (low, high) in sorted(getattr(f, key).items()):
                 column = f"{prefix}.{name}"
-                if column not in loop.param_names or (key == "scale" and f"plant.nominal.{name}" not in loop.param_names):
-                    known = sorted(n.removeprefix(prefix + ".") for n in loop.param_names
+                params = loop.param_slices  # a vector parameter (an arm's k) is one key: every entry scaled alike
+                if column not in params or (key == "scale" and f"plant.nominal.{name}" not in params):
+                    known = sorted(n.removeprefix(prefix + ".") for n in params
                                    if n.startswith(prefix + ".") and "nominal" not in n)
                     raise ConfigError(f"falsify.{key}.{name}", [low, high],
                                       f"must name a runtime parameter of the loop's {prefix}: one of {known}")

@@ -194,3 +194,31 @@ def test_the_job_writes_its_tables_and_every_counterexample_replays_from_its_com
         claims = {c["id"]: c for c in json.loads((tmp_path / entry["folder"] / "claims.json").read_text())}
         assert replay.agrees(claims[spec]["robustness"], entry["rho_search"])
         assert (job / entry["folder"] / "report.md").exists()
+
+
+TWOLINK = ["plant=twolink", "observer=luenberger_twolink", "reference=sine_twolink"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("loop_overrides, specs", [
+    (["controller=eso"], ["P3", "P4", "P5"]),
+    ([*TWOLINK, "controller=eso_twolink", "scenario=mismatch", "~scenario.scale.K", "~scenario.scale.MgL", "+scenario.scale.k=1.0",
+      "+falsify.scale={k:[0.7,1.3]}",
+      "falsify.box=plant_and_observer"], ["P3", "P4"]),
+    (["scenario=disturbance", "+falsify.disturbance={amplitude:[0.0,2.0],omega:[0.5,5.0],phase:[0.0,6.28]}",
+      "+falsify.reference={amplitude:[0.5,1.5],omega:[0.5,2.0]}", "falsify.radii=[]"], ["P4"]),
+])
+def test_every_loop_that_composes_is_searched_and_its_counterexample_replays(loop_overrides, specs):
+    """The ESO, the two-link arm with parameter scales, the disturbance's and reference's parameters: each
+    search's least-robust point, composed as a single run from its overrides, has the search's robustness."""
+    from flexlab.jobs.run import simulate
+
+    overrides = [*TINY, *loop_overrides, f"falsify.spec=[{','.join(specs)}]", "falsify.budget=4",
+                 "falsify.method=[uniform,cmaes]"]
+    result = search.run(typed(*overrides[len(TINY):]))
+    assert [s.spec for s in result.searches] == [s for s in specs for _ in range(2)]
+    for s in result.searches[::2]:
+        single = config.to_typed(config.compose([*overrides, "falsify=null", *s.overrides]))
+        outcome = simulate.execute(single)
+        rho = search.Robustness(single, outcome.loop, s.spec).of([outcome.result])[0]
+        assert replay.agrees(rho, s.best_rho), (s.spec, rho, s.best_rho)
