@@ -4,7 +4,8 @@
 # needs a clean commit (commit the code first; the reports then carry that commit).
 # Every published run is repeated by a second, independent integrator (sim.crosscheck=bdf, flexlab's
 # own C BDF at rtol/100) so each report says whether a verdict is fragile; a Monte Carlo job's rows
-# are not cross-checked.  About 25 minutes on 2 cores.  Run from the repository root.
+# are not cross-checked; a falsification job cross-checks its replayed counterexamples with CVODES (its
+# searches run on BDF).  About 25 minutes on 2 cores.  Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run() { echo "+ python -m flexlab $*"; python -m flexlab "$@" run.publish=true > /dev/null; }
@@ -22,6 +23,7 @@ for a in tau rbf nn gains adaptation observer controllers; do
   checked -m +experiment=ablate_$a                                               # reports/ablations/<a>
 done
 run +experiment=montecarlo                                                   # reports/montecarlo
+run +experiment=falsify sim.crosscheck=cvodes                                # reports/falsification (replays cross-checked by CVODES)
 fair=experiments/runs/fair_comparison_for_reports   # its gains file feeds the scenarios comparison
 run +experiment=fair_comparison hydra.run.dir=$fair                          # reports/fair_comparison
 checked +experiment=scenarios comparison.tuned_gains=$fair/gains/paper_budget_15.5.yaml   # reports/scenarios

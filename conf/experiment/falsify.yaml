@@ -22,7 +22,7 @@ sim:
 falsify:
   spec: [P3, P4]
   method: [uniform, sobol, cmaes, tpe]
-  budget: 100
+  budget: 60
   repetitions: 10
   seed: 0
   stop: first

@@ -405,7 +405,7 @@ def falsification_search(n: int = 10_000, workers: int = 2, engine: str = "bdf")
     stop at a falsification) against the batch engine alone on the same loop and points: the search's
     simulations per second over the engine's, and the search's wall time with its build."""
     from flexlab.jobs.falsify import search  # the falsification job: only this section needs it
-    from flexlab.jobs.falsify.space import Box
+    from flexlab.jobs.falsify.space import Box  # (as above)
 
     cfg = to_typed(compose(["+experiment=falsify", f"sim.integrator={engine}", "falsify.spec=[P3]",
                             "falsify.method=[uniform]", "falsify.radii=[0.2]", "falsify.repetitions=1",

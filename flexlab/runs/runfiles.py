@@ -41,6 +41,9 @@ PROVENANCE = "provenance.json"
 HYDRA_OVERRIDES = ".hydra/overrides.yaml"  # a job's overrides, written by Hydra before it starts
 # Monte Carlo inside one job
 SAMPLES = "samples.parquet"  # one row per simulation
+FALSIFICATION = "falsification.csv"  # a falsification job's table: per spec, radius and method
+SEARCHES = "searches.csv"  # a falsification job's searches, one row each
+REPLAYS = "replays"  # a falsification job's counterexamples, each a run folder
 RADIUS_SUMMARY = "radius_summary.csv"
 # Sweep folder (the parent of the job folders)
 MULTIRUN = "multirun.yaml"  # Hydra's copy of the sweep's config

@@ -11,12 +11,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from flexlab.jobs.base import Job, JobKind, say
+from flexlab.runs import runfiles
 
 
 def run_falsify(job: Job) -> str:
     """Run every search, replay the counterexamples, write the job folder; its summary in one line."""
     from flexlab.jobs.falsify import replay, report, search  # matplotlib, optuna: only this job pays for them
-    from flexlab.runs import runfiles
 
     result = search.run(job.cfg)
     replays = replay.run(job, result)

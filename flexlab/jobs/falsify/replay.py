@@ -21,9 +21,10 @@ from flexlab.claims.crosscheck import crosscheck_sim
 from flexlab.jobs.base import Job
 from flexlab.jobs.falsify.search import USER_SPEC, Result, Robustness, Search
 from flexlab.jobs.run import simulate
+from flexlab.runs import runfiles
 from flexlab.sim.integrate import Simulator
 
-REPLAYS = "replays"
+REPLAYS = runfiles.REPLAYS
 _DROPPED = ("falsify", "hydra", "run.name", "run.publish", "run.publish_dir")
 
 

@@ -23,7 +23,7 @@ from flexlab.report.run_report import config_yaml, configuration_section
 from flexlab.runs import runfiles
 
 FIGURE = "robustness.png"
-SEARCHES, TABLE = "searches.csv", "falsification.csv"
+SEARCHES, TABLE = runfiles.SEARCHES, runfiles.FALSIFICATION
 
 
 def search_rows(result: Result) -> pd.DataFrame:
@@ -98,6 +98,7 @@ def write(cfg: FlexlabConfig, result: Result, replays: list[Replay], run: runfil
                "simulations_per_s": result.simulations / result.wall_s if result.wall_s else None,
                "falsified_searches": int(searches["to_falsify"].notna().sum()),
                "best_rho": {spec: float(g["best_rho"].min()) for spec, g in searches.groupby("spec", sort=False)},
+               "rho_at_start": result.at_start,
                "replays": [{"folder": r.folder, "command": r.command, "rho_search": r.search.best_rho, "rho": r.rho,
                             "crosscheck": r.crosscheck, "rho_crosscheck": r.rho_crosscheck, "fragile": r.fragile}
                            for r in replays]}
@@ -120,7 +121,10 @@ def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, rep
              "A repetition is falsified when a simulation's robustness is < 0 (robustness on the output grid: "
              "a peak between two samples is not seen, so a grid value is optimistic by at most the signal's "
              "change over one step).",
-             "", "## Specs", "", md_table(["spec", "formula"], [(k, f"`{v}`") for k, v in result.formulas.items()]),
+             "", "## Specs", "", "`at the configured start`: the spec's robustness on the run from the configured "
+             "state and parameters (the centre of the radii's boxes); < 0 there, every search is falsified at once.", "",
+             md_table(["spec", "formula", "at the configured start"],
+                      [(k, f"`{v}`", _num(result.at_start.get(k))) for k, v in result.formulas.items()]),
              "", "## Search box", ""]
     box = []
     if f.radii:

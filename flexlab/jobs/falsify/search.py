@@ -118,6 +118,7 @@ class Result:
 
     searches: list[Search]
     formulas: dict[str, str]
+    at_start: dict[str, float]  # each spec's robustness on the configured run (the boxes' centre)
     engine: str
     build_s: float
     wall_s: float
@@ -179,6 +180,8 @@ def run(cfg: FlexlabConfig, progress=None) -> Result:
     loop, specs, boxes = prepare(cfg)
     batch = Batch(loop, cfg, engine=cfg.sim.integrator, workers=f.threads, block=max(f.batch, f.threads))
     build_s = time.perf_counter() - start
+    configured = list(batch.results(loop.p0[None], loop.x0[None]))
+    at_start = {text: float(spec.of(configured)[0]) for text, spec in specs.items()}
     searches = []
     for text, radius, method, rep in cases(cfg):
         seed = [f.seed, rep]
@@ -190,5 +193,5 @@ def run(cfg: FlexlabConfig, progress=None) -> Result:
         searches.append(found)
         if progress is not None:
             progress(found)
-    return Result(searches, {t: s.formula for t, s in specs.items()}, batch.engine, build_s,
+    return Result(searches, {t: s.formula for t, s in specs.items()}, at_start, batch.engine, build_s,
                   sum(s.wall_s for s in searches))

@@ -145,7 +145,7 @@ def test_the_arch_table_counts_falsified_repetitions_and_their_simulations():
                              np.array(rho), 0.0)
 
     result = search.Result([found("uniform", 0, [0.5, -0.1, -0.3]), found("uniform", 1, [0.4, 0.2]),
-                            found("uniform", 2, [-0.2]), found("cmaes", 0, [0.3, 0.1])], {}, "bdf", 0.0, 1.0)
+                            found("uniform", 2, [-0.2]), found("cmaes", 0, [0.3, 0.1])], {}, {}, "bdf", 0.0, 1.0)
     table = arch_table(search_rows(result)).set_index("method")
     assert table.loc["uniform", "falsification_rate"] == pytest.approx(2 / 3)
     assert table.loc["uniform", "mean_sims_to_falsify"] == 1.5 and table.loc["uniform", "median_sims_to_falsify"] == 1.5
@@ -194,6 +194,13 @@ def test_the_job_writes_its_tables_and_every_counterexample_replays_from_its_com
         claims = {c["id"]: c for c in json.loads((tmp_path / entry["folder"] / "claims.json").read_text())}
         assert replay.agrees(claims[spec]["robustness"], entry["rho_search"])
         assert (job / entry["folder"] / "report.md").exists()
+    from flexlab.runs.publish import publish
+
+    published = publish(job, tmp_path / "published", allow_dirty=True)
+    assert {p.name for p in published.iterdir()} >= {"report.md", "falsification.csv", "searches.csv", "replays"}
+    for entry in metrics["replays"]:  # the report links each replay's report
+        assert (published / entry["folder"] / "report.md").exists() and f"({entry['folder']}/report.md)" in \
+            (published / "report.md").read_text()
 
 
 TWOLINK = ["plant=twolink", "observer=luenberger_twolink", "reference=sine_twolink"]
