@@ -24,6 +24,7 @@ for a in tau rbf nn gains adaptation observer controllers; do
 done
 run +experiment=montecarlo                                                   # reports/montecarlo
 run +experiment=falsify sim.crosscheck=cvodes                                # reports/falsification (replays cross-checked by CVODES)
+run +experiment=semiglobal                                                   # reports/semiglobal
 fair=experiments/runs/fair_comparison_for_reports   # its gains file feeds the scenarios comparison
 run +experiment=fair_comparison hydra.run.dir=$fair                          # reports/fair_comparison
 checked +experiment=scenarios comparison.tuned_gains=$fair/gains/paper_budget_15.5.yaml   # reports/scenarios

@@ -28,3 +28,4 @@ falsify:
   stop: first
   radii: [0.2, 0.5]
   box: plant
+  batch: 10        # simulations per round: CMA-ES and TPE adapt between rounds

@@ -222,6 +222,25 @@ class FalsifyConfig:
 
 
 @dataclass
+class SemiglobalConfig:
+    """``+experiment=semiglobal``: per radius, gains that no inner falsification search of ``budget`` simulations
+    falsifies (an outer TPE search over ``gains`` maximising the least robustness the inner search finds)."""
+
+    spec: str = "P3"  # the claim (or formula) the inner searches minimise
+    radii: List[float] = _list(0.2, 0.5, 1.0)  # initial-state boxes, as falsify.radii
+    box: str = "plant"  # as falsify.box
+    # The design gains searched: controller key -> range; empty: the controller option's own `search`.
+    gains: Dict[str, SearchRange] = field(default_factory=dict)
+    outer_trials: int = 20  # gain settings tried per radius
+    start_from_option: bool = True  # trial 0 runs the option's own gains (when inside the ranges)
+    method: str = "cmaes"  # the inner falsifier (a falsify.method)
+    budget: int = 50  # inner simulations per gain setting
+    batch: int = 10
+    threads: int = 2
+    seed: int = 0
+
+
+@dataclass
 class TuneConfig:
     """A tuning job (``+experiment=tune``): Optuna's TPE over the controller's ``search`` space.
 
@@ -310,6 +329,7 @@ class FlexlabConfig:
     tune: Optional[TuneConfig] = None  # set by +experiment=tune
     fair: Optional[FairConfig] = None  # set by +experiment=fair_comparison
     falsify: Optional[FalsifyConfig] = None  # set by +experiment=falsify
+    semiglobal: Optional[SemiglobalConfig] = None  # set by +experiment=semiglobal
     # The user's specifications: name -> a signal temporal logic formula over the loop's logged signals
     # (docs/claims.md, "Specifications"), judged on every simulated run as claim "spec:<name>".
     specs: Dict[str, str] = field(default_factory=dict)

@@ -132,6 +132,14 @@ _RULES: dict[type, list[Rule]] = {
         Rule("batch", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
         Rule("replays", lambda v, _: v >= 0, "must be >= 0"),
     ],
+    S.SemiglobalConfig: [
+        Rule("radii", lambda v, _: len(v) >= 1 and all(r > 0 for r in v) and len(set(v)) == len(v),
+             "must list at least one radius, distinct and > 0"),
+        one_of("box", ["plant", "plant_and_observer"]), one_of("method", FALSIFY_METHODS),
+        Rule("outer_trials", lambda v, _: v >= 1, "must be >= 1"), Rule("budget", lambda v, _: v >= 1, "must be >= 1"),
+        Rule("batch", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
+        Rule("seed", lambda v, _: v >= 0, "must be >= 0"),
+    ],
     S.MonteCarloConfig: [
         Rule("samples", lambda v, _: v >= 1, "must be >= 1"),
         Rule("radii", lambda v, _: all(r >= 0 for r in v), "must be a list of radii >= 0"),
@@ -250,6 +258,12 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
     check_specs(cfg)
     if cfg.falsify is not None:
         check_falsify(cfg)
+    if cfg.semiglobal is not None and cfg.semiglobal.spec not in CLAIM_SPECS:
+        try:
+            check(str(cfg.semiglobal.spec), cfg.sim.dt)
+        except SpecSyntaxError as err:
+            raise ConfigError("semiglobal.spec", cfg.semiglobal.spec,
+                              f"must be {', '.join(CLAIM_SPECS)} or a formula: {err}") from None
     if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:
         raise ConfigError("sim.crosscheck", cfg.sim.crosscheck, "must be null in a Monte Carlo job (montecarlo is set): "
                           "its rows are not cross-checked")

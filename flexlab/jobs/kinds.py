@@ -8,7 +8,7 @@ declares its ``KIND``, and one line here (docs/extending.md, "Adding a job kind"
 from __future__ import annotations
 
 from flexlab.config.schema import FlexlabConfig
-from flexlab.jobs import compare, fair, falsify, montecarlo, run, tune
+from flexlab.jobs import compare, fair, falsify, montecarlo, run, semiglobal, tune
 from flexlab.jobs.base import JobKind
 
 JOB_KINDS: tuple[JobKind, ...] = (
@@ -18,6 +18,7 @@ JOB_KINDS: tuple[JobKind, ...] = (
     run.CERTIFY,
     montecarlo.KIND,
     falsify.KIND,
+    semiglobal.KIND,
     run.SIMULATE,  # the default: selected by every config, so it comes last
 )
 

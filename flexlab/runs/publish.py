@@ -28,7 +28,7 @@ from typing import Any, Mapping
 from flexlab.runs import provenance, runfiles, runlock
 
 PUBLISHED_FILES = (runfiles.REPORT, runfiles.CLAIMS, runfiles.RADIUS_SUMMARY, runfiles.SUMMARY_CSV,
-                   runfiles.SUMMARY_PARQUET, runfiles.FALSIFICATION, runfiles.SEARCHES)
+                   runfiles.SUMMARY_PARQUET, runfiles.FALSIFICATION, runfiles.SEARCHES, runfiles.TRIALS)
 REPLAY_FILES = (runfiles.REPORT, runfiles.CLAIMS)  # of each counterexample's run folder, which the report links
 FIGURE_GLOB = "*.png"
 SWEEP_CALLBACK = "sweep_report"  # hydra.callbacks.<this>.publish_dir: a sweep's publish folder
@@ -122,6 +122,7 @@ def sources(folder: Path) -> dict[str, Path]:
     files.update({f"{runfiles.FIGURES}/{p.name}": p for p in sorted((folder / runfiles.FIGURES).glob(FIGURE_GLOB))})
     files.update({p.relative_to(folder).as_posix(): p for name in REPLAY_FILES
                   for p in sorted((folder / runfiles.REPLAYS).glob(f"*/{name}"))})
+    files.update({f"{runfiles.GAINS}/{p.name}": p for p in sorted((folder / runfiles.GAINS).glob("*.yaml"))})
     return files
 
 
@@ -175,7 +176,8 @@ def publish(folder: Path, target: Path | None = None, allow_dirty: bool = False)
 def _remove_unpublished(target: Path, published: set[str]) -> None:
     """Drop files an earlier publication left that this one does not have (e.g. a figure no longer made)."""
     old = [target / n for n in PUBLISHED_FILES] + list((target / runfiles.FIGURES).glob(FIGURE_GLOB)) \
-        + [p for name in REPLAY_FILES for p in (target / runfiles.REPLAYS).glob(f"*/{name}")]
+        + [p for name in REPLAY_FILES for p in (target / runfiles.REPLAYS).glob(f"*/{name}")] \
+        + list((target / runfiles.GAINS).glob("*.yaml"))
     for path in old:
         if path.relative_to(target).as_posix() not in published:
             path.unlink(missing_ok=True)

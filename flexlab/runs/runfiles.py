@@ -44,6 +44,8 @@ SAMPLES = "samples.parquet"  # one row per simulation
 FALSIFICATION = "falsification.csv"  # a falsification job's table: per spec, radius and method
 SEARCHES = "searches.csv"  # a falsification job's searches, one row each
 REPLAYS = "replays"  # a falsification job's counterexamples, each a run folder
+TRIALS = "trials.csv"  # a semiglobal job's gain settings, one row each
+GAINS = "gains"  # a semiglobal job's gains found, a controller option per radius
 RADIUS_SUMMARY = "radius_summary.csv"
 # Sweep folder (the parent of the job folders)
 MULTIRUN = "multirun.yaml"  # Hydra's copy of the sweep's config

@@ -145,15 +145,16 @@ def prepare(cfg: FlexlabConfig) -> tuple[ClosedLoop, dict[str, Robustness], dict
 
 
 def search(batch: Batch, box: Box, robustness: Robustness, method: str, seed: list[int], budget: int,
-           round_size: int, stop_first: bool) -> tuple[np.ndarray, np.ndarray]:
-    """One search of at most ``budget`` simulations: the points and their robustness in proposal order."""
+           round_size: int, stop_first: bool, p: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One search of at most ``budget`` simulations: the points and their robustness in proposal order
+    (``p``: the runtime parameters outside the box, default the configured ones)."""
     propose = sampler(method, len(box.dims), seed, round_size)
     points, rho = [], []
     done = 0
     while done < budget:
         U = propose.ask(min(round_size, budget - done))
         V = box.values(U)
-        values = robustness.of(list(batch.results(*box.inputs(V))))
+        values = robustness.of(list(batch.results(*box.inputs(V, p))))
         propose.tell(U, values)
         points.append(V)
         rho.append(values)

@@ -39,8 +39,8 @@ def number(x: float) -> str:
 class Box:
     """The search box of one radius (None: the configured start) over ``loop``, from ``cfg.falsify``."""
 
-    def __init__(self, cfg: FlexlabConfig, loop: ClosedLoop, radius: float | None):
-        f = cfg.falsify
+    def __init__(self, cfg: FlexlabConfig, loop: ClosedLoop, radius: float | None, f=None):
+        f = cfg.falsify if f is None else f  # the section declaring the box (a semiglobal job lends its own)
         self.loop, self.radius = loop, radius
         self.x_centre, self.xhat_centre = (np.asarray(v, float) for v in starts(cfg))
         self.observer_box = radius is not None and f.box == "plant_and_observer" and self.xhat_centre.size > 0
@@ -81,11 +81,12 @@ class Box:
                 xhat0 = V[:, nx:nx + self.xhat_centre.size].copy()
         return x0, xhat0
 
-    def inputs(self, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The rows of runtime parameters P and start states X0 the batch engine runs for the points ``V``."""
+    def inputs(self, V: np.ndarray, p: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of runtime parameters P and start states X0 the batch engine runs for the points ``V``
+        (the other parameters those of ``p``, default the configured ones)."""
         loop = self.loop
         V = np.atleast_2d(np.asarray(V, float))
-        P = np.tile(loop.p0, (len(V), 1))
+        P = np.tile(loop.p0 if p is None else p, (len(V), 1))
         for k, d in enumerate(self.dims):
             if d.column is None:
                 continue
