@@ -19,7 +19,7 @@ from flexlab.runs import jobstate, provenance, runfiles
 @pytest.mark.parametrize("experiment, kind", [
     ("paper", "simulate"), ("twolink", "simulate"), ("observer_check", "certify"), ("baselines", "compare"),
     ("scenarios", "compare"), ("fair_comparison", "fair"), ("tune", "tune"), ("montecarlo", "montecarlo"),
-    ("montecarlo_params", "montecarlo"), ("ablate_tau", "simulate")])
+    ("montecarlo_params", "montecarlo"), ("falsify", "falsify"), ("semiglobal", "semiglobal"), ("ablate_tau", "simulate")])
 def test_each_experiment_selects_the_kind_it_is_written_for(experiment, kind):
     cfg = config.to_typed(config.compose([f"+experiment={experiment}"]))
     assert kinds.kind_of(cfg).name == kind
