@@ -17,6 +17,7 @@ import numpy as np
 # What an optimiser is told for a robustness of -inf (a run whose state became non-finite): the ranking
 # is what counts, and a finite number keeps CMA-ES's mean and step size finite.
 FLOOR = -1e12
+KINDS = ("cmaes", "tpe")  # the Optuna samplers
 
 
 class Uniform:
@@ -53,7 +54,8 @@ class OptunaSampler:
         import optuna  # slow to import: only a CMA-ES or TPE search pays for it
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)
-        seed = int(np.random.default_rng(seed).integers(2**31))
+        # Each method's own stream: the first round of both is random, and must not be the same round.
+        seed = int(np.random.default_rng([*np.atleast_1d(seed).tolist(), KINDS.index(kind)]).integers(2**31))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             if kind == "cmaes":  # one generation per round: a round's points are its population

@@ -229,3 +229,8 @@ def test_every_loop_that_composes_is_searched_and_its_counterexample_replays(loo
         outcome = simulate.execute(single)
         rho = search.Robustness(single, outcome.loop, s.spec).of([outcome.result])[0]
         assert replay.agrees(rho, s.best_rho), (s.spec, rho, s.best_rho)
+
+
+def test_cmaes_and_tpe_draw_their_first_random_round_from_streams_of_their_own():
+    cma, tpe = (samplers.sampler(m, 3, [0, 0], 4).ask(4) for m in ("cmaes", "tpe"))
+    assert not np.allclose(cma, tpe)
