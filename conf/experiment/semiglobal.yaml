@@ -19,7 +19,7 @@ sim:
 
 semiglobal:
   spec: P3
-  radii: [0.2, 0.5, 1.0]
+  radii: [0.2, 0.5, 1.0, 2.0]
   outer_trials: 12
   method: cmaes
   budget: 50
