@@ -209,6 +209,8 @@ TWOLINK = ["plant=twolink", "observer=luenberger_twolink", "reference=sine_twoli
 @pytest.mark.slow
 @pytest.mark.parametrize("loop_overrides, specs", [
     (["controller=eso"], ["P3", "P4", "P5"]),
+    (["controller=backstepping"], ["P3", "P4"]),
+    (["scenario=sampled_200hz", "controller=eso"], ["P4"]),
     ([*TWOLINK, "controller=eso_twolink", "scenario=mismatch", "~scenario.scale.K", "~scenario.scale.MgL", "+scenario.scale.k=1.0",
       "+falsify.scale={k:[0.7,1.3]}",
       "falsify.box=plant_and_observer"], ["P3", "P4"]),
