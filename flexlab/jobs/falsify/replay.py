@@ -41,6 +41,7 @@ class Replay:
 
     @property
     def command(self) -> str:
+        """The one line that reruns the counterexample (shell-quoted)."""
         return "python -m flexlab " + " ".join(shlex.quote(o) for o in self.overrides)
 
     @property

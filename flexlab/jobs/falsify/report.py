@@ -27,6 +27,7 @@ SEARCHES, TABLE = runfiles.SEARCHES, runfiles.FALSIFICATION
 
 
 def search_rows(result: Result) -> pd.DataFrame:
+    """One row per search: what it searched, its simulations, when it falsified, its least robustness and where."""
     rows = []
     for s in result.searches:
         rows.append({"spec": s.spec, "radius": np.nan if s.radius is None else s.radius, "method": s.method,
@@ -87,6 +88,7 @@ def _num(x) -> str:
 
 def write(cfg: FlexlabConfig, result: Result, replays: list[Replay], run: runfiles.RunFolder,
           overrides: Sequence[str] = ()) -> None:
+    """Write the tables, the figure, metrics (with every replay), config and report into ``run``."""
     searches = search_rows(result)
     table = arch_table(searches)
     runfiles.write_csv(run.root / SEARCHES, searches)
@@ -110,6 +112,7 @@ def write(cfg: FlexlabConfig, result: Result, replays: list[Replay], run: runfil
 
 def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, replays: list[Replay],
            overrides) -> str:
+    """The falsification report: specs, box, the per-method table, the figure, the replays, timing, config."""
     f = cfg.falsify
     dims = result.searches[0].dims if result.searches else []
     lines = [f"# flexlab falsification: {cfg.run.name}", "",
@@ -117,7 +120,8 @@ def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, rep
              f"on the {cfg.sim.dt:g}-s grid, simulated by `{result.engine}` (rtol {cfg.sim.rtol:g}).",
              "", "Each search minimises a spec's robustness over the box below with at most "
              f"{f.budget} simulations ({f.batch} a round), {f.repetitions} repetitions per method "
-             f"(repetition i seeded [{f.seed}, i]), stopping {'at the first round with robustness < 0' if f.stop == 'first' else 'at the budget'}. "
+             f"(repetition i seeded [{f.seed}, i]), stopping "
+             f"{'at the first round with robustness < 0' if f.stop == 'first' else 'at the budget'}. "
              "A repetition is falsified when a simulation's robustness is < 0 (robustness on the output grid: "
              "a peak between two samples is not seen, so a grid value is optimistic by at most the signal's "
              "change over one step).",

@@ -27,6 +27,7 @@ class Uniform:
         self.dim, self.rng = dim, np.random.default_rng(seed)
 
     def ask(self, n: int) -> np.ndarray:
+        """``n`` points of the unit cube, one a row."""
         return self.rng.random((n, self.dim))
 
     def tell(self, U: np.ndarray, rho: np.ndarray) -> None:
@@ -42,6 +43,7 @@ class Sobol(Uniform):
         self.dim, self.engine = dim, qmc.Sobol(dim, scramble=True, seed=np.random.default_rng(seed))
 
     def ask(self, n: int) -> np.ndarray:
+        """The sequence's next ``n`` points."""
         with warnings.catch_warnings():  # a round that is not a power of 2 loses balance, not validity
             warnings.simplefilter("ignore", UserWarning)
             return self.engine.random(n)
@@ -70,12 +72,14 @@ class OptunaSampler:
         self.pending: list = []
 
     def ask(self, n: int) -> np.ndarray:
+        """``n`` new trials of the study, their points as rows (kept until :meth:`tell`)."""
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", self.optuna.exceptions.ExperimentalWarning)
             self.pending = [self.study.ask(self.space) for _ in range(n)]
         return np.array([[t.params[f"u{i}"] for i in range(self.dim)] for t in self.pending])
 
     def tell(self, U: np.ndarray, rho: np.ndarray) -> None:
+        """The asked trials' robustness (NaN: the trial failed; -inf told as FLOOR)."""
         for trial, value in zip(self.pending, rho):
             if math.isnan(value):
                 self.study.tell(trial, state=self.optuna.trial.TrialState.FAIL)

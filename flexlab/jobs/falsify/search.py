@@ -54,6 +54,7 @@ class Robustness:
 
     @property
     def formula(self) -> str:
+        """The formula searched, as compiled (a claim's in full)."""
         return self.spec.text
 
     def of(self, results: list[SimResult]) -> np.ndarray:
@@ -90,6 +91,7 @@ class Search:
 
     @property
     def simulations(self) -> int:
+        """Simulations the search ran."""
         return len(self.rho)
 
     @property
@@ -100,6 +102,7 @@ class Search:
 
     @property
     def best_rho(self) -> float:
+        """The least robustness the search found."""
         return float(self.rho[self.best])
 
     @property
@@ -109,6 +112,7 @@ class Search:
         return int(hits[0]) + 1 if hits.size else None
 
     def best_so_far(self) -> np.ndarray:
+        """The least robustness after each simulation (the convergence figure's line)."""
         return np.minimum.accumulate(np.where(np.isnan(self.rho), np.inf, self.rho))
 
 
@@ -125,9 +129,11 @@ class Result:
 
     @property
     def simulations(self) -> int:
+        """Simulations over every search."""
         return sum(s.simulations for s in self.searches)
 
     def summary(self) -> str:
+        """The job's console line: searches, simulations and their rate, how many falsified, the least robustness."""
         falsified = sum(s.to_falsify is not None for s in self.searches)
         best = min((s.best_rho for s in self.searches), default=math.nan)
         return (f"{len(self.searches)} searches, {self.simulations} simulations ({self.simulations / self.wall_s:.0f}/s), "

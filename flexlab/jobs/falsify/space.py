@@ -63,6 +63,7 @@ class Box:
 
     @property
     def names(self) -> list[str]:
+        """The dimensions' names, in the order of a point's values."""
         return [d.name for d in self.dims]
 
     def values(self, U: np.ndarray) -> np.ndarray:

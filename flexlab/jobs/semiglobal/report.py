@@ -24,6 +24,7 @@ _DROPPED = ("semiglobal", "hydra", "run.name", "run.publish", "run.publish_dir")
 
 
 def gain_overrides(gains: dict[str, float]) -> list[str]:
+    """Gains as the overrides that set them."""
     return [f"controller.{k}={number(v)}" for k, v in gains.items()]
 
 
@@ -44,6 +45,7 @@ def option(cfg: FlexlabConfig, gains: dict[str, float]) -> str:
 
 
 def write(cfg: FlexlabConfig, result: Result, run: runfiles.RunFolder, overrides: Sequence[str] = ()) -> None:
+    """Write the trials table, the gains found as options, metrics, config and report into ``run``."""
     rows = [{"radius": r.radius, "trial": n, **{f"gain_{k}": v for k, v in t.gains.items()}, "least_rho": t.value,
              "falsified": t.falsified, "simulations": t.simulations}
             for r in result.radii for n, t in enumerate(r.trials)]
@@ -61,6 +63,7 @@ def write(cfg: FlexlabConfig, result: Result, run: runfiles.RunFolder, overrides
 
 
 def report(cfg: FlexlabConfig, result: Result, overrides: Sequence[str]) -> str:
+    """The semiglobal report: the gains' ranges, the verdict per radius, the gains or the counterexample."""
     sg = cfg.semiglobal
     n_in = sg.budget
     lines = [f"# flexlab semiglobal: {cfg.run.name}", "",

@@ -47,6 +47,7 @@ class Radius:
 
     @property
     def best(self) -> Trial:
+        """The setting with the greatest least robustness (a NaN one last)."""
         return max(self.trials, key=lambda t: -math.inf if math.isnan(t.value) else t.value)
 
     @property
@@ -57,6 +58,8 @@ class Radius:
 
 @dataclass
 class Result:
+    """Every radius's outer search, the spec, the gains' ranges, and the simulations it took."""
+
     spec: str
     formula: str
     gains: dict[str, SearchRange]
@@ -71,6 +74,7 @@ class Result:
         return max(found) if found else None
 
     def summary(self) -> str:
+        """The job's console line: each radius's verdict, simulations and time."""
         per = ", ".join(f"r = {r.radius:g}: {'gains found' if r.found else 'falsified'}" for r in self.radii)
         return f"{per}; {self.simulations} simulations in {self.wall_s:.1f} s"
 
