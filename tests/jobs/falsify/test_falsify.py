@@ -56,6 +56,7 @@ def test_a_spec_over_a_signal_the_loop_does_not_log_is_refused_before_any_simula
         search.prepare(cfg)
 
 
+@pytest.mark.slow
 def test_a_point_of_the_box_is_the_loop_its_overrides_compose():
     """The batch engine's rows for a point equal the runtime parameters and start of the single run that the
     point's overrides compose: a replay simulates the same loop from the same state."""
