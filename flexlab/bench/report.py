@@ -138,7 +138,8 @@ def _falsify(fa: dict | None) -> list[str]:
             f"P3 over the r = 0.2 box of the paper loop, {fa['runs']} uniform points in rounds of {fa['round']} "
             f"({fa['integrator']}, {fa['workers']} threads): {fa['sims_per_s']:.0f} simulations per second with the "
             f"robustness of every round, against {fa['engine_sims_per_s']:.0f} per second for the batch engine alone "
-            f"on the same points (ratio {fa['ratio']:.2f}); {fa['wall_s']:.1f} s in all with the build "
+            f"on the same points (timed before and after the search, {fa['engine_before_s']:.1f} s and "
+            f"{fa['engine_after_s']:.1f} s; ratio {fa['ratio']:.2f}); {fa['wall_s']:.1f} s in all with the build "
             f"({fa['build_s']:.1f} s). Least robustness {fa['best_rho']:.4g}.", ""]
 
 

@@ -403,30 +403,39 @@ def spec_evaluation(cfg: FlexlabConfig, repeat: int = 200, batch: int = 1000) ->
 def falsification_search(n: int = 10_000, workers: int = 2, engine: str = "bdf") -> dict:
     """A falsification search of the paper loop (P3, uniform points of the r = 0.2 box, ``n`` simulations, no
     stop at a falsification) against the batch engine alone on the same loop and points: the search's
-    simulations per second over the engine's, and the search's wall time with its build."""
+    simulations per second over the engine's, and the search's wall time with its build.  The engine alone
+    is timed before and after the search (the mean of the two), so a machine whose load drifts during the
+    search does not bias the ratio one way."""
     from flexlab.jobs.falsify import search  # the falsification job: only this section needs it
+    from flexlab.jobs.falsify.samplers import sampler  # (as above)
     from flexlab.jobs.falsify.space import Box  # (as above)
 
     cfg = to_typed(compose(["+experiment=falsify", f"sim.integrator={engine}", "falsify.spec=[P3]",
                             "falsify.method=[uniform]", "falsify.radii=[0.2]", "falsify.repetitions=1",
                             f"falsify.budget={n}", "falsify.stop=budget", f"falsify.threads={workers}",
                             "falsify.replays=0"]))
+    loop = build_closed_loop(cfg)
+    box = Box(cfg, loop, 0.2)
+    P, X0 = box.inputs(box.values(sampler("uniform", len(box.dims), [cfg.falsify.seed, 0], 1).ask(n)))
+    batch = Batch(loop, cfg, engine=engine, workers=workers, block=max(cfg.falsify.batch, workers))
+
+    def engine_alone() -> float:
+        began = time.perf_counter()
+        for _ in batch.solver.batch(P, X0, workers, batch.block):
+            pass
+        return time.perf_counter() - began
+
+    before = engine_alone()
     start = time.perf_counter()
     result = search.run(cfg)
     wall = time.perf_counter() - start
+    after = engine_alone()
     done = result.searches[0]
-    loop = build_closed_loop(cfg)
-    batch = Batch(loop, cfg, engine=engine, workers=workers, block=max(cfg.falsify.batch, workers))
-    P, X0 = Box(cfg, loop, 0.2).inputs(done.points)
-    began = time.perf_counter()
-    for _ in batch.solver.batch(P, X0, workers, batch.block):
-        pass
-    engine_s = time.perf_counter() - began
-    search_rate, engine_rate = done.simulations / done.wall_s, len(P) / engine_s
+    search_rate, engine_rate = done.simulations / done.wall_s, 2 * n / (before + after)
     return {"runs": done.simulations, "integrator": result.engine, "workers": workers, "round": cfg.falsify.batch,
             "wall_s": wall, "build_s": result.build_s, "search_s": done.wall_s, "sims_per_s": search_rate,
-            "engine_sims_per_s": engine_rate, "ratio": search_rate / engine_rate,
-            "falsified": done.to_falsify is not None, "best_rho": done.best_rho}
+            "engine_sims_per_s": engine_rate, "engine_before_s": before, "engine_after_s": after,
+            "ratio": search_rate / engine_rate, "falsified": done.to_falsify is not None, "best_rho": done.best_rho}
 
 
 SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "twolink", "batch", "monte_carlo",
