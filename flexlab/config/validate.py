@@ -35,6 +35,10 @@ from flexlab.registry.rules import (
 from flexlab.specs import SpecSyntaxError, check
 
 
+FALSIFY_METHODS = ["uniform", "sobol", "cmaes", "tpe"]
+CLAIM_SPECS = ("P3", "P4", "P5")
+
+
 def _words(names: list[str], conjunction: str) -> str:
     """'a, b or c' (``conjunction`` "or") for a message that lists registered names in a sentence."""
     return f" {conjunction} ".join(filter(None, [", ".join(names[:-1]), names[-1]])) if names else "(none)"
@@ -125,6 +129,30 @@ _RULES: dict[type, list[Rule]] = {
     ],
     S.RunConfig: [one_of("mode", ["simulate", "certify"]), positive("time_budget_s"),
                   Rule("name", lambda v, _: valid_run_name(v), RUN_NAME)],
+    S.FalsifyConfig: [
+        Rule("spec", lambda v, _: len(v) >= 1 and len(set(v)) == len(v),
+             "must list at least one spec (P3, P4, P5 or a formula), each once"),
+        Rule("method", lambda v, _: len(v) >= 1 and len(set(v)) == len(v) and set(v) <= set(FALSIFY_METHODS),
+             f"must list at least one of {FALSIFY_METHODS}, each once"),
+        Rule("budget", lambda v, _: v >= 1, "must be >= 1 (simulations per search)"),
+        Rule("repetitions", lambda v, _: v >= 1, "must be >= 1"), Rule("seed", lambda v, _: v >= 0, "must be >= 0"),
+        one_of("stop", ["first", "budget"]),
+        Rule("radii", lambda v, _: all(r > 0 for r in v) and len(set(v)) == len(v), "must list distinct radii > 0"),
+        one_of("box", ["plant", "plant_and_observer"]),
+        *(Rule(k, lambda v, _: all(len(r) == 2 and r[0] < r[1] for r in v.values()),
+               "each range must be [low, high] with low < high") for k in ("scale", "disturbance", "reference")),
+        Rule("scale", lambda v, _: all(r[0] > 0 for r in v.values()), "each scale's range must be > 0"),
+        Rule("batch", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
+        Rule("replays", lambda v, _: v >= 0, "must be >= 0"),
+    ],
+    S.SemiglobalConfig: [
+        Rule("radii", lambda v, _: len(v) >= 1 and all(r > 0 for r in v) and len(set(v)) == len(v),
+             "must list at least one radius, distinct and > 0"),
+        one_of("box", ["plant", "plant_and_observer"]), one_of("method", FALSIFY_METHODS),
+        Rule("outer_trials", lambda v, _: v >= 1, "must be >= 1"), Rule("budget", lambda v, _: v >= 1, "must be >= 1"),
+        Rule("batch", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
+        Rule("seed", lambda v, _: v >= 0, "must be >= 0"),
+    ],
     S.MonteCarloConfig: [
         Rule("samples", lambda v, _: v >= 1, "must be >= 1"),
         Rule("radii", lambda v, _: all(r >= 0 for r in v), "must be a list of radii >= 0"),
@@ -228,6 +256,34 @@ def check_budgets(cfg: S.FlexlabConfig) -> None:
         check_time(time_s, "fair.trials", cfg.fair.trials, runs,
                    "tuning trials (fair.trials per budget of every case)",
                    SIMULATION_FLOOR_S)
+    if cfg.falsify is not None:
+        f = cfg.falsify
+        runs = f.budget * f.repetitions * len(f.method) * len(f.spec) * max(1, len(f.radii))
+        check_time(time_s, "falsify.budget", f.budget, runs,
+                   "simulations (falsify.budget x repetitions x methods x specs x radii)", SIMULATION_FLOOR_S)
+    if cfg.semiglobal is not None:
+        g = cfg.semiglobal
+        check_time(time_s, "semiglobal.outer_trials", g.outer_trials, g.outer_trials * g.budget * len(g.radii),
+                   "simulations (semiglobal.outer_trials x budget x radii)", SIMULATION_FLOOR_S)
+
+
+def check_falsify(cfg: S.FlexlabConfig) -> None:
+    """A falsification job's specs parse (their signals are checked once the loop is built), its box has a
+    dimension, and the scenario it varies is the loop's."""
+    f = cfg.falsify
+    for text in f.spec:
+        if text not in CLAIM_SPECS:
+            try:
+                check(str(text), cfg.sim.dt)
+            except SpecSyntaxError as err:
+                raise ConfigError("falsify.spec", text, f"must be {', '.join(CLAIM_SPECS)} or a formula: {err}") from None
+    if not (f.radii or f.scale or f.disturbance or f.reference):
+        raise ConfigError("falsify.radii", list(f.radii), "must be set, or one of falsify.scale, falsify.disturbance, "
+                          "falsify.reference: the search box has no dimension")
+    for key, needs in (("scale", "mismatch"), ("disturbance", "disturbance")):
+        if getattr(f, key) and getattr(cfg.scenario, key, None) is None:  # the scenario's section it varies
+            raise ConfigError(f"falsify.{key}", dict(getattr(f, key)),
+                              f"needs scenario={needs} (the scenario is {getattr(cfg.scenario, 'name', None)})")
 
 
 def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
@@ -250,7 +306,15 @@ def validate(cfg: S.FlexlabConfig) -> S.FlexlabConfig:
                           f"must be <= sim.T = {cfg.sim.T:g}: with a horizon this short set the window too, "
                           f"e.g. sim.T={cfg.sim.T:g} metrics.final_window_s={cfg.sim.T / 4:g} (a quarter of it)")
     check_specs(cfg)
+    if cfg.falsify is not None:
+        check_falsify(cfg)
     check_budgets(cfg)
+    if cfg.semiglobal is not None and cfg.semiglobal.spec not in CLAIM_SPECS:
+        try:
+            check(str(cfg.semiglobal.spec), cfg.sim.dt)
+        except SpecSyntaxError as err:
+            raise ConfigError("semiglobal.spec", cfg.semiglobal.spec,
+                              f"must be {', '.join(CLAIM_SPECS)} or a formula: {err}") from None
     if cfg.montecarlo is not None and cfg.sim.crosscheck is not None:
         raise ConfigError("sim.crosscheck", cfg.sim.crosscheck, "must be null in a Monte Carlo job (montecarlo is set): "
                           "its rows are not cross-checked")

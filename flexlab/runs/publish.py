@@ -36,7 +36,8 @@ from typing import Any, Mapping
 from flexlab.runs import infolder, provenance, runfiles, runlock, testhook
 
 PUBLISHED_FILES = (runfiles.REPORT, runfiles.CLAIMS, runfiles.RADIUS_SUMMARY, runfiles.SUMMARY_CSV,
-                   runfiles.SUMMARY_PARQUET)
+                   runfiles.SUMMARY_PARQUET, runfiles.FALSIFICATION, runfiles.SEARCHES, runfiles.TRIALS)
+REPLAY_FILES = (runfiles.REPORT, runfiles.CLAIMS)  # of each counterexample's run folder, which the report links
 FIGURE_GLOB = "*.png"
 SWEEP_CALLBACK = "sweep_report"  # hydra.callbacks.<this>.publish_dir: a sweep's publish folder
 
@@ -127,6 +128,9 @@ def sources(folder: Path) -> dict[str, Path]:
     folder = Path(folder)
     files = {name: folder / name for name in PUBLISHED_FILES if (folder / name).exists()}
     files.update({f"{runfiles.FIGURES}/{p.name}": p for p in sorted((folder / runfiles.FIGURES).glob(FIGURE_GLOB))})
+    files.update({p.relative_to(folder).as_posix(): p for name in REPLAY_FILES
+                  for p in sorted((folder / runfiles.REPLAYS).glob(f"*/{name}"))})
+    files.update({f"{runfiles.GAINS}/{p.name}": p for p in sorted((folder / runfiles.GAINS).glob("*.yaml"))})
     return files
 
 
@@ -230,7 +234,9 @@ def _kept_files(target: Path) -> dict[str, Path]:
         for name in names:
             rel = (Path(root) / name).relative_to(target).as_posix()
             if not (name.startswith(".") or rel == runfiles.PROVENANCE or rel in PUBLISHED_FILES
-                    or fnmatch.fnmatch(rel, f"{runfiles.FIGURES}/{FIGURE_GLOB}")):
+                    or fnmatch.fnmatch(rel, f"{runfiles.FIGURES}/{FIGURE_GLOB}")
+                    or any(fnmatch.fnmatch(rel, f"{runfiles.REPLAYS}/*/{n}") for n in REPLAY_FILES)
+                    or fnmatch.fnmatch(rel, f"{runfiles.GAINS}/*.yaml")):
                 kept[rel] = Path(root) / name
     return kept
 

@@ -31,6 +31,8 @@ def typed(experiment: str, *overrides: str):
     ("montecarlo", ["montecarlo.workers=1000"], "montecarlo.workers", "sim.memory_budget_mib = 2048"),
     ("tune", ["tune.trials=100000000"], "tune.trials", "run.time_budget_s = 3600"),
     ("fair_comparison", ["fair.trials=100000000"], "fair.trials", "run.time_budget_s = 3600"),
+    ("falsify", ["falsify.budget=100000000"], "falsify.budget", "run.time_budget_s = 3600"),
+    ("semiglobal", ["semiglobal.outer_trials=100000000"], "semiglobal.outer_trials", "run.time_budget_s = 3600"),
 ])
 def test_a_size_beyond_its_budget_is_refused_with_key_estimate_and_budget(experiment, overrides, key, budget):
     with pytest.raises(ConfigError) as err:
