@@ -48,8 +48,9 @@ def test_the_options_check_names_a_gain_the_committed_options_do_not_hold(tmp_pa
         (ROOT / "conf" / "controller" / f"{option}.yaml").read_text()).items() if isinstance(v, float)}
         for label, option in check_options.OPTIONS.items()}
     assert check_options.differences(gains) == [] and len(gains["nn_dsc"]) == 6
-    gains["eso"]["controller.omega0"] = 290.0
-    assert check_options.differences(gains) == ["eso: controller.omega0 293.87270836389825 != 290.0"]
+    held = gains["eso"]["controller.omega0"]
+    gains["eso"]["controller.omega0"] = held + 1.0
+    assert check_options.differences(gains) == [f"eso: controller.omega0 {held!r} != {held + 1.0!r}"]
     path = tmp_path / "gains.yaml"
     path.write_text(yaml.safe_dump(gains))
     assert check_options.main([str(path)]) == 1
@@ -63,8 +64,8 @@ def test_the_scenarios_experiment_runs_at_the_committed_tuned_options():
     for option in TUNED.values():  # each names the study its gains came from, and none a run folder
         text = (ROOT / "conf" / "controller" / f"{option.split('=')[1]}.yaml").read_text()
         assert "+experiment=fair_comparison" in text and "reports/fair_comparison" in text and RUNS not in text
-    tuned = to_typed(compose(["+experiment=paper", TUNED["eso"]])).controller
-    assert tuned.omega0 == pytest.approx(293.873, rel=1e-6) and tuned.omegac == pytest.approx(5.21612, rel=1e-6)
+    # every digit of the committed fair comparison's 15.5-N m gains (published beside its report)
+    assert check_options.main([str(ROOT / "reports" / "fair_comparison" / "gains" / "paper_budget_15.5.yaml")]) == 0
 
 
 def _nominal_row(report: str) -> dict[str, str]:
