@@ -124,14 +124,18 @@ def test_a_p7_verdict_the_second_runs_reverse_is_fragile():
     def outcome(first, second):
         metrics = {"status": "ok", "max_abs_s1_final": first, "rms_s1_final": first, "max_abs_u": 1.0,
                    "control_energy": 1.0}
-        cc = types.SimpleNamespace(status="ok", second_metrics={**metrics, "max_abs_s1_final": second,
-                                                                "rms_s1_final": second})
-        return types.SimpleNamespace(metrics=metrics, crosscheck=cc, cfg=typed("sim.crosscheck=bdf"))
+        cfg = typed("sim.crosscheck=bdf")
+        tighter = crosscheck_sim(cfg.sim)  # the second run's tolerances, which give its accuracy floor
+        rows = [{"metric": m, "value": first, "crosscheck": second} for m in ("max_abs_s1_final", "rms_s1_final")]
+        cc = types.SimpleNamespace(status="ok", rtol=tighter.rtol, atol=tighter.atol, metrics=rows,
+                                   second_metrics={**metrics, "max_abs_s1_final": second, "rms_s1_final": second})
+        return types.SimpleNamespace(metrics=metrics, crosscheck=cc, cfg=cfg)
 
-    claims = compare.crosschecked_p7("ours", {"ours": outcome(0.010, 0.012), "theirs": outcome(0.011, 0.011)})
+    # the two runs differ by 2e-5: above the accuracy floors (10 x that), yet enough to reverse the order
+    claims = compare.crosschecked_p7("ours", {"ours": outcome(0.01, 0.01002), "theirs": outcome(0.01001, 0.01001)})
     assert [c.id for c in claims] == ["P7a"]
     assert claims[0].verdict.value == "holds" and claims[0].crosscheck["verdict"] == "fails" and claims[0].fragile
-    plain = compare.crosschecked_p7("ours", {"ours": outcome(0.010, 0.010), "theirs": outcome(0.011, 0.011)})
+    plain = compare.crosschecked_p7("ours", {"ours": outcome(0.01, 0.01), "theirs": outcome(0.011, 0.011)})
     assert not plain[0].fragile and plain[0].crosscheck["verdict"] == "holds"
 
 
