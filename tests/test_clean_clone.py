@@ -12,6 +12,7 @@ a README table rather than a bash block, so one runs here on a 2-job grid; `pip`
 from __future__ import annotations
 
 import re
+import shlex
 
 import pytest
 
@@ -22,7 +23,8 @@ SHORT = ["sim.T=2", "metrics.final_window_s=1", "run.figures=false"]
 SKIPPED = {"hydra/launcher=ray_local": "starting a Ray instance is slow",
            "hydra/launcher=ray_cluster": "needs a Ray cluster",
            "hydra/launcher=slurm": "needs SLURM",
-           "controller.c1=3.5,4.5,5.5 controller.tau4=1,2,3": "9 jobs; the ablation below is the sweep that publishes"}
+           "controller.c1=3.5,4.5,5.5 controller.tau4=1,2,3": "9 jobs; the ablation below is the sweep that publishes",
+           "RUN_A RUN_B": "placeholders for two run folders; tests/report/test_runs_compared.py runs the command"}
 EXTRA = ["python -m flexlab -m +experiment=ablate_tau controller.tau3=1,3 controller.tau4=2"]
 # Per experiment, what makes it small (a value the README sets is replaced, not given twice).
 _GRID = ["comparison.mismatch=[0.1]"]
@@ -48,11 +50,13 @@ def readme_commands(readme: str) -> list[str]:
 
 def shortened(command: str) -> list[str] | None:
     """The command's arguments (after ``python``) with short-horizon overrides; None if it is skipped."""
-    args = command.split()[1:]
+    args = shlex.split(command)[1:]  # as the shell splits it (a quoted override is one argument)
     if any(key in command for key in SKIPPED) or args == ["-m", "flexlab.bench"]:
         return None
     if args[1] == "flexlab.bench":
         return [*args, "--mc-runs", "100"]
+    if args[1] == "flexlab.runs":  # reads run folders, runs none: as the README writes it
+        return args
     if "--cfg" in args:
         return args
     experiment = next((a.split("=", 1)[1] for a in args if a.startswith("+experiment=")), None)

@@ -9,6 +9,7 @@ folders say).  A new command in a doc is run here, or this test says it is not.
 from __future__ import annotations
 
 import re
+import shlex
 import subprocess
 import sys
 
@@ -26,7 +27,7 @@ def doc_commands() -> list[tuple[str, str]]:
     found = []
     for doc in sorted((ROOT / "docs").glob("*.md")):
         for block in re.findall(r"```bash\n(.*?)```", doc.read_text(), re.S):
-            for line in block.splitlines():
+            for line in re.sub(r"\\\n\s*", " ", block).splitlines():  # a command continued with \ is one line
                 command = line.split("#", 1)[0].strip()
                 if "python -m flexlab" in command:
                     found.append((doc.name, command))
@@ -64,7 +65,7 @@ def test_the_doc_command_runs(made, doc, command):
     the test's own temporary folder, so nothing is written into the checkout."""
     for placeholder in ("RUN_DIR", "SWEEP_DIR"):
         command = command.replace(placeholder, made[placeholder])
-    words = command.split()[1:]
+    words = shlex.split(command)[1:]
     args = shortened(command) if words[1] == "flexlab" else words  # flexlab.rerender takes a folder, no overrides
     assert args is not None, command
     if args[1] == "flexlab" and "--help" not in args and "--cfg" not in args:

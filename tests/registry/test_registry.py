@@ -35,7 +35,8 @@ from flexlab.sim.native import C_DIR, NativeIntegrator
 
 ROOT = Path(__file__).resolve().parents[2]
 RUN_LEVEL = {"SearchRange", "SimConfig", "MetricsConfig", "ClaimsConfig", "RunConfig", "MonteCarloConfig", "TuneConfig",
-             "FairCase", "FairConfig", "ComparisonVariant", "ComparisonConfig", "FlexlabConfig"}
+             "FairCase", "FairConfig", "ComparisonVariant", "ComparisonConfig", "FalsifyConfig", "SemiglobalConfig",
+             "FlexlabConfig"}
 
 
 def builtin(registry):

@@ -57,7 +57,8 @@ def test_what_a_failing_child_did_not_draw_is_drawn_here(outcome, tmp_path, monk
     monkeypatch.setattr(figs, "run_figures", failing_in_the_child)
     job = _draw(outcome, tmp_path)
     names = job.finish()
-    assert job.child.exitcode != 0 and len(names) == 7
+    # the child ends quietly without sending its names (a failure there is the parent's to redo, once)
+    assert job.child.exitcode == 0 and len(names) == 7
     assert all((tmp_path / n).read_bytes()[:8] == PNG for n in names)
     assert not list(tmp_path.glob(".*"))  # no temporary file left behind
 

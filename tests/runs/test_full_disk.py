@@ -15,7 +15,7 @@ from tests.support import ROOT
 from tests.support.cli import run_flexlab
 from tests.support.disk import fill, tmpfs
 
-SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1"]
+SHORT = ["+experiment=paper", "sim.T=2", "metrics.final_window_s=1", "run.progress=false"]  # stderr: the one line
 
 
 def line(folder: Path, what: str = "run folder", key: str = "hydra.run.dir") -> str:

@@ -433,7 +433,8 @@ def test_a_cache_on_a_full_disk_is_one_line_naming_the_folder(tmp_path, monkeypa
         assert sim.backend == "casadi" and sim.compiled.reason == full_disk_line(cache)
         assert [r.getMessage() for r in caplog.records] == [
             f"flexlab: compiling the model failed, using CasADi's evaluator: {full_disk_line(cache)}"]
-        proc = run_flexlab("+experiment=paper", "sim.integrator=bdf", *SHORT, run_dir=tmp_path / "run")
+        proc = run_flexlab("+experiment=paper", "sim.integrator=bdf", *SHORT, "run.progress=false",  # stderr: one line
+                           run_dir=tmp_path / "run")
     assert proc.returncode == 2 and proc.stderr.strip().splitlines() == [f"flexlab: {full_disk_line(cache)}"]
 
 
