@@ -9,7 +9,6 @@ machine allows it (root), and a simulated ENOSPC otherwise."""
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import errno
 import fcntl
@@ -38,6 +37,7 @@ from flexlab.sim.integrate import Simulator
 
 from tests.support.cli import run_flexlab
 from tests.support.configs import paper_config
+from tests.support.disk import tmpfs
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on this machine")
 PAPER_MAX_ABS_S1_FINAL = 0.10762  # the paper run's final-window max |s1|
@@ -398,19 +398,6 @@ def test_a_crash_between_the_library_and_its_digest_never_loads_an_unverified_li
     assert library.exists() and not digest_path(library).exists()
     assert load_one() == (1, library, False)
     assert rebuilt() == [f"flexlab: the cached library {library} has no digest beside it: not loaded; rebuilding it"]
-
-
-@contextlib.contextmanager
-def tmpfs(folder: Path, size: str):
-    """A tmpfs of ``size`` at ``folder`` for the block (skips the test where mounting is not allowed)."""
-    folder.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size},mode=0700", "tmpfs",
-                                            str(folder)], capture_output=True).returncode != 0:
-        pytest.skip("mounting a tmpfs needs root (the simulated full-disk test runs instead)")
-    try:
-        yield folder
-    finally:
-        subprocess.run(["umount", "-l", str(folder)], check=True)
 
 
 def full_disk_line(cache: Path) -> str:
