@@ -36,6 +36,7 @@ from hydra.core.utils import JobReturn, JobStatus, filter_overrides
 from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
 from omegaconf import DictConfig, OmegaConf
 
+from flexlab.registry.rules import ConfigError
 from flexlab.runs import runfiles
 from flexlab.jobs.sweep import plan
 
@@ -49,6 +50,10 @@ class PlannedSweeper(BasicSweeper):
     def split_arguments(self, overrides, max_batch_size):
         """Hydra's job lists, once the sweep's size is within ``run.time_budget_s`` (listing them takes memory)."""
         plan.check_size(overrides, OmegaConf.select(self.config, "run.time_budget_s", default=None))
+        if max_batch_size is not None and (isinstance(max_batch_size, bool) or not isinstance(max_batch_size, int)
+                                           or max_batch_size < 1):  # Hydra's own check is a bare assert
+            raise ConfigError("hydra.sweeper.max_batch_size", max_batch_size,
+                              "must be a whole number of jobs >= 1, or null (every job in one batch)")
         return BasicSweeper.split_arguments(overrides, max_batch_size)
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:

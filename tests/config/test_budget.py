@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import pytest
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra_plugins.flexlab_launch import PlannedSweeper
+from omegaconf import OmegaConf
 
 from flexlab.config import ConfigError, compose, to_typed
 from flexlab.jobs.sweep import plan
@@ -104,3 +107,15 @@ def test_from_the_command_line_a_refusal_is_one_line_before_any_work(tmp_path):
     # The run would take hours: refused, it ends within run_flexlab's timeout.
     run = run_flexlab("+experiment=paper", *SHORT, "scenario=sampled", "scenario.rate_hz=1e9", run_dir=tmp_path / "run")
     assert run.returncode == 2 and run.stderr.count("\n") == 1 and "scenario.rate_hz" in run.stderr
+
+
+@pytest.mark.parametrize("size", [0, -1, 2.5, True])
+def test_a_batch_size_that_is_not_a_positive_whole_number_is_refused_by_key(size):
+    # Hydra's basic sweeper checks it with a bare assert: a traceback without the key.
+    # Called on a stand-in: Hydra's plugin scan reloads the basic sweeper, which then refuses an instance.
+    sweeper = SimpleNamespace(config=OmegaConf.create({"run": {"time_budget_s": 3600}}))
+    with pytest.raises(ConfigError) as err:
+        PlannedSweeper.split_arguments(sweeper, _overrides("controller.c1=1,2"), size)
+    assert err.value.key == "hydra.sweeper.max_batch_size"
+    batches = PlannedSweeper.split_arguments(sweeper, _overrides("controller.c1=1,2,3"), 2)
+    assert [len(batch) for batch in batches] == [2, 1]
