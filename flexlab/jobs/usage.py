@@ -160,6 +160,7 @@ def text(overrides: Sequence[str] = ()) -> str:
               "Your own options and experiments: a folder of GROUP/NAME.yaml files, added with",
               "  hydra.searchpath=[file://my_conf] (relative to where you run); --help then lists them too.",
               "Re-render a run's report and figures:  python -m flexlab.rerender RUN_DIR",
+              "Log every run and sweep job to MLflow too:  hydra/callbacks=mlflow  (pip install 'flexlab[mlflow]')",
               "Hydra's own flags (--multirun, --cfg, --info, ...):  python -m flexlab --hydra-help",
               "Read more in docs/ of the flexlab repository: model.md (the equations), claims.md (what is",
               "checked), configs.md (config folders), api.md (flexlab.run and flexlab.load from Python)."]

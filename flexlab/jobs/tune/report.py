@@ -14,11 +14,16 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 from flexlab.jobs.tune.search import (  # noqa: E402
-    EFFORT, OBJECTIVE, TRIALS_CSV, TRIALS_PARQUET, Tuning, option_name, pareto_front, summary_line, tuned_option)
+    EFFORT, OBJECTIVE, STUDY_FILE, TRIALS_CSV, TRIALS_PARQUET, Tuning, option_name, pareto_front, summary_line, tuned_option)
 from flexlab.claims import floor as accuracy  # noqa: E402
 from flexlab.report.markdown import fmt, table  # noqa: E402
 from flexlab.report.run_report import configuration_section  # noqa: E402
 from flexlab.runs import runfiles  # noqa: E402
+
+
+STUDY_LINE = (f"Every trial of every seed is in `{STUDY_FILE}`, Optuna's SQLite storage, beside this report: to browse "
+              f"the studies (each trial, its gains, the history), run `optuna-dashboard sqlite:///{STUDY_FILE}` in this "
+              "folder (`pip install optuna-dashboard`; flexlab does not need it).")
 
 
 def tradeoff_figure(tuning, ax=None, label: str | None = None):
@@ -148,7 +153,7 @@ def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/trade
              "## Searches", "", f"Each seed's search; trial 0 onwards: {start_line(tuning)}. A search whose best "
              f"still improved by more than {100 * s.converged_tol:g} % over its last quarter of trials is **not "
              "converged**: more trials may find better gains.", "", searches_table(tuning), "", spread_line(tuning),
-             "", "![best so far](figures/convergence.png)", ""]
+             "", "![best so far](figures/convergence.png)", "", STUDY_LINE, ""]
     if tuning.best is not None:
         lines += ["## Chosen gains", "", table(["gain", "value"], [(f"`controller.{k}`", f"{v:.6g}")
                                                               for k, v in tuning.best_gains().items()]), "",

@@ -168,6 +168,7 @@ def test_the_tuned_option_runs_as_an_ordinary_run_with_the_same_numbers(tmp_path
     assert "## Search space" in report and "`controller.omega0`" in report and (job / "figures" / "tradeoff.png").exists()
     assert "## Searches" in report and "Spread of the best over the seeds" in report
     assert (job / "figures" / "convergence.png").exists() and "uses " in report
+    assert "`optuna-dashboard sqlite:///study.db` in this folder" in report and (job / "study.db").is_file()
     cfg = config.to_typed(config.compose([f"hydra.searchpath=[file://{job}/conf]", "+experiment=tune", *SHORT,
                                           "controller=tuned_eso", "~tune"]))
     assert cfg.tune is None and cfg.controller.omegac == best["controller.omegac"]
