@@ -36,7 +36,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hydra.core.hydra_config import HydraConfig
 from hydra.core.utils import JobStatus
 from hydra.experimental.callback import Callback
 from hydra.types import RunMode
@@ -62,8 +61,8 @@ def flatten(tree: Any, prefix: str = "") -> dict[str, Any]:
     if not isinstance(tree, dict) or (not tree and prefix):
         return {prefix.rstrip("."): tree}
     out: dict[str, Any] = {}
-    for key, value in tree.items():
-        out.update(flatten(value, f"{prefix}{key}."))
+    for name, value in tree.items():
+        out.update(flatten(value, f"{prefix}{name}."))
     return out
 
 
@@ -199,7 +198,7 @@ class MlflowTracking(Callback):
         raised = None
         if job_return is not None and job_return.status == JobStatus.FAILED:
             # The field: Hydra's return_value property raises a failed job's exception again.
-            raised = str(job_return._return_value)
+            raised = one_line(job_return._return_value)
         found = entry(folder, job_config(config), raised)
         if found is None:
             return None
@@ -208,7 +207,9 @@ class MlflowTracking(Callback):
         if found.digest and client.search_runs([experiment], f"tags.`{RESULT_TAG}` = '{found.digest}'",
                                                max_results=1):
             return None  # logged already (a resumed sweep's skipped job)
-        run = client.create_run(experiment, run_name=run_name(folder), tags=found.tags)
+        if (sweep := sweep_folder(config)) is not None:
+            found.tags["flexlab.sweep"] = str(sweep)  # the sweep's jobs: one filter in MLflow's search
+        run = client.create_run(experiment, run_name=run_name(folder, sweep), tags=found.tags)
         run_id = run.info.run_id
         try:
             from mlflow.entities import Metric, Param  # imported by client() already: MLflow is optional
@@ -283,13 +284,18 @@ def job_config(config: DictConfig) -> dict:
     return OmegaConf.to_container(task, resolve=True)
 
 
-def run_name(folder: Path) -> str:
+def sweep_folder(config: DictConfig) -> Path | None:
+    """The sweep folder of a sweep's job (``hydra.sweep.dir``); None for a single run."""
+    if OmegaConf.select(config, "hydra.mode", default=None) != RunMode.MULTIRUN:
+        return None
+    return Path(str(config.hydra.sweep.dir)).absolute()
+
+
+def run_name(folder: Path, sweep: Path | None) -> str:
     """A run's folder name; a sweep job's ``<sweep folder>/<job folder>``."""
-    try:
-        sweeping = HydraConfig.get().mode == RunMode.MULTIRUN
-    except ValueError:  # outside a Hydra job
-        sweeping = False
-    return f"{folder.parent.name}/{folder.name}" if sweeping else folder.name
+    if sweep is None or sweep not in Path(folder).absolute().parents:
+        return Path(folder).name
+    return f"{sweep.name}/{Path(folder).absolute().relative_to(sweep).as_posix()}"
 
 
 def one_line(err: BaseException) -> str:

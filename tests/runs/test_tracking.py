@@ -79,7 +79,7 @@ def test_a_run_is_logged_with_its_config_metrics_verdicts_report_and_figures(sto
     flexlab_main(monkeypatch, tmp_path, *SHORT, "controller.c1=3.25", "run.name=tracked", "hydra/callbacks=mlflow",
                  f"hydra.callbacks.mlflow.store={store}", f"hydra.run.dir={folder}")
     [run] = runs_of(store, "tracked")
-    assert run.info.status == "FINISHED" and run.info.run_name == "run"
+    assert run.info.status == "FINISHED" and run.info.run_name == "run" and "flexlab.sweep" not in run.data.tags
     assert run.data.params["controller.c1"] == "3.25"
     assert run.data.params["observer.L"] == "[12.0, 40.0, -6.0, -32.0]"  # a list: one param, as JSON
     assert run.data.params["run.name"] == "tracked"
@@ -148,6 +148,7 @@ def test_a_sweep_logs_one_run_per_job_the_invalid_one_failed(store, tmp_path, mo
     runs = {run.data.params["controller.c1"]: run for run in runs_of(store, "swept")}
     assert sorted(runs) == ["-1", "4.5"]  # as composed: the invalid value never became the schema's float
     assert runs["4.5"].info.status == "FINISHED" and runs["4.5"].info.run_name == "sweep/0"
+    assert {run.data.tags["flexlab.sweep"] for run in runs.values()} == {str(sweep)}
     assert_logged_as_its_folder(runs["4.5"], sweep / "0", store)
     assert (runs["-1"].info.status, runs["-1"].data.tags["flexlab.status"]) == ("FAILED", "invalid")
     assert "controller.c1" in runs["-1"].data.tags["flexlab.message"]
