@@ -12,9 +12,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from hydra.core.utils import JobReturn, JobStatus
 
 from flexlab.config import compose
+from flexlab.jobs.run import simulate
 from flexlab.runs import jobstate, provenance, runfiles, tracking
 from tests.support import ROOT
 from tests.support.sweep import TINY
@@ -89,6 +89,22 @@ def test_a_run_is_logged_with_its_config_metrics_verdicts_report_and_figures(sto
     tracker = tracking.MlflowTracking(store=str(store))
     assert tracker.log(paper_dict("run.name=tracked"), folder) is None
     assert len(runs_of(store, "tracked")) == 1
+
+
+@pytest.mark.slow
+def test_a_run_that_raises_is_a_failed_run_with_its_message(store, tmp_path, monkeypatch):
+    def execute(cfg, **options):
+        raise RuntimeError("injected failure")
+
+    monkeypatch.setattr(simulate, "execute", execute)  # the module the simulation kind calls
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "1")  # as python -m flexlab sets it: Hydra raises, not exits
+    with pytest.raises(RuntimeError, match="injected failure"):  # Hydra raises it again once the callbacks ran
+        flexlab_main(monkeypatch, tmp_path, *SHORT, "run.name=raising", "hydra/callbacks=mlflow",
+                     f"hydra.callbacks.mlflow.store={store}", f"hydra.run.dir={tmp_path / 'run'}")
+    [run] = runs_of(store, "raising")
+    assert (run.info.status, run.data.tags["flexlab.status"], run.data.tags["flexlab.message"]) == \
+        ("FAILED", "error", "RuntimeError: injected failure")
+    assert run.data.params["controller.c1"] == "4.5" and not run.data.metrics
 
 
 def test_a_job_without_a_result_is_a_failed_run_and_a_job_that_did_not_run_here_is_none(tmp_path):
