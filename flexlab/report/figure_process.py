@@ -127,12 +127,15 @@ class FigureProcess:
             return self._names
         names = None
         if self.child is not None:
-            if self._receive.poll(self.timeout):
+            answered = self._receive.poll(self.timeout)  # its names, or its end of the pipe closed
+            if answered:
                 try:
                     names = self._receive.recv()
-                except EOFError:  # the child died before it sent its names
+                except EOFError:  # the child ended (or died) without sending its names
                     names = None
-            self.child.join(0 if names is None else self.timeout)
+            # A child that answered is ending: wait for it (one that closed the pipe may not have exited
+            # yet, and ending it then would report a signal for a child that failed quietly).
+            self.child.join(self.timeout if answered else 0)
             if self.child.is_alive():
                 self.child.terminate()
                 self.child.join()
