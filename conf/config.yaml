@@ -31,6 +31,7 @@ hydra:
       _target_: flexlab.jobs.sweep.callback.SweepReportCallback
       primary_metric: max_abs_s1_final
       maximize: false     # true when larger is better (e.g. fraction_bounded of Monte Carlo jobs)
+      budget: null        # [N m] max |u|: only jobs within it are ranked best; null: ordered at unequal effort
       publish_dir: null   # the sweep's publish folder (ablations: reports/ablations/<name>); used with run.publish=true
       validate_first: true   # compose and validate every job before any starts
     # Every run and sweep: a writable folder held by one process, checked before anything is written.

@@ -6,7 +6,8 @@ A run folder (``config.yaml``, ``timeseries.parquet``, ...): its figures and
 ``run.figures=false``; ``--csv`` also writes ``timeseries.csv``; ``--out DIR``
 draws into another folder (a run folder that cannot be written: read-only).  A sweep
 folder (``multirun.yaml`` and its jobs): its comparison report, table and
-figures, jobs ranked by ``--primary``.  A comparison folder (``comparison.json``): every variant's run
+figures, jobs ranked by ``--primary`` within ``--budget`` (default: the sweep's own
+``hydra.callbacks.sweep_report.budget``).  A comparison folder (``comparison.json``): every variant's run
 folder as a run, then the comparison's figures and report from the variants and ``comparison.json``
 (a comparison per scenario: each scenario's; the overview across scenarios is left as the job wrote it).
 Anything else, or a metric no job
@@ -115,6 +116,15 @@ def _copy_run(source: runfiles.RunFolder, dest: runfiles.RunFolder) -> None:
     runfiles.copy_file(source.provenance, dest.provenance)
 
 
+def recorded_budget(sweep_dir: Path) -> float | None:
+    """The budget the sweep was reported with (``hydra.callbacks.sweep_report.budget`` in its multirun.yaml)."""
+    folder = runfiles.SweepFolder(sweep_dir)
+    tree = runfiles.read_yaml(folder.multirun) if folder.multirun.exists() else None
+    for key in ("hydra", "callbacks", "sweep_report", "budget"):
+        tree = tree.get(key) if isinstance(tree, dict) else None
+    return float(tree) if isinstance(tree, (int, float)) and not isinstance(tree, bool) else None
+
+
 def check_primary(sweep_dir: Path, primary: str) -> None:
     """Refuse a ranking metric that no job of the sweep reports as a number."""
     table = sweep_table(sweep_dir)
@@ -131,6 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--primary", default=None,
                         help=f"sweeps: the metric to rank jobs by, smaller is better (default {PRIMARY_METRIC})")
     parser.add_argument("--maximize", action="store_true", help="sweeps: larger primary metric is better")
+    parser.add_argument("--budget", type=float, default=None,
+                        help="sweeps: rank only the jobs with max |u| within this budget (default: the sweep's "
+                             "hydra.callbacks.sweep_report.budget; none: jobs ordered at unequal effort)")
     parser.add_argument("--csv", action="store_true", help=f"runs: also write {runfiles.TIMESERIES_CSV}")
     parser.add_argument("--out", type=Path, default=None,
                         help="runs: render into this folder (a complete copy of the run), the run's own untouched")
@@ -141,8 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     kind = runfiles.folder_kind(folder)
     try:
         if kind == runfiles.RUN:
-            if args.primary is not None or args.maximize:
-                raise Refused(f"{folder} is a run folder: --primary and --maximize rank the jobs of a sweep")
+            if args.primary is not None or args.maximize or args.budget is not None:
+                raise Refused(f"{folder} is a run folder: --primary, --maximize and --budget rank the jobs of a sweep")
             for path in rerender_run(folder, args.csv, args.out):
                 print(f"flexlab.rerender: {path}")
         elif kind == runfiles.SWEEP:
@@ -153,8 +166,12 @@ def main(argv: list[str] | None = None) -> int:
                               f"(the sweep's table is {runfiles.SUMMARY_CSV}; give a job folder, e.g. {folder / '0'})")
             if args.primary is not None:
                 check_primary(folder, args.primary)
+            if args.budget is not None and not args.budget > 0:
+                raise Refused(f"--budget must be > 0 (a max |u| in the input's unit), not {args.budget:g}")
             try:
-                written = write_sweep_report(folder, args.primary or PRIMARY_METRIC, maximize=args.maximize)
+                budget = args.budget if args.budget is not None else recorded_budget(folder)
+                written = write_sweep_report(folder, args.primary or PRIMARY_METRIC, maximize=args.maximize,
+                                             budget=budget)
             except infolder.LinkRefused as err:
                 raise Refused(str(err)) from None
             except OSError as err:
@@ -163,8 +180,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise Refused(f"cannot write {folder}: {err.strerror or err}") from None
             print(f"flexlab.rerender: {written.report}")
         elif kind == runfiles.COMPARISON_JOB:
-            if args.primary is not None or args.maximize or args.csv:
-                raise Refused(f"{folder} is a comparison folder: --primary, --maximize and --csv are for sweeps "
+            if args.primary is not None or args.maximize or args.csv or args.budget is not None:
+                raise Refused(f"{folder} is a comparison folder: --primary, --maximize, --budget and --csv are for sweeps "
                               "and runs (give a variant folder for --csv)")
             for path in rerender_comparison(folder):
                 print(f"flexlab.rerender: {path}")

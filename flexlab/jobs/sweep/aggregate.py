@@ -21,6 +21,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from flexlab.claims import floor as accuracy
+from flexlab.claims.crosscheck import CrossCheck
+from flexlab.config.schema import SimConfig
 from flexlab.jobs.sweep.plan import planned_overrides
 from flexlab.runs import jobstate, runfiles, runlock
 from flexlab.runs.provenance import TIMING_KEYS
@@ -31,6 +34,9 @@ NOT_PLOTTED = ("t_stop", "t_end")  # null / the horizon for every completed run,
 PROVENANCE_COLUMNS = ("config_hash", "wall_time_s", "git_commit", "git_dirty", "job_dir")
 # With sim.crosscheck: the job's fragile and unconfirmed claims and disagreeing metrics (comma-separated; "" none).
 CROSSCHECK_COLUMNS = ("crosscheck_fragile", "crosscheck_unconfirmed", "crosscheck_disagreeing")
+# The accuracy floor of each floored metric (flexlab.claims.floor): "floor:max_abs_s1_final", ...
+FLOOR_PREFIX = "floor:"
+FLOOR_COLUMNS = tuple(f"{FLOOR_PREFIX}{m}" for m in accuracy.FLOORED)
 
 
 @dataclass
@@ -111,6 +117,7 @@ def job_row(num: int, run: runfiles.RunFolder | None, overrides: list[str],
     row["status"] = metrics.get("status", record.get("status"))
     row.update({f"{CLAIM_PREFIX}{k}": v for k, v in read_claims(run.claims).items()})
     checked = _read(run.crosscheck)
+    row.update({f"{FLOOR_PREFIX}{k}": v for k, v in job_floors(run, checked).items() if k in metrics})
     if checked is not None:
         row.update({column: ", ".join(checked.get(key) or []) for column, key in
                     zip(CROSSCHECK_COLUMNS, ("fragile_claims", "unconfirmed_claims", "disagreeing_metrics"))})
@@ -118,6 +125,16 @@ def job_row(num: int, run: runfiles.RunFolder | None, overrides: list[str],
     row.update(config_hash=record.get("config_hash"), wall_time_s=record.get("wall_time_s"),
                git_commit=git.get("commit"), git_dirty=git.get("dirty"))
     return row
+
+
+def job_floors(run: runfiles.RunFolder, checked: dict | None) -> dict[str, float]:
+    """The job's accuracy floors (:func:`flexlab.claims.floor.floors`): from its cross-check when it ran one,
+    else from the tolerances in its ``config.yaml`` (none when that is missing)."""
+    sim = (runfiles.read_yaml(run.config) or {}).get("sim") if run.config.exists() else None
+    if not isinstance(sim, dict) or not all(isinstance(sim.get(k), (int, float)) for k in ("rtol", "atol")):
+        return {}
+    record = CrossCheck.from_dict(checked) if checked and checked.get("metrics") else None
+    return accuracy.floors(SimConfig(rtol=float(sim["rtol"]), atol=float(sim["atol"])), record)
 
 
 def is_stale(record: dict | None, expected: str | None | object) -> bool:
@@ -172,8 +189,9 @@ def sweep_table(sweep_dir: Path, expected: dict[int, str | None] | None = None) 
              for k in override_keys if k not in swept}
     claims = [c for c in frame.columns if c.startswith(CLAIM_PREFIX)]
     metrics = [c for c in frame.columns
-               if c not in (*META_COLUMNS, *PROVENANCE_COLUMNS, *CROSSCHECK_COLUMNS, *override_keys, *claims)]
-    columns = ["job", *swept, "status", *metrics, *claims, *CROSSCHECK_COLUMNS, "message", *fixed,
+               if c not in (*META_COLUMNS, *PROVENANCE_COLUMNS, *CROSSCHECK_COLUMNS, *FLOOR_COLUMNS, *override_keys,
+                            *claims)]
+    columns = ["job", *swept, "status", *metrics, *claims, *CROSSCHECK_COLUMNS, *FLOOR_COLUMNS, "message", *fixed,
                *PROVENANCE_COLUMNS]
     frame = frame.reindex(columns=list(dict.fromkeys(c for c in columns if c in frame.columns)))
     return SweepTable(frame=frame, swept=swept, fixed=fixed, metrics=metrics, claims=claims,

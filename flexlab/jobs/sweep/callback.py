@@ -41,13 +41,17 @@ REPORT_INPUTS = ".report_inputs.json"  # what the sweep report in the folder was
 class SweepReportCallback(Callback):
     """Validate every job before a multirun starts; write (and publish when asked) the sweep report when it ends."""
     def __init__(self, primary_metric: str = "max_abs_s1_final", maximize: bool = False,  # report.PRIMARY_METRIC
-                 publish_dir: str | None = None, validate_first: bool = True):
+                 publish_dir: str | None = None, validate_first: bool = True, budget: float | None = None):
         self.primary_metric, self.maximize, self.publish_dir = primary_metric, maximize, publish_dir
+        self.budget = None if budget is None else float(budget)
         self.validate_first = validate_first
         self._jobs: list[plan.PlannedJob] | None = None
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         """Exit 2 naming the invalid jobs before any runs (with ``validate_first``); check publishing is possible."""
+        if self.budget is not None and not self.budget > 0:
+            runguard.refuse(f"invalid configuration: hydra.callbacks.sweep_report.budget must be > 0 (a max |u|) "
+                            f"or null, not {self.budget:g}")
         if self.validate_first:
             try:
                 self._jobs = plan.planned_jobs(config)
@@ -79,7 +83,7 @@ class SweepReportCallback(Callback):
 
                 infolder.remove(stamp)
                 folder = write_sweep_report(sweep_dir, self.primary_metric, maximize=self.maximize,
-                                            expected=expected or {})
+                                            expected=expected or {}, budget=self.budget)
                 if inputs is not None:
                     runfiles.write_json(stamp, {**inputs, "report_sha256": _sha256(folder.report)})
         except Exception as err:  # noqa: BLE001 - Hydra would print a warning and exit 0
@@ -107,7 +111,7 @@ class SweepReportCallback(Callback):
             return None
         report = runfiles.SweepFolder(sweep_dir).report
         return {"jobs": {str(n): h for n, h in expected.items()}, "primary_metric": self.primary_metric,
-                "maximize": self.maximize, "commit": git["commit"],
+                "maximize": self.maximize, "budget": self.budget, "commit": git["commit"],
                 "report_sha256": _sha256(report) if report.exists() else None}
 
 

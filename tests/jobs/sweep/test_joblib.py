@@ -65,10 +65,12 @@ def test_report_ranks_and_lists_failures(sweep):
     folder, _ = sweep
     text = (folder / runfiles.REPORT).read_text()
     assert "6 jobs of the 6 the sweep defines: 1 diverged, 2 invalid, 3 ok." in text
-    ranking = text.split("## Ranking")[1].split("##")[0]
+    ranking = text.split("## Ordered by `max_abs_s1_final`")[1].split("##")[0]
     rows = [line for line in ranking.splitlines() if line.startswith("| ") and "job" not in line]
-    values = [float(r.split("|")[-2]) for r in rows]
-    assert len(values) == 3 and values == sorted(values)  # the completed jobs, best first
+    values = [float(r.split("|")[-3]) for r in rows]
+    assert len(values) == 3 and values == sorted(values)  # the completed jobs, smallest first
+    efforts = {int(r.split("|")[1]): float(r.split("|")[-2]) for r in rows}
+    assert "at unequal effort" in ranking and "best first" not in ranking and len(set(efforts.values())) == 3
     table = aggregate.sweep_table(folder)
     smallest, largest = ranked(table, "max_abs_s1_final"), ranked(table, "max_abs_s1_final", maximize=True)
     assert list(largest["job"]) == list(smallest["job"])[::-1] and (smallest["status"] == "ok").all()
@@ -76,6 +78,25 @@ def test_report_ranks_and_lists_failures(sweep):
     for name in ("metrics_vs_controller_c1.png", "metrics_vs_controller_tau3.png", "heatmap_max_abs_s1_final.png"):
         assert (folder / runfiles.FIGURES / name).stat().st_size > 1000
         assert f"({runfiles.FIGURES}/{name})" in text
+
+
+@pytest.mark.slow
+def test_a_report_within_a_budget_ranks_only_the_jobs_within_it(sweep, tmp_path):
+    folder, _ = sweep
+    copy = tmp_path / "budget"
+    shutil.copytree(folder, copy)
+    table = aggregate.sweep_table(copy)
+    done = table.frame[table.frame["status"] == "ok"].sort_values("max_abs_u")
+    budget = float(done["max_abs_u"].iloc[1])  # the two lowest efforts within it, the third beyond
+    write_sweep_report(copy, budget=budget, expected={})  # the jobs as they are (a copy's hashes are not rechecked)
+    text = (copy / runfiles.REPORT).read_text()
+    ranking = text.split("## Ranking at equal effort")[1].split("Not ranked")[0]
+    ranked_jobs = {int(line.split("|")[1]) for line in ranking.splitlines() if line.startswith("| ") and "job" not in line}
+    outside = int(done["job"].iloc[2])
+    assert ranked_jobs == set(done["job"].iloc[:2]) == set(ranked(table, "max_abs_s1_final", budget=budget)["job"])
+    assert f"| {outside} |" in text.split("Not ranked")[1].split("\n## ")[0] and "× budget)" in text
+    floors = pd.read_csv(copy / runfiles.SUMMARY_CSV).set_index("job")["floor:max_abs_s1_final"]
+    assert floors[outside] > 0 and pd.isna(floors[0])  # from each job's tolerances; an invalid job has none
 
 
 @pytest.mark.slow
