@@ -24,6 +24,7 @@ fair:
   seeds: 3              # each search repeated with seeds 0, 1, 2: the report gives the spread of the best
   startup_trials: 10
   converged_tol: 0.05   # a search whose best improved by more than 5 % over its last quarter: not converged
+  refine_trials: 0      # tune.refine_trials: CMA-ES trials from each seed's best admissible trial
   # Every case's configs: the compiled BDF driver (one library per variant serves all its trials).
   overrides: [sim.integrator=bdf, sim.rtol=1e-7, sim.atol=1e-9, run.figures=false]
   cases:

@@ -31,3 +31,4 @@ tune:
   seeds: 3          # the search repeated with seeds seed, seed+1, ...: the report gives the spread of the best
   startup_trials: 10
   converged_tol: 0.05  # best improved by more than 5 % over the last quarter of trials: "not converged"
+  refine_trials: 0     # CMA-ES trials after the TPE ones, from each seed's best admissible trial

@@ -265,6 +265,8 @@ class TuneConfig:
     seeds: int = 3
     # A search whose best improved by more than this fraction over its last quarter of trials is "not converged".
     converged_tol: float = 0.05
+    # CMA-ES trials after the TPE ones, started at each seed's best admissible trial (flexlab.jobs.tune.refine); 0: none.
+    refine_trials: int = 0
     # Gains enqueued before the search (a larger budget starts from every smaller budget's best): {gain: value}.
     start_from: List[Dict[str, float]] = field(default_factory=list)
 
@@ -289,6 +291,7 @@ class FairConfig:
     seeds: int = 3  # each search repeated over seeds seed .. seed+seeds-1 (tune.seeds)
     startup_trials: int = 10
     converged_tol: float = 0.05  # tune.converged_tol
+    refine_trials: int = 0  # tune.refine_trials: CMA-ES trials from each seed's best
     # Applied to every case's configs after its experiment (the fast tuning route, by default).
     overrides: List[str] = field(default_factory=list)
 

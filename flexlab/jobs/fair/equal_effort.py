@@ -118,7 +118,7 @@ def tuning_config(cfg: FlexlabConfig, settings: FairConfig, budget: float,
     return validate(dataclasses.replace(cfg, tune=TuneConfig(
         budget=float(budget), trials=settings.trials, seed=settings.seed, seeds=settings.seeds,
         startup_trials=settings.startup_trials, converged_tol=settings.converged_tol,
-        start_from=[dict(g) for g in start_from])))
+        refine_trials=settings.refine_trials, start_from=[dict(g) for g in start_from])))
 
 
 def budget_label(budget: float) -> str:

@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
+from flexlab.jobs.tune.refine import SIGMA0  # noqa: E402
 from flexlab.jobs.tune.search import (  # noqa: E402
     EFFORT, OBJECTIVE, TRIALS_CSV, TRIALS_PARQUET, Tuning, option_name, pareto_front, summary_line, tuned_option)
 from flexlab.claims import floor as accuracy  # noqa: E402
@@ -69,6 +70,8 @@ def convergence_figure(tuning, ax=None, label: str | None = None):
         ax.step(np.arange(len(search.curve)), search.curve, where="post", lw=1.3,
                 label=f"{label + ' ' if label else ''}seed {search.seed}{mark}")
     ax.axhline(tuning.trial_floor, color="k", ls=":", lw=1, label=f"accuracy floor {tuning.trial_floor:.2g}")
+    if tuning.settings.refine_trials:
+        ax.axvline(tuning.settings.trials - 0.5, color="tab:gray", ls="--", lw=1, label="CMA-ES refinement from here")
     ax.set(yscale="log", xlabel="trial", ylabel="best final-window max |s1| so far [rad]",
            title=f"Best so far: {tuning.cfg.controller.name}, max |u| ≤ {tuning.settings.budget:g}")
     ax.grid(alpha=0.3, which="both")
@@ -87,9 +90,10 @@ def searches_table(tuning) -> str:
         improvement = "—" if s.improvement is None else "first feasible in the last quarter" \
             if math.isinf(s.improvement) else f"{100 * s.improvement:.2g} %"
         rows.append((s.seed, sum(r["feasible"] for r in s.rows), best,
-                     "—" if s.best is None else fmt(s.best[EFFORT]), improvement,
+                     "—" if s.best is None else fmt(s.best[EFFORT]),
+                     "—" if s.best is None else f"{s.best['trial']} ({origin(s.best)})", improvement,
                      "yes" if s.converged else "**not converged**", f"{s.restarts} ({s.interrupted} trials re-run)"))
-    return table(["seed", "within budget", "best final max |s1| [rad]", "its max |u|",
+    return table(["seed", "within budget", "best final max |s1| [rad]", "its max |u|", "best trial",
                   f"best's improvement over the last quarter (converged: ≤ {100 * tol:g} %)", "converged",
                   "restarts"], rows)
 
@@ -123,10 +127,25 @@ def trials_table(tuning, limit: int = 10) -> str:
     names = list(tuning.search)
     ordered = sorted(tuning.rows, key=lambda r: (not r["feasible"], np.nan_to_num(r["objective"], nan=np.inf),
                                                  r["trial"]))[:limit]
-    return table(["seed", "trial", *names, "status", "within budget", "final max |s1| [rad]", "max |u|"],
-                 [(r.get("seed", "—"), r["trial"], *(fmt(r[f"controller.{n}"]) for n in names), r["status"],
+    return table(["seed", "trial", "from", *names, "status", "within budget", "final max |s1| [rad]", "max |u|"],
+                 [(r.get("seed", "—"), r["trial"], origin(r), *(fmt(r[f"controller.{n}"]) for n in names), r["status"],
                    "yes" if r["feasible"] else "no", accuracy.shown(r["objective"], tuning.trial_floor, fmt),
                    fmt(r.get(EFFORT))) for r in ordered])
+
+
+def origin(row: dict) -> str:
+    """Which search proposed a trial: TPE, or the CMA-ES refinement from the best (``tune.refine_trials``)."""
+    return "**CMA-ES refinement**" if row.get("refined") else "TPE"
+
+
+def refine_line(tuning) -> str:
+    """The refinement after each seed's TPE trials, in words (empty: none)."""
+    s = tuning.settings
+    if not s.refine_trials:
+        return ""
+    return (f" Then {s.refine_trials} trials of a **CMA-ES refinement** per seed (trials {s.trials}–"
+            f"{s.trials + s.refine_trials - 1}; `tune.refine_trials`), started at that seed's best trial within the "
+            f"budget with a step of {100 * SIGMA0:g} % of each (log-)range; a trial over the budget is penalised.")
 
 
 def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/tradeoff.png") -> str:
@@ -139,7 +158,7 @@ def markdown(tuning, overrides: Iterable[str] = (), figure: str = "figures/trade
              f"Minimise the final-window max |s1| (window {cfg.metrics.final_window_s:g} s of T = {cfg.sim.T:g} s) "
              f"subject to max |u| ≤ **{s.budget:g}** over the whole run, with Optuna's TPE sampler "
              f"(seeds {s.seed}–{s.seed + s.seeds - 1}, {s.trials} trials each, {s.startup_trials} random start-up "
-             f"trials, then the model; trials over the budget are infeasible and ranked behind every feasible one; a "
+             f"trials, then the model;{refine_line(tuning)} trials over the budget are infeasible and ranked behind every feasible one; a "
              f"run that did not finish is a result, infeasible, never chosen; objectives below the trials' accuracy "
              f"floor ({fmt(tuning.trial_floor)} rad, from the tolerances) are equals, and among them the least effort "
              f"is chosen; the chosen objective's floor: {fmt(tuning.floor)} rad, {floor_source(tuning)}). Reference `{cfg.reference.kind}`, scenario `{cfg.scenario.name}`, "
@@ -205,6 +224,7 @@ def write(tuning: Tuning, folder: Path, overrides=()) -> dict[str, Path]:
 def searches_summary(tuning) -> dict:
     """Each seed's search as plain data: best, curve, convergence, restarts; the spread; the floor."""
     return {"seeds": [{"seed": s.seed, "best_trial": None if s.best is None else s.best["trial"],
+                       "best_refined": None if s.best is None else bool(s.best.get("refined")),
                        "best_objective": None if s.best is None else s.best["objective"], "curve": s.curve,
                        "improvement_last_quarter": s.improvement, "converged": s.converged,
                        "restarts": s.restarts, "interrupted": s.interrupted} for s in tuning.searches],
@@ -215,11 +235,12 @@ def searches_summary(tuning) -> dict:
 def write_option(path: Path, option: dict, tuning: Tuning) -> Path:
     """The tuned gains as a controller option YAML, its header saying how they were found."""
     best = tuning.best
-    header = (f"# Tuned by flexlab's tune job: {tuning.settings.trials} trials (seeds {tuning.settings.seed}-{tuning.settings.seed + tuning.settings.seeds - 1}), budget "
+    refined = f" + {tuning.settings.refine_trials} CMA-ES" if tuning.settings.refine_trials else ""
+    header = (f"# Tuned by flexlab's tune job: {tuning.settings.trials}{refined} trials (seeds {tuning.settings.seed}-{tuning.settings.seed + tuning.settings.seeds - 1}), budget "
               f"max|u| <= {tuning.settings.budget:g}, on plant '{tuning.cfg.plant.name}', reference "
               f"'{tuning.cfg.reference.kind}', scenario '{tuning.cfg.scenario.name}', sim.integrator "
               f"{tuning.cfg.sim.integrator} rtol {tuning.cfg.sim.rtol:g}.\n"
-              f"# Best trial {best['trial']}: final-window max|s1| = {best[OBJECTIVE]:.6g} rad, max|u| = "
+              f"# Best trial {best['trial']} ({'CMA-ES refinement' if best.get('refined') else 'TPE'}): final-window max|s1| = {best[OBJECTIVE]:.6g} rad, max|u| = "
               f"{best[EFFORT]:.6g}.\n")
     return runfiles.write_text(path, header + yaml.safe_dump(runfiles.jsonable(option), sort_keys=False))
 

@@ -40,6 +40,7 @@ from flexlab.jobs.phases import phase
 from flexlab.jobs.tune import progress
 from flexlab.metrics import compute_metrics
 from flexlab.jobs.tune import studies
+from flexlab.jobs.tune.refine import Refiner
 from flexlab.runs import infolder, runfiles, testhook
 from flexlab.runs.provenance import config_hash
 from flexlab.sim import ClosedLoop, build_closed_loop
@@ -240,8 +241,9 @@ def run(cfg: FlexlabConfig, folder: Path, evaluator: Evaluator | None = None) ->
     rows = [r for s in searches for r in s.rows]
     floor = accuracy.tolerance_floor(cfg.sim)
     best = choose(rows, floor)
+    refined = f" + {settings.refine_trials} refinement" if settings.refine_trials else ""
     timings = {"loop build + integrator": evaluator.build_time_s,
-               f"{settings.seeds} x {settings.trials} trials (those still to run)": ran}
+               f"{settings.seeds} x ({settings.trials}{refined}) trials (those still to run)": ran}
     confirmed = None
     if best is not None and cfg.sim.crosscheck is not None:
         start = time.perf_counter()
@@ -257,7 +259,7 @@ def search_one(cfg: FlexlabConfig, storage, seed: int, evaluator: Evaluator, sta
     is marked failed and its parameters are run again as the next trial."""
     import optuna  # slow to import: only a tuning job pays for it
 
-    settings, search, budget = cfg.tune, evaluator.search, cfg.tune.budget
+    settings, search = cfg.tune, evaluator.search
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name=f"{study_name(cfg)}-seed{seed}", storage=storage,
                                 sampler=sampler(seed, 0, settings), direction="minimize", load_if_exists=True)
@@ -275,16 +277,7 @@ def search_one(cfg: FlexlabConfig, storage, seed: int, evaluator: Evaluator, sta
     retry = [dict(t.params) for t in stale if set(t.params) == set(search)]
 
     def objective(trial) -> float:
-        gains = {name: trial.suggest_float(name, r.low, r.high, log=r.log) for name, r in search.items()}
-        testhook.reached(f"trial:{index}")
-        row = {"seed": seed, **trial_row(index, gains, evaluator(gains), budget)}
-        trial.set_user_attr("row", runfiles.jsonable(row))
-        finished = math.isfinite(row["objective"])
-        violation = row["budget_violation"] if finished else UNFINISHED_VIOLATION
-        trial.set_user_attr(CONSTRAINT_ATTR, [violation])
-        if hasattr(trial, "set_constraint"):
-            trial.set_constraint("budget", violation)
-        return row["objective"] if finished else UNFINISHED_OBJECTIVE
+        return run_trial(trial, index, seed, evaluator, settings.budget, refined=False)
 
     report = progress.reporter(f"{cfg.controller.name} (seed {seed})", settings.trials,
                                lambda rows: choose(rows, accuracy.tolerance_floor(cfg.sim)), cfg.run.progress)
@@ -296,10 +289,65 @@ def search_one(cfg: FlexlabConfig, storage, seed: int, evaluator: Evaluator, sta
         study.sampler = sampler(seed, index, settings)
         study.optimize(objective, n_trials=1, callbacks=[report])
     rows = [studies.stored_row(t) for t in study.trials if t.state == state.COMPLETE][:settings.trials]
+    if settings.refine_trials:
+        rows += refine_one(cfg, storage, seed, evaluator, rows)
     curve = best_so_far(rows)
     improvement, converged = convergence(curve, settings.converged_tol, accuracy.tolerance_floor(cfg.sim))
     return Search(seed, rows, choose(rows, accuracy.tolerance_floor(cfg.sim)), curve, improvement, converged,
                   restarts, interrupted)
+
+
+def run_trial(trial, index: int, seed: int, evaluator: Evaluator, budget: float, refined: bool) -> float:
+    """Run one Optuna trial's gains as trial ``index`` of ``seed``'s search: its row kept in the trial, the
+    budget as its constraint; the objective Optuna minimises."""
+    gains = {name: trial.suggest_float(name, r.low, r.high, log=r.log) for name, r in evaluator.search.items()}
+    testhook.reached(f"trial:{index}")
+    row = {"seed": seed, **trial_row(index, gains, evaluator(gains), budget), "refined": refined}
+    trial.set_user_attr("row", runfiles.jsonable(row))
+    finished = math.isfinite(row["objective"])
+    violation = row["budget_violation"] if finished else UNFINISHED_VIOLATION
+    trial.set_user_attr(CONSTRAINT_ATTR, [violation])
+    if hasattr(trial, "set_constraint"):
+        trial.set_constraint("budget", violation)
+    return row["objective"] if finished else UNFINISHED_OBJECTIVE
+
+
+def refine_one(cfg: FlexlabConfig, storage, seed: int, evaluator: Evaluator, rows: list[dict]) -> list[dict]:
+    """``tune.refine_trials`` CMA-ES trials from the best admissible of ``rows`` (seed ``seed``'s search), in
+    their own study (``<study>-seed<k>-refine<trials>``: the start depends on how many trials came before);
+    numbered after them and marked ``refined``.  None when no trial was admissible.  Resumed exactly: the
+    finished trials' proposals are asked again and told their recorded rows."""
+    import optuna  # slow to import: only a tuning job pays for it
+
+    settings = cfg.tune
+    start = choose(rows, accuracy.tolerance_floor(cfg.sim))
+    if start is None:
+        return []
+    name = f"{study_name(cfg)}-seed{seed}-refine{settings.trials}"
+    study = optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True,
+                                sampler=optuna.samplers.RandomSampler(seed=0))  # every trial is enqueued
+    state = optuna.trial.TrialState
+    for t in study.trials:
+        if t.state == state.RUNNING:  # left by a dead process: its proposal is asked again below
+            study._storage.set_trial_state_values(t._trial_id, state=state.FAIL)
+    done = [studies.stored_row(t) for t in study.trials if t.state == state.COMPLETE]
+    refiner = Refiner({k: start[gain_column(k)] for k in evaluator.search}, evaluator.search,
+                      int(np.random.SeedSequence([seed, settings.trials, 1]).generate_state(1)[0]))
+    report = progress.reporter(f"{cfg.controller.name} (seed {seed}, refinement)", settings.refine_trials,
+                               lambda r: choose(r, accuracy.tolerance_floor(cfg.sim)), cfg.run.progress)
+    out = []
+    for k in range(settings.refine_trials):
+        gains = refiner.ask()
+        if k >= len(done):
+            index = settings.trials + k
+            if not any(t.state == state.WAITING for t in study.get_trials(deepcopy=False)):
+                study.enqueue_trial(gains)
+            study.optimize(lambda trial: run_trial(trial, index, seed, evaluator, cfg.tune.budget, refined=True),
+                           n_trials=1, callbacks=[report])
+            done.append(studies.stored_row(study.trials[-1]))
+        refiner.tell(done[k])
+        out.append(done[k])
+    return out
 
 
 def sampler(seed: int, index: int, settings: TuneConfig):
@@ -344,9 +392,11 @@ def confirm(cfg: FlexlabConfig, evaluator: Evaluator, gains: dict[str, float], b
 
 
 def study_name(cfg: FlexlabConfig) -> str:
-    """The study a config continues: its hash with ``tune.trials``, the seeds and the convergence mark left
-    out (asking for more trials or seeds goes on); each seed's study is ``<name>-seed<k>``."""
-    same = dataclasses.replace(cfg, tune=dataclasses.replace(cfg.tune, trials=0, seed=0, seeds=1, converged_tol=0.05))
+    """The study a config continues: its hash with ``tune.trials``, the seeds, the refinement and the
+    convergence mark left out (asking for more trials or seeds goes on); each seed's study is
+    ``<name>-seed<k>``, its refinement's ``<name>-seed<k>-refine<trials>``."""
+    same = dataclasses.replace(cfg, tune=dataclasses.replace(cfg.tune, trials=0, seed=0, seeds=1, converged_tol=0.05,
+                                                             refine_trials=0))
     return f"tune-{config_hash(same)}"
 
 
@@ -415,7 +465,8 @@ def summary_line(tuning: Tuning) -> str:
     if tuning.best is None:
         return f"{head}; no trial finished within max|u| <= {tuning.settings.budget:g}"
     gains = ", ".join(f"{k}={v:.4g}" for k, v in tuning.best_gains().items())
-    return (f"{head}; best: seed {tuning.best.get('seed', tuning.settings.seed)} trial {tuning.best['trial']}: "
+    refined = " (CMA-ES refinement)" if tuning.best.get("refined") else ""
+    return (f"{head}; best: seed {tuning.best.get('seed', tuning.settings.seed)} trial {tuning.best['trial']}{refined}: "
             f"{gains}: max|s1|_final={objective_text(tuning)} max|u|={tuning.best[EFFORT]:.4g} "
             f"({effort_used(tuning)}); {'converged' if tuning.converged else 'NOT converged'}")
 

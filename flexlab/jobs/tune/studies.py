@@ -1,7 +1,7 @@
 """A tuning job's ``study.db``: checked before use, so a damaged or foreign file is one line, not a traceback.
 
 The file must be absent, empty, or an intact SQLite database whose Optuna studies are all this config's
-(``tune-<hash>-seed<k>``); a folder, random bytes, a truncated database, another experiment's study or a
+(``tune-<hash>-seed<k>``, a refinement's ``tune-<hash>-seed<k>-refine<n>``); a folder, random bytes, a truncated database, another experiment's study or a
 trial without its row is refused with a :class:`ConfigError` naming the file (exit 2), before any trial.
 """
 
