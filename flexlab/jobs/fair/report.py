@@ -122,7 +122,8 @@ def _gains_rows(case) -> list[list[str]]:
                 rows.append([fmt(outcome.budget), label, "— (none within budget)", "—", "—", "—",
                              f"{feasible}", f"{lost}"])
                 continue
-            gains = ", ".join(f"{k} = {v:.4g}" for k, v in tuning.best_gains().items())
+            gains = ", ".join(f"{k} = {v:.4g}" for k, v in tuning.best_gains().items()) + \
+                (" (from the **CMA-ES refinement**)" if tuning.best.get("refined") else "")
             rows.append([fmt(outcome.budget), label, gains, tune.objective_text(tuning),
                          f"{fmt(tuning.best[EFFORT])} ({100 * tuning.best[EFFORT] / outcome.budget:.0f} % of the budget)",
                          _evidence(tuning), f"{feasible}", f"{lost}"])
@@ -177,7 +178,9 @@ def markdown(fair, figure_names: Iterable[str], overrides: Iterable[str] = ()) -
              "Every controller of each comparison is tuned for its own gains under the **same effort budget** "
              f"(max |u| over the whole run) and the **same search effort** ({s.trials} trials of Optuna's TPE for each "
              f"of {s.seeds} seeds from {s.seed}, {s.startup_trials} random start-up trials, trial 0 at the option's "
-             "own gains, then the smaller budgets' best), on "
+             "own gains, then the smaller budgets' best"
+             + (f"; then {s.refine_trials} trials of a CMA-ES refinement from each seed's best within the budget, "
+                "`fair.refine_trials`" if s.refine_trials else "") + "), on "
              "the same plant, reference and horizon; then the tuned controllers are compared with the metrics, "
              "P6–P8 of `+experiment=baselines`. **P7 at equal effort** is judged beside P7 at the options' gains. "
              "The objective is the final-window max |s1|; a trial over the budget, or one that does not finish, "

@@ -119,11 +119,18 @@ def test_the_report_and_the_gains_files(small):
 @pytest.mark.parametrize("override, key", [
     ("fair.cases=[{label: paper, experiment: baselines, budgets: [0.0]}]", "fair.cases[0].budgets"),
     ("fair.trials=0", "fair.trials"),
+    ("fair.refine_trials=-1", "fair.refine_trials"),
 ])
 def test_bad_fair_settings_name_the_key(override, key):
     with pytest.raises(ConfigError) as err:
         compose(["+experiment=fair_comparison", override])
     assert err.value.key == key
+
+
+def test_every_search_gets_the_fair_jobs_refinement():
+    typed = compose(["+experiment=fair_comparison", "fair.refine_trials=7"])
+    tuning = fair.tuning_config(typed, typed.fair, 15.5)
+    assert (tuning.tune.refine_trials, tuning.tune.trials, tuning.tune.budget) == (7, typed.fair.trials, 15.5)
 
 
 def test_a_case_that_is_not_a_comparison_is_refused_before_any_trial(tmp_path):
