@@ -18,7 +18,7 @@ import numpy as np
 
 from flexlab.config.schema import SearchRange
 
-SIGMA0 = 0.1  # CMA-ES's initial step, as a fraction of each (log-)range
+SIGMA0 = 0.03  # CMA-ES's initial step, as a fraction of each (log-)range
 POPSIZE = 5  # proposals per generation: a few generations within a small refinement
 OVER_BUDGET = 1e6  # + the violation: what a finished trial over the budget is worth to CMA-ES
 UNFINISHED = 1e9  # what a trial that did not finish is worth
