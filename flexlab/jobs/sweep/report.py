@@ -198,9 +198,11 @@ def ranking_lines(table: SweepTable, primary: str, maximize: bool, budget: float
         names = ("## Ranking at equal effort", f"{head}, best first:", f"Best {RANKED} of them:",
                  f"Worst {RANKED} of them:")
     else:
-        head = (f"Completed jobs ordered by `{primary}`, {direction} first, **at unequal effort**: each job's "
-                f"max |u| is beside it, and none is called best (`{BUDGET_KEY}` ranks the jobs within a budget); "
-                "values above their accuracy floor only")
+        effort = ("each job's max |u| is beside it" if EFFORT in frame.columns else
+                  "the jobs record no max |u|, so their efforts are not known to be equal")
+        head = (f"Completed jobs ordered by `{primary}`, {direction} first, **at unequal effort**: {effort}, and "
+                f"none is called best (`{BUDGET_KEY}` ranks the jobs within a budget); values above their accuracy "
+                "floor only")
         names = (f"## Ordered by `{primary}`", f"{head}:", f"First {RANKED} in that order:", f"Last {RANKED}:")
     lines = ["", names[0], ""]
     if order.empty:

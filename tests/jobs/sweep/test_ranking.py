@@ -96,3 +96,11 @@ def test_a_jobs_floors_come_from_its_cross_check_else_from_its_tolerances(tmp_pa
     assert floors[PRIMARY] == pytest.approx(10 * 3e-4)  # ten times the two runs' difference
     assert floors["rms_s1_final"] == pytest.approx(tolerance["rms_s1_final"])  # not cross-checked: the tolerances
     assert job_floors(runfiles.RunFolder(tmp_path / "none"), None) == {}
+
+
+def test_jobs_that_record_no_effort_are_ordered_and_say_so():
+    t = table()
+    t.frame = t.frame.drop(columns="max_abs_u")
+    text = sweep_report(t, PRIMARY, [], "t")
+    assert "record no max |u|" in text and [r[4] for r in first_table(text, f"## Ordered by `{PRIMARY}`")] == ["—"] * 3
+    assert list(ranked(t, PRIMARY, budget=20.0)["job"]) == []  # within a budget: an unknown effort is not within it
