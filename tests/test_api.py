@@ -225,7 +225,9 @@ def test_report_refuses_what_it_cannot_render_in_one_line(written, tmp_path, cap
              (str(sweep.parent),): "is neither a run folder",
              (str(sweep), "--primary", "nonexistent"): "--primary nonexistent: no job of",
              (str(sweep), "--csv"): "is a sweep folder: --csv writes a run's time series",
-             (str(sweep / "0"), "--primary", "max_abs_u"): "is a run folder: --primary and --maximize"}
+             (str(sweep / "0"), "--primary", "max_abs_u"): "is a run folder: --primary, --maximize and --budget",
+             (str(sweep / "0"), "--budget", "15.5"): "is a run folder: --primary, --maximize and --budget",
+             (str(sweep), "--budget", "-1"): "--budget must be > 0"}
     for args, message in cases.items():
         assert report_main(list(args)) == 2, args
         err = capsys.readouterr().err
