@@ -24,6 +24,7 @@ from pathlib import Path
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.plugins import Plugins
+from hydra.errors import HydraException
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
@@ -106,12 +107,15 @@ def run_job(cfg: DictConfig, folder: Path, overrides: list[str], sweeping: bool)
         if not fork:
             figure_process.release()  # forked by cli() in case this job drew a run's figures: it draws none
         status = kind.run(Job(typed, overrides, folder, compose_typed, fork_figures=fork))
-    except flexlab_config.ConfigError as err:  # the config, or a config the job composed (a variant), is invalid
-        print(f"flexlab: invalid configuration: {err}", file=sys.stderr)
+    except (flexlab_config.ConfigError, HydraException) as err:  # the config, or one the job composed (a variant), is invalid
+        line = one_line(err)
+        if line is None:  # a Hydra error that is not about a configuration
+            raise
+        print(f"flexlab: invalid configuration: {line}", file=sys.stderr)
         if not sweeping:
             runguard.refused(folder)
             sys.exit(2)
-        jobstate.record_failure(folder, jobstate.INVALID, str(err), overrides=overrides)
+        jobstate.record_failure(folder, jobstate.INVALID, line, overrides=overrides)
         return
     except Exception as err:  # noqa: BLE001 - a sweep records the failure and goes on
         if not sweeping and isinstance(err, (CacheError, infolder.LinkRefused)):  # the environment's fault

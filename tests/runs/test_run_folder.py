@@ -151,3 +151,14 @@ def test_an_unwritable_publish_folder_stops_the_run_before_it_simulates(read_onl
     assert out.returncode == 2
     assert one_line(out.stderr, f"flexlab: cannot write the publish folder {read_only / 'pub'}: "), out.stderr
     assert not (run / runfiles.METRICS).exists()  # nothing was simulated
+
+
+def test_a_config_the_job_composes_that_does_not_exist_is_one_line_and_leaves_no_folder(tmp_path):
+    # The fair comparison composes its cases' experiments only once it runs: Hydra's own error, said once
+    # (not after Hydra's "Error executing job" line), and the refused run's folder is gone.
+    run = tmp_path / "fair"
+    out = flexlab("+experiment=fair_comparison", "fair.cases=[{label: p, experiment: nosuch, budgets: [15.5]}]",
+                  f"hydra.run.dir={run}", cwd=tmp_path)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert out.stderr.startswith("flexlab: invalid configuration: +experiment=nosuch: no such experiment; the choices")
+    assert not run.exists()
