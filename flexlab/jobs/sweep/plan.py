@@ -28,6 +28,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 import flexlab.config as flexlab_config
 from flexlab.config.errors import one_line
+from flexlab.registry import load_builtins
 from flexlab.registry.budget import SWEEP_JOB_FLOOR_S, check_time
 from flexlab.runs import runfiles
 from flexlab.runs.provenance import config_hash
@@ -47,7 +48,11 @@ class PlannedJob:
 
 @contextmanager
 def config_loader() -> Iterator:
-    """Hydra's config loader: the running application's (in a callback), else one on flexlab's ``conf/``."""
+    """Hydra's config loader: the running application's (in a callback), else one on flexlab's ``conf/``.
+
+    The built-in kinds are registered first (as :func:`flexlab.config.compose` does): their schemas are what
+    the options' defaults name, and a re-render in a fresh process had found none (every job "stale")."""
+    load_builtins()
     if GlobalHydra.instance().is_initialized():
         yield GlobalHydra.instance().config_loader()
         return

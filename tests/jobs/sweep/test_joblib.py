@@ -88,7 +88,7 @@ def test_a_report_within_a_budget_ranks_only_the_jobs_within_it(sweep, tmp_path)
     table = aggregate.sweep_table(copy)
     done = table.frame[table.frame["status"] == "ok"].sort_values("max_abs_u")
     budget = float(done["max_abs_u"].iloc[1])  # the two lowest efforts within it, the third beyond
-    write_sweep_report(copy, budget=budget, expected={})  # the jobs as they are (a copy's hashes are not rechecked)
+    write_sweep_report(copy, budget=budget)
     text = (copy / runfiles.REPORT).read_text()
     ranking = text.split("## Ranking at equal effort")[1].split("Not ranked")[0]
     ranked_jobs = {int(line.split("|")[1]) for line in ranking.splitlines() if line.startswith("| ") and "job" not in line}
@@ -127,6 +127,20 @@ def test_report_on_demand_counts_killed_and_missing_jobs(sweep, tmp_path):
     assert table.loc[4, "status"] == "incomplete" and pd.isna(table.loc[4, "max_abs_s1_final"])
     assert table.loc[5, "status"] == "missing"
     assert (table.loc[5, "controller.c1"], table.loc[5, "controller.tau3"]) == (20, 3.0)
+
+
+@pytest.mark.slow
+def test_a_copied_sweep_rerendered_in_a_fresh_process_keeps_its_jobs(sweep, tmp_path):
+    # A new process has registered no kind yet: the plan that tells stale jobs must register them itself.
+    folder, _ = sweep
+    copy = tmp_path / "moved"
+    shutil.copytree(folder, copy)
+    before = pd.read_csv(folder / runfiles.SUMMARY_CSV).set_index("job")["status"]
+    out = subprocess.run([sys.executable, "-m", "flexlab.rerender", str(copy)], capture_output=True, text=True,
+                         timeout=180, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    after = pd.read_csv(copy / runfiles.SUMMARY_CSV).set_index("job")["status"]
+    assert "stale" not in set(after) and after.to_dict() == before.to_dict() and (after == "ok").sum() >= 2
 
 
 @pytest.mark.slow
