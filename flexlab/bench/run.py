@@ -404,9 +404,12 @@ def falsification_search(n: int = 10_000, workers: int = 2, engine: str = "bdf")
     """A falsification search of the paper loop (P3, uniform points of the r = 0.2 box, ``n`` simulations, no
     stop at a falsification) against the batch engine alone on the same loop and points: the search's
     simulations per second over the engine's, and the search's wall time with its build.  The engine alone
-    is timed before and after the search (the mean of the two), so a machine whose load drifts during the
-    search does not bias the ratio one way."""
+    runs the loop as the search does (logging only the signals P3 reads) and, for comparison, as the Monte
+    Carlo job does (every logged signal); each is timed before and after the search (the mean of the two),
+    so a machine whose load drifts during the search does not bias the ratio one way."""
     from flexlab.jobs.falsify import search  # the falsification job: only this section needs it
+    from flexlab.jobs.falsify.engine import reading  # (as above)
+    from flexlab.jobs.falsify.robustness import Robustness  # (as above)
     from flexlab.jobs.falsify.samplers import sampler  # (as above)
     from flexlab.jobs.falsify.space import Box  # (as above)
 
@@ -417,25 +420,31 @@ def falsification_search(n: int = 10_000, workers: int = 2, engine: str = "bdf")
     loop = build_closed_loop(cfg)
     box = Box(cfg, loop, 0.2)
     P, X0 = box.inputs(box.values(sampler("uniform", len(box.dims), [cfg.falsify.seed, 0], 1).ask(n)))
-    batch = Batch(loop, cfg, engine=engine, workers=workers, block=max(cfg.falsify.batch, workers))
+    signals = Robustness(cfg, loop, "P3").spec.signals
+    batches = {"spec": Batch(reading(loop, signals), cfg, engine=engine, workers=workers, block=4 * workers),
+               "all": Batch(loop, cfg, engine=engine, workers=workers, block=4 * workers)}
 
-    def engine_alone() -> float:
+    def engine_alone(which: str) -> float:
         began = time.perf_counter()
-        for _ in batch.solver.batch(P, X0, workers, batch.block):
+        for _ in batches[which].solver.batch(P, X0, workers, batches[which].block):
             pass
         return time.perf_counter() - began
 
-    before = engine_alone()
+    before = {k: engine_alone(k) for k in batches}
     start = time.perf_counter()
     result = search.run(cfg)
     wall = time.perf_counter() - start
-    after = engine_alone()
+    after = {k: engine_alone(k) for k in batches}
     done = result.searches[0]
-    search_rate, engine_rate = done.simulations / done.wall_s, 2 * n / (before + after)
+    rate = {k: 2 * n / (before[k] + after[k]) for k in batches}
+    search_rate = done.simulations / done.wall_s
     return {"runs": done.simulations, "integrator": result.engine, "workers": workers, "round": cfg.falsify.batch,
             "wall_s": wall, "build_s": result.build_s, "search_s": done.wall_s, "sims_per_s": search_rate,
-            "engine_sims_per_s": engine_rate, "engine_before_s": before, "engine_after_s": after,
-            "ratio": search_rate / engine_rate, "falsified": done.to_falsify is not None, "best_rho": done.best_rho}
+            "engine_sims_per_s": rate["spec"], "engine_before_s": before["spec"], "engine_after_s": after["spec"],
+            "engine_all_signals_sims_per_s": rate["all"], "signals_read": len(batches["spec"].loop.signal_names),
+            "signals_logged": len(loop.signal_names), "ratio": search_rate / rate["spec"],
+            "ratio_to_all_signals": search_rate / rate["all"], "falsified": done.to_falsify is not None,
+            "best_rho": done.best_rho, "load_average": os.getloadavg()[0]}
 
 
 SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "twolink", "batch", "monte_carlo",

@@ -223,6 +223,12 @@ class FalsifyConfig:
     # Simulations per round: a sampler proposes this many, the batch engine runs them on `threads` threads.
     batch: int = 32
     threads: int = 2
+    # Where the simulations run: "serial" (this process), "processes" (local worker processes, each with
+    # `threads` threads) or "ray" (Ray tasks, at `ray_address` as montecarlo.ray_address); every backend
+    # gives the same search.  `workers`: processes or Ray tasks at once, 0 = one per `threads` cores.
+    backend: str = "serial"
+    workers: int = 0
+    ray_address: Optional[str] = None
     # Counterexamples replayed as child runs (each a run folder with its report): the best of each
     # (spec, radius, method), at most this many in all.
     replays: int = 8

@@ -36,6 +36,7 @@ from flexlab.specs import SpecSyntaxError, check
 
 
 FALSIFY_METHODS = ["uniform", "sobol", "cmaes", "tpe"]
+FALSIFY_BACKENDS = ["serial", "processes", "ray"]
 CLAIM_SPECS = ("P3", "P4", "P5")
 
 
@@ -143,7 +144,8 @@ _RULES: dict[type, list[Rule]] = {
                "each range must be [low, high] with low < high") for k in ("scale", "disturbance", "reference")),
         Rule("scale", lambda v, _: all(r[0] > 0 for r in v.values()), "each scale's range must be > 0"),
         Rule("batch", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
-        Rule("replays", lambda v, _: v >= 0, "must be >= 0"),
+        Rule("replays", lambda v, _: v >= 0, "must be >= 0"), one_of("backend", FALSIFY_BACKENDS),
+        Rule("workers", lambda v, _: v >= 0, "must be >= 0 (0 = one per falsify.threads cores)"),
     ],
     S.SemiglobalConfig: [
         Rule("radii", lambda v, _: len(v) >= 1 and all(r > 0 for r in v) and len(set(v)) == len(v),

@@ -46,6 +46,7 @@ SAMPLES = "samples.parquet"  # one row per simulation
 FALSIFICATION = "falsification.csv"  # a falsification job's table: per spec, radius and method
 SEARCHES = "searches.csv"  # a falsification job's searches, one row each
 REPLAYS = "replays"  # a falsification job's counterexamples, each a run folder
+ROUNDS = "rounds.jsonl"  # a falsification job's completed rounds, what a rerun resumes from
 TRIALS = "trials.csv"  # a semiglobal job's gain settings, one row each
 GAINS = "gains"  # a semiglobal job's gains found, a controller option per radius
 RADIUS_SUMMARY = "radius_summary.csv"

@@ -17,8 +17,13 @@ from flexlab.runs import runfiles
 def run_falsify(job: Job) -> str:
     """Run every search, replay the counterexamples, write the job folder; its summary in one line."""
     from flexlab.jobs.falsify import replay, report, search  # matplotlib, optuna: only this job pays for them
+    from flexlab.jobs.falsify.journal import Journal  # (as above: the search is imported with it)
 
-    result = search.run(job.cfg)
+    journal = Journal(Path(job.folder), job.cfg)
+    try:
+        result = search.run(job.cfg, journal=journal)
+    finally:
+        journal.close()
     replays = replay.run(job, result)
     report.write(job.cfg, result, replays, runfiles.RunFolder(Path(job.folder)), job.overrides)
     fragile = [r.folder for r in replays if r.fragile]

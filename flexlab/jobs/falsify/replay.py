@@ -19,7 +19,8 @@ from typing import Sequence
 
 from flexlab.claims.crosscheck import crosscheck_sim
 from flexlab.jobs.base import Job
-from flexlab.jobs.falsify.search import USER_SPEC, Result, Robustness, Search
+from flexlab.jobs.falsify.robustness import USER_SPEC, Robustness
+from flexlab.jobs.falsify.search import Result, Search
 from flexlab.jobs.run import simulate
 from flexlab.runs import runfiles
 from flexlab.sim.integrate import Simulator

@@ -21,7 +21,10 @@ KINDS = ("cmaes", "tpe")  # the Optuna samplers
 
 
 class Uniform:
-    """Independent uniform points, from ``default_rng(seed)``."""
+    """Independent uniform points, from ``default_rng(seed)``: the n-th point is the same however the points
+    are asked for (``adaptive`` False: a search may ask for them all at once)."""
+
+    adaptive = False
 
     def __init__(self, dim: int, seed, batch: int):
         self.dim, self.rng = dim, np.random.default_rng(seed)
@@ -35,7 +38,8 @@ class Uniform:
 
 
 class Sobol(Uniform):
-    """A scrambled Sobol sequence, continued from one round to the next."""
+    """A scrambled Sobol sequence, continued from one round to the next (the n-th point is the same however
+    the points are asked for)."""
 
     def __init__(self, dim: int, seed, batch: int):
         from scipy.stats import qmc  # only a Sobol search pays for the import
@@ -50,7 +54,10 @@ class Sobol(Uniform):
 
 
 class OptunaSampler:
-    """An Optuna sampler in ask-and-tell form over the unit cube (coordinates u0, u1, ...)."""
+    """An Optuna sampler in ask-and-tell form over the unit cube (coordinates u0, u1, ...): a round's points
+    depend on the robustness told of the rounds before (``adaptive``)."""
+
+    adaptive = True
 
     def __init__(self, dim: int, seed, batch: int, kind: str):
         import optuna  # slow to import: only a CMA-ES or TPE search pays for it

@@ -1,77 +1,32 @@
 """The falsification search: minimise a spec's robustness over the box, on the batch engine, round by round.
 
 For every spec, radius, method and repetition a sampler proposes ``falsify.batch`` points of the box, the
-batch engine (:class:`flexlab.sim.batch.Batch`, built once for the job) simulates them on
-``falsify.threads`` threads, the robustness of the whole round is evaluated at once on a
-(trajectories, signals, samples) array (:class:`Robustness`), and the sampler is told.  A search ends at
-its budget, or (``falsify.stop = first``) after the round in which a point's robustness fell below 0.
-Plain values in (the config), a :class:`Result` out: no Hydra, no files.
-"""
+engine (:class:`flexlab.jobs.falsify.engine.Engine`, built once for the job, on ``falsify.backend``)
+simulates them, the robustness of the runs is evaluated a few trajectories at a time on
+(trajectories, signals, samples) arrays (:class:`Robustness`), and the sampler is told.  Uniform and Sobol
+points do not depend on what the sampler is told: they go to the engine as one stream, so its threads
+never wait for a round's robustness.  A search ends at its budget, or (``falsify.stop = first``) after the
+round in which a point's robustness fell below 0.  With a :class:`~flexlab.jobs.falsify.journal.Journal`
+the rounds a killed job completed are not run again.  Plain values in (the config), a :class:`Result`
+out: no Hydra, no files but the journal's."""
 
 from __future__ import annotations
 
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
-from flexlab.claims.formulas import ClaimSpec, stop_margin
-from flexlab.claims.run_claims import claim_specs
 from flexlab.config.schema import FlexlabConfig
-from flexlab.config.validate import CLAIM_SPECS
+from flexlab.jobs.falsify.engine import CHUNK, Engine
+from flexlab.jobs.falsify.journal import Journal
+from flexlab.jobs.falsify.robustness import Robustness
 from flexlab.jobs.falsify.samplers import sampler
 from flexlab.jobs.falsify.space import Box
-from flexlab.registry.rules import ConfigError
 from flexlab.sim import build_closed_loop
-from flexlab.sim.batch import Batch
 from flexlab.sim.closed_loop import ClosedLoop
-from flexlab.sim.result import SimResult
-from flexlab.specs import Spec, SpecSyntaxError, compile_spec
-
-USER_SPEC = "falsify"  # the name a formula's replay gives it (claim "spec:falsify")
-
-
-class Robustness:
-    """The robustness of one spec on runs of ``loop``: a claim's (capped by a divergence crossing, as in
-    claims.json) or a formula's (on the samples the run has, as a ``specs`` entry is judged)."""
-
-    def __init__(self, cfg: FlexlabConfig, loop: ClosedLoop, text: str):
-        names = [*loop.state_names, *(n for n in loop.signal_names if n not in loop.state_names)]
-        self.text = text
-        self.claim: ClaimSpec | None = None
-        if text in CLAIM_SPECS:
-            self.claim = claim_specs(cfg, loop.layout, names).get(text)
-            if self.claim is None:
-                raise ConfigError("falsify.spec", text, "does not apply to this loop (P5 needs an estimator)")
-            self.spec: Spec = self.claim.spec
-        else:
-            try:
-                self.spec = compile_spec(text, names, cfg.sim.dt)
-            except SpecSyntaxError as err:
-                raise ConfigError("falsify.spec", text, str(err)) from None
-
-    @property
-    def formula(self) -> str:
-        """The formula searched, as compiled (a claim's in full)."""
-        return self.spec.text
-
-    def of(self, results: list[SimResult]) -> np.ndarray:
-        """One robustness per run, the runs' signals evaluated as one (trajectories, signals, samples) array."""
-        sizes = np.array([r.t.size for r in results])
-        rho = np.full(len(results), math.nan)
-        ran = np.flatnonzero(sizes > 0)
-        if ran.size:
-            X = np.zeros((ran.size, len(self.spec.signals), sizes.max()))
-            for row, i in enumerate(ran):
-                X[row, :, :sizes[i]] = self.spec.rows_of(results[i])
-            rho[ran] = self.spec.robustness(X, sizes[ran])
-        if self.claim is not None:
-            caps = np.array([self.claim.scale * stop_margin(r) for r in results])
-            rho = np.where(np.isnan(rho), rho, np.minimum(rho, caps))
-        return rho
-
 
 @dataclass
 class Search:
@@ -150,24 +105,62 @@ def prepare(cfg: FlexlabConfig) -> tuple[ClosedLoop, dict[str, Robustness], dict
     return loop, specs, boxes
 
 
-def search(batch: Batch, box: Box, robustness: Robustness, method: str, seed: list[int], budget: int,
-           round_size: int, stop_first: bool, p: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """One search of at most ``budget`` simulations: the points and their robustness in proposal order
-    (``p``: the runtime parameters outside the box, default the configured ones)."""
+Rounds = list  # [(points, robustness), ...]: a search's rounds in the order they ran
+
+
+def search(engine: Engine, text: str, box: Box, method: str, seed: list[int], budget: int, round_size: int,
+           stop_first: bool, p: np.ndarray | None = None, done: Rounds = (),
+           on_round: Callable[[np.ndarray, np.ndarray], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One search of at most ``budget`` simulations of the spec ``text``: the points and their robustness in
+    proposal order (``p``: the runtime parameters outside the box, default the configured ones).
+
+    ``done``: the rounds a killed run of the same search completed (they are not simulated again: the sampler
+    is told them as before, and proposes what it proposed then); ``on_round(points, rho)`` after every round
+    run here.  An adaptive sampler is asked a round at a time; the points of the others go to the engine as
+    one stream and are judged :data:`flexlab.jobs.falsify.engine.CHUNK` at a time, the search ending after
+    the round (``round_size`` points from its start) of the first robustness < 0 as if asked round by round.
+    """
     propose = sampler(method, len(box.dims), seed, round_size)
     points, rho = [], []
-    done = 0
-    while done < budget:
-        U = propose.ask(min(round_size, budget - done))
-        V = box.values(U)
-        values = robustness.of(list(batch.results(*box.inputs(V, p))))
-        propose.tell(U, values)
+    for V, values in done:
+        if propose.adaptive:
+            U = propose.ask(len(V))
+            if not np.array_equal(box.values(U), V):
+                raise RuntimeError("a resumed search proposed other points than its record (a changed sampler?)")
+            propose.tell(U, values)
         points.append(V)
         rho.append(values)
-        done += len(V)
-        if stop_first and (values < 0).any():
-            break
-    return np.concatenate(points), np.concatenate(rho)
+    count = sum(len(v) for v in rho)
+    over = stop_first and any((v < 0).any() for v in rho)
+    if not propose.adaptive and count < budget and not over:
+        V, first = box.values(propose.ask(budget)[count:]), count
+        stream = engine.stream(text, *box.inputs(V, p), round_size * max(1, CHUNK // round_size))
+        for values in stream:
+            hits = np.flatnonzero(values < 0) if stop_first else ()
+            if len(hits):  # the end of the round of the first hit, counted from the search's start
+                end = -(-(count + hits[0] + 1) // round_size) * round_size
+                values = values[:min(end, budget) - count]
+            _record(points, rho, V[count - first:count - first + len(values)], values, on_round)
+            count += len(values)
+            if len(hits):
+                stream.close()
+                break
+    while propose.adaptive and count < budget and not over:
+        U = propose.ask(min(round_size, budget - count))
+        V = box.values(U)
+        values = engine.robustness(text, *box.inputs(V, p))
+        propose.tell(U, values)
+        _record(points, rho, V, values, on_round)
+        count += len(V)
+        over = stop_first and bool((values < 0).any())
+    return np.concatenate(points), np.concatenate(rho)  # a budget >= 1: at least one round
+
+
+def _record(points: list, rho: list, V: np.ndarray, values: np.ndarray, on_round) -> None:
+    points.append(V)
+    rho.append(values)
+    if on_round is not None:
+        on_round(V, values)
 
 
 def cases(cfg: FlexlabConfig) -> Iterable[tuple[str, float | None, str, int]]:
@@ -180,25 +173,38 @@ def cases(cfg: FlexlabConfig) -> Iterable[tuple[str, float | None, str, int]]:
                     yield text, radius, method, rep
 
 
-def run(cfg: FlexlabConfig, progress=None) -> Result:
-    """Every search of the job (``progress(search)`` after each)."""
+def run(cfg: FlexlabConfig, progress=None, journal: Journal | None = None) -> Result:
+    """Every search of the job (``progress(search)`` after each); with a ``journal``, the rounds it holds are
+    not run again and every round run is added to it."""
     f = cfg.falsify
     start = time.perf_counter()
     loop, specs, boxes = prepare(cfg)
-    batch = Batch(loop, cfg, engine=cfg.sim.integrator, workers=f.threads, block=max(f.batch, f.threads))
-    build_s = time.perf_counter() - start
-    configured = list(batch.results(loop.p0[None], loop.x0[None]))
-    at_start = {text: float(spec.of(configured)[0]) for text, spec in specs.items()}
-    searches = []
-    for text, radius, method, rep in cases(cfg):
-        seed = [f.seed, rep]
-        began = time.perf_counter()
-        points, rho = search(batch, boxes[radius], specs[text], method, seed, f.budget, f.batch, f.stop == "first")
-        found = Search(text, radius, method, rep, seed, boxes[radius].names, points, rho,
-                       time.perf_counter() - began)
-        found.overrides = boxes[radius].overrides(points[found.best])
-        searches.append(found)
-        if progress is not None:
-            progress(found)
-    return Result(searches, {t: s.formula for t, s in specs.items()}, at_start, batch.engine, build_s,
+    engine = Engine.of(cfg, loop)
+    try:
+        build_s = time.perf_counter() - start
+        at_start = {text: float(engine.robustness(text, loop.p0[None], loop.x0[None])[0]) for text in specs}
+        searches = []
+        for index, (text, radius, method, rep) in enumerate(cases(cfg)):
+            seed = [f.seed, rep]
+            done = journal.rounds(index) if journal is not None else []
+            began = time.perf_counter() - sum(wall for _, _, wall in done)
+            mark = [time.perf_counter()]
+
+            def on_round(V, values, index=index, mark=mark):
+                if journal is not None:
+                    now = time.perf_counter()
+                    journal.append(index, V, values, now - mark[0])
+                    mark[0] = now
+
+            points, rho = search(engine, text, boxes[radius], method, seed, f.budget, f.batch, f.stop == "first",
+                                 done=[(V, values) for V, values, _ in done], on_round=on_round)
+            found = Search(text, radius, method, rep, seed, boxes[radius].names, points, rho,
+                           time.perf_counter() - began)
+            found.overrides = boxes[radius].overrides(points[found.best])
+            searches.append(found)
+            if progress is not None:
+                progress(found)
+    finally:
+        engine.close()
+    return Result(searches, {t: s.formula for t, s in specs.items()}, at_start, engine.engine, build_s,
                   sum(s.wall_s for s in searches))

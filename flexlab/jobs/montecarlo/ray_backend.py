@@ -69,13 +69,14 @@ class RayCluster:
         self._ray, self.cpus = ray, cpus
 
     @classmethod
-    def connect(cls, address: str | None, local_cpus: int | None) -> "RayCluster":
-        """Ray at ``address`` (None: a local instance of ``local_cpus`` CPUs), started or joined for this job."""
-        ray = import_ray("montecarlo.backend", "ray")
+    def connect(cls, address: str | None, local_cpus: int | None, section: str = "montecarlo") -> "RayCluster":
+        """Ray at ``address`` (None: a local instance of ``local_cpus`` CPUs), started or joined for this job
+        (``section``: the config section whose ``backend`` and ``ray_address`` asked for it, in errors)."""
+        ray = import_ray(f"{section}.backend", "ray")
         options = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
         if address is None:
             options.update(num_cpus=local_cpus, _node_ip_address="127.0.0.1")
-        start(ray, "montecarlo.ray_address", address, **options)
+        start(ray, f"{section}.ray_address", address, **options)
         return cls(ray, int(ray.cluster_resources().get("CPU", 1)))
 
     def workers(self, n_samples: int, threads: int) -> int:

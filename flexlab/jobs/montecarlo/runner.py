@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -114,10 +114,19 @@ def simulate_block(cfg: FlexlabConfig, samples: Sequence[Sample]) -> list[dict]:
     return [sample_row(loop, cfg, s, result) for s, result in zip(samples, batch.results(P, X0))]
 
 
-def _local_block(cfg: FlexlabConfig, samples: Sequence[Sample], job_pid: int) -> list[dict]:
+def _in_worker(fn: Callable, cfg: FlexlabConfig, block, job_pid: int):
     if os.getpid() != job_pid:  # a worker process: it must not outlive a killed job
         lifeline.die_with(job_pid)
-    return simulate_block(cfg, samples)
+    return fn(cfg, block)
+
+
+def local_map(fn: Callable, cfg: FlexlabConfig, work: Sequence, workers: int) -> Iterator:
+    """``fn(cfg, block)`` for every block in ``workers`` of joblib's loky processes, the results back in block
+    order (a generator; closing it cancels the blocks not started).  Inside a joblib sweep's worker, joblib
+    runs this nested call on threads instead, so the cores are not oversubscribed.  The falsification job's
+    processes backend runs its blocks here too."""
+    return Parallel(n_jobs=workers, return_as="generator", batch_size=1)(
+        delayed(_in_worker)(fn, cfg, block, os.getpid()) for block in work)
 
 
 def worker_count(cfg: FlexlabConfig, n_samples: int) -> int:
@@ -145,13 +154,6 @@ def starts(cfg: FlexlabConfig) -> tuple[np.ndarray, np.ndarray]:
     return system.plant.x0(), per_block(cfg.observer.xhat0, form.blocks, form.block_size, "observer.xhat0").ravel()
 
 
-def _local_rows(cfg: FlexlabConfig, work: list[Sequence[Sample]], workers: int) -> Iterator[list[dict]]:
-    # joblib's loky processes, blocks back in order (a generator).  Inside a joblib sweep's worker,
-    # joblib runs this nested call on threads instead, so the cores are not oversubscribed.
-    return Parallel(n_jobs=workers, return_as="generator", batch_size=1)(
-        delayed(_local_block)(cfg, block, os.getpid()) for block in work)
-
-
 def run(cfg: FlexlabConfig, table: Path, progress: bool = True) -> int:
     """Simulate every sample, streaming rows into ``table``; return the number of rows.
 
@@ -169,7 +171,8 @@ def run(cfg: FlexlabConfig, table: Path, progress: bool = True) -> int:
         where = f"{workers} Ray CPUs" if cluster else f"{workers} proc"
         bar = tqdm(total=len(samples), desc=f"monte carlo ({where})", unit="sim", file=sys.stderr,
                    mininterval=0.5, disable=not progress)
-        rows = cluster.map(simulate_block, cfg, work, mc.threads) if cluster else _local_rows(cfg, work, workers)
+        rows = cluster.map(simulate_block, cfg, work, mc.threads) if cluster else \
+            local_map(simulate_block, cfg, work, workers)
         with runfiles.TableStream(table, mc.flush_every) as stream:
             _consume(rows, stream, bar)
         bar.close()

@@ -19,12 +19,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexlab.config.schema import FalsifyConfig, FlexlabConfig, SearchRange
-from flexlab.jobs.falsify.search import Robustness, search
+from flexlab.jobs.falsify.engine import Engine
+from flexlab.jobs.falsify.robustness import Robustness
+from flexlab.jobs.falsify.search import search
 from flexlab.jobs.falsify.space import Box
 from flexlab.jobs.tune.search import gain_column, option_gains, search_space
 from flexlab.registry.rules import ConfigError
 from flexlab.sim import build_closed_loop
-from flexlab.sim.batch import Batch
 
 
 @dataclass
@@ -100,7 +101,7 @@ def run(cfg: FlexlabConfig, progress=None) -> Result:
     robustness = Robustness(cfg, loop, sg.spec)
     box_settings = FalsifyConfig(radii=list(sg.radii), box=sg.box)
     boxes = {r: Box(cfg, loop, r, box_settings) for r in sg.radii}
-    batch = Batch(loop, cfg, engine=cfg.sim.integrator, workers=sg.threads, block=max(sg.batch, sg.threads))
+    engine = Engine(cfg, loop, [sg.spec], threads=sg.threads)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     own = option_gains(cfg, space) if sg.start_from_option else None
     radii, simulations = [], 0
@@ -115,7 +116,7 @@ def run(cfg: FlexlabConfig, progress=None) -> Result:
             trial = study.ask()
             gains = {name: trial.suggest_float(name, r.low, r.high, log=r.log) for name, r in space.items()}
             p = loop.with_params({gain_column(g): v for g, v in gains.items()})
-            points, rho = search(batch, boxes[radius], robustness, sg.method, [sg.seed, k, n], sg.budget, sg.batch,
+            points, rho = search(engine, sg.spec, boxes[radius], sg.method, [sg.seed, k, n], sg.budget, sg.batch,
                                  stop_first=True, p=p)
             finite = np.where(np.isnan(rho), np.inf, rho)
             least = float(finite.min()) if finite.min() < math.inf else math.nan  # NaN: no run had a robustness

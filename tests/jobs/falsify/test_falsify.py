@@ -14,6 +14,8 @@ import pytest
 from flexlab import config
 from flexlab.claims.run_claims import claim_specs, signal_names
 from flexlab.jobs.falsify import replay, samplers, search
+from flexlab.jobs.falsify.engine import Engine
+from flexlab.jobs.falsify.robustness import Robustness
 from flexlab.jobs.falsify.report import arch_table, search_rows
 from flexlab.jobs.falsify.space import Box
 from flexlab.registry.rules import ConfigError
@@ -40,6 +42,8 @@ def typed(*overrides):
     ("+falsify.reference={amplitude:[1.0,1.0]}", "falsify.reference"),
     ("+falsify.scale={K:[0.8,1.2]}", "falsify.scale"),  # the scenario is nominal: no scales to vary
     ("falsify.stop=never", "falsify.stop"),
+    ("falsify.backend=threads", "falsify.backend"),
+    ("falsify.workers=-1", "falsify.workers"),
 ])
 def test_bad_input_is_refused_by_the_config_check(override, key):
     with pytest.raises(ConfigError) as err:
@@ -123,21 +127,45 @@ def test_batched_robustness_is_each_runs_claim_robustness(paper_runs, spec):
     """One (trajectories, signals, samples) evaluation with ragged lengths = the claim's robustness run by run."""
     cfg, loop, results = paper_runs
     assert {r.status.value for r in results} == {"ok", "diverged"}
-    rho = search.Robustness(cfg, loop, spec).of(results)
+    rho = Robustness(cfg, loop, spec).of(results)
     one = claim_specs(cfg, loop.layout, signal_names(results[0]))[spec]
     np.testing.assert_array_equal(rho, [one.robustness(r) for r in results])
 
 
 def test_a_search_stops_at_the_first_falsifying_round_or_runs_its_budget(paper_runs):
     cfg, loop, _ = paper_runs
-    batch = Batch(loop, cfg, engine=cfg.sim.integrator, workers=2, block=4)
-    box, rho = Box(cfg, loop, 3.0), search.Robustness(cfg, loop, "P3")
-    points, first = search.search(batch, box, rho, "uniform", [0, 0], 12, 3, stop_first=True)
+    engine = Engine(cfg, loop, ["P3"])
+    assert engine.local.batch.loop.signal_names == ["u"]  # the one signal P3 reads that is no state
+    box = Box(cfg, loop, 3.0)
+    points, first = search.search(engine, "P3", box, "uniform", [0, 0], 12, 3, stop_first=True)
     assert (first[-3:] < 0).any() and not (first[:-3] < 0).any() and len(first) < 12
-    points_all, every = search.search(batch, box, rho, "uniform", [0, 0], 12, 3, stop_first=False)
+    points_all, every = search.search(engine, "P3", box, "uniform", [0, 0], 12, 3, stop_first=False)
     assert len(every) == 12
     np.testing.assert_array_equal(every[:len(first)], first)  # the same seed proposes the same points
-    np.testing.assert_array_equal(rho.of(list(batch.results(*box.inputs(points_all)))), every)
+    batch = Batch(loop, cfg, engine=cfg.sim.integrator, workers=2, block=4)  # every signal logged: the same ρ
+    np.testing.assert_array_equal(Robustness(cfg, loop, "P3").of(batch.results(*box.inputs(points_all))),
+                                  every)
+
+
+@pytest.mark.parametrize("stop_first", [True, False])
+def test_a_streamed_search_is_the_search_asked_round_by_round(paper_runs, monkeypatch, stop_first):
+    """Uniform points go to the engine as one stream; the search they make is the one asked a round at a time
+    (an adaptive sampler's way), cut after the round of the first falsification."""
+    cfg, loop, _ = paper_runs
+    engine, box = Engine(cfg, loop, ["P4"]), Box(cfg, loop, 0.5)
+    streamed = search.search(engine, "P4", box, "uniform", [0, 3], 14, 4, stop_first)
+    monkeypatch.setattr(samplers.Uniform, "adaptive", True)
+    rounds = search.search(engine, "P4", box, "uniform", [0, 3], 14, 4, stop_first)
+    for a, b in zip(streamed, rounds):
+        np.testing.assert_array_equal(a, b)
+    assert len(streamed[1]) == (14 if not stop_first else 4 * -(-(np.flatnonzero(streamed[1] < 0)[0] + 1) // 4))
+
+
+@pytest.mark.parametrize("method", ["uniform", "sobol"])
+def test_non_adaptive_samplers_propose_the_same_points_asked_at_once_or_in_rounds(method):
+    whole = samplers.sampler(method, 3, [0, 1], 4).ask(12)
+    s = samplers.sampler(method, 3, [0, 1], 4)
+    np.testing.assert_array_equal(whole, np.concatenate([s.ask(4), s.ask(5), s.ask(3)]))
 
 
 def test_the_arch_table_counts_falsified_repetitions_and_their_simulations():
@@ -230,7 +258,7 @@ def test_every_loop_that_composes_is_searched_and_its_counterexample_replays(loo
     for s in result.searches[::2]:
         single = config.to_typed(config.compose([*overrides, "falsify=null", *s.overrides]))
         outcome = simulate.execute(single)
-        rho = search.Robustness(single, outcome.loop, s.spec).of([outcome.result])[0]
+        rho = Robustness(single, outcome.loop, s.spec).of([outcome.result])[0]
         assert replay.agrees(rho, s.best_rho), (s.spec, rho, s.best_rho)
 
 
