@@ -134,13 +134,20 @@ def _specs(sp: dict | None) -> list[str]:
 def _falsify(fa: dict | None) -> list[str]:
     if fa is None:
         return []
+    signals = (f" The search's loop logs the {fa['signals_read']} of the loop's {fa['signals_logged']} signals that P3 "
+               f"reads (the rest are states); the engine logging every signal (as the Monte Carlo job runs it) does "
+               f"{fa['engine_all_signals_sims_per_s']:.0f} per second (ratio {fa['ratio_to_all_signals']:.2f})."
+               if "signals_read" in fa else "")
+    load = f" Load average (1 min) {fa['load_average']:.2f} at its end." if "load_average" in fa else ""
     return ["## A falsification search on the batch engine", "",
             f"P3 over the r = 0.2 box of the paper loop, {fa['runs']} uniform points in rounds of {fa['round']} "
             f"({fa['integrator']}, {fa['workers']} threads): {fa['sims_per_s']:.0f} simulations per second with the "
             f"robustness of every round, against {fa['engine_sims_per_s']:.0f} per second for the batch engine alone "
-            f"on the same points (timed before and after the search, {fa['engine_before_s']:.1f} s and "
+            f"on the same loop and points (timed before and after the search, {fa['engine_before_s']:.1f} s and "
             f"{fa['engine_after_s']:.1f} s; ratio {fa['ratio']:.2f}); {fa['wall_s']:.1f} s in all with the build "
-            f"({fa['build_s']:.1f} s). Least robustness {fa['best_rho']:.4g}.", ""]
+            f"({fa['build_s']:.1f} s). Least robustness {fa['best_rho']:.4g}.{signals}{load} The 10 s target for "
+            "10,000 simulations needs the engine alone at 1,000 per second on these starts; the engine's own rate "
+            "above bounds what the search can reach.", ""]
 
 
 def _twolink(t: dict | None) -> list[str]:
