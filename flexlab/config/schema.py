@@ -220,6 +220,9 @@ class FalsifyConfig:
     # (needs scenario=disturbance), and of the reference's, {amplitude: [0.5, 1.5], omega: [0.5, 2]}.
     disturbance: Dict[str, List[float]] = field(default_factory=dict)
     reference: Dict[str, List[float]] = field(default_factory=dict)
+    # Seeds of the scenario's measurement noise, [low, high] (integers, both included; needs scenario=noise):
+    # each seed is a noise signal of its own.  Empty: the configured seed.
+    noise_seed: List[int] = field(default_factory=list)
     # Simulations per round: a sampler proposes this many, the batch engine runs them on `threads` threads.
     batch: int = 32
     threads: int = 2

@@ -143,6 +143,8 @@ _RULES: dict[type, list[Rule]] = {
         *(Rule(k, lambda v, _: all(len(r) == 2 and r[0] < r[1] for r in v.values()),
                "each range must be [low, high] with low < high") for k in ("scale", "disturbance", "reference")),
         Rule("scale", lambda v, _: all(r[0] > 0 for r in v.values()), "each scale's range must be > 0"),
+        Rule("noise_seed", lambda v, _: not v or (len(v) == 2 and 0 <= v[0] < v[1]),
+             "must be empty or [low, high], integers with 0 <= low < high"),
         Rule("batch", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
         Rule("replays", lambda v, _: v >= 0, "must be >= 0"), one_of("backend", FALSIFY_BACKENDS),
         Rule("workers", lambda v, _: v >= 0, "must be >= 0 (0 = one per falsify.threads cores)"),
@@ -279,9 +281,12 @@ def check_falsify(cfg: S.FlexlabConfig) -> None:
                 check(str(text), cfg.sim.dt)
             except SpecSyntaxError as err:
                 raise ConfigError("falsify.spec", text, f"must be {', '.join(CLAIM_SPECS)} or a formula: {err}") from None
-    if not (f.radii or f.scale or f.disturbance or f.reference):
+    if not (f.radii or f.scale or f.disturbance or f.reference or f.noise_seed):
         raise ConfigError("falsify.radii", list(f.radii), "must be set, or one of falsify.scale, falsify.disturbance, "
-                          "falsify.reference: the search box has no dimension")
+                          "falsify.reference, falsify.noise_seed: the search box has no dimension")
+    if f.noise_seed and getattr(getattr(cfg.scenario, "noise", None), "std", 0) == 0:
+        raise ConfigError("falsify.noise_seed", list(f.noise_seed), "needs a scenario with measurement noise (scenario="
+                          f"noise, scenario.noise.std > 0; the scenario is {getattr(cfg.scenario, 'name', None)})")
     for key, needs in (("scale", "mismatch"), ("disturbance", "disturbance")):
         if getattr(f, key) and getattr(cfg.scenario, key, None) is None:  # the scenario's section it varies
             raise ConfigError(f"falsify.{key}", dict(getattr(f, key)),

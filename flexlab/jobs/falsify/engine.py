@@ -20,13 +20,14 @@ import math
 import os
 import threading
 from itertools import islice
-from typing import Iterator, Sequence
+from typing import Callable, Iterator, Sequence
 
 import casadi as ca
 import numpy as np
 
 from flexlab.config.schema import FlexlabConfig
 from flexlab.jobs.falsify.robustness import Robustness
+from flexlab.jobs.falsify.space import with_seed
 from flexlab.runs.provenance import config_hash
 from flexlab.sim import build_closed_loop
 from flexlab.sim.batch import Batch
@@ -67,17 +68,35 @@ class Local:
             yield values
 
 
-_LOCAL = threading.local()  # per worker process: the Local built for the job's config
+def by_seed(local: Callable[[int | None], Local], text: str, P: np.ndarray, X0: np.ndarray,
+            seeds: np.ndarray | None) -> np.ndarray:
+    """The robustness of the rows, each on the loop of its noise seed (``local(seed)``; None: the configured)."""
+    if seeds is None:
+        return np.concatenate(list(local(None).stream(text, P, X0, len(P))))
+    rho = np.empty(len(P))
+    for seed in np.unique(seeds):
+        rows = np.flatnonzero(seeds == seed)
+        rho[rows] = np.concatenate(list(local(int(seed)).stream(text, P[rows], X0[rows], len(rows))))
+    return rho
+
+
+_LOCAL = threading.local()  # per worker process: the Local of each (config, seed) it was given
 
 
 def robustness_block(cfg: FlexlabConfig, block: tuple) -> np.ndarray:
     """A worker's task: the robustness of the spec ``text`` on the rows (P, X0) of ``block`` = (the job's spec
-    texts, threads, text, P, X0)."""
-    texts, threads, text, P, X0 = block
+    texts, threads, text, P, X0, the rows' noise seeds or None)."""
+    texts, threads, text, P, X0, seeds = block
     key = (config_hash(cfg), texts, threads)
     if getattr(_LOCAL, "key", None) != key:
-        _LOCAL.key, _LOCAL.local = key, Local(cfg, texts, threads)
-    return np.concatenate(list(_LOCAL.local.stream(text, P, X0, len(P))))
+        _LOCAL.key, _LOCAL.locals = key, {}
+
+    def local(seed: int | None) -> Local:
+        if seed not in _LOCAL.locals:
+            _LOCAL.locals[seed] = Local(cfg if seed is None else with_seed(cfg, seed), texts, threads)
+        return _LOCAL.locals[seed]
+
+    return by_seed(local, text, P, X0, seeds)
 
 
 class Engine:
@@ -88,6 +107,7 @@ class Engine:
                  threads: int = 2, workers: int = 0, ray_address: str | None = None, section: str = "falsify"):
         self.cfg, self.texts, self.threads, self.cluster = cfg, tuple(texts), threads, None
         self.local = Local(cfg, texts, threads, loop) if backend == "serial" else None
+        self._seeded: dict[int, Local] = {}
         if backend == "ray":
             from flexlab.jobs.montecarlo.ray_backend import RayCluster  # Ray: only a job on it
 
@@ -107,17 +127,30 @@ class Engine:
         """The integrator that runs the simulations."""
         return self.local.batch.engine if self.local is not None else self.cfg.sim.integrator
 
-    def robustness(self, text: str, P: np.ndarray, X0: np.ndarray) -> np.ndarray:
-        """The robustness of one round's rows."""
-        return np.concatenate(list(self.stream(text, P, X0, len(P))))
+    def robustness(self, text: str, P: np.ndarray, X0: np.ndarray, seeds: np.ndarray | None = None) -> np.ndarray:
+        """The robustness of one round's rows (``seeds``: each row's noise seed, None: the configured one)."""
+        return np.concatenate(list(self.stream(text, P, X0, len(P), seeds)))
 
-    def stream(self, text: str, P: np.ndarray, X0: np.ndarray, chunk: int) -> Iterator[np.ndarray]:
+    def _local(self, seed: int | None) -> Local:
+        if seed is None:
+            return self.local
+        if seed not in self._seeded:
+            self._seeded[seed] = Local(with_seed(self.cfg, seed), self.texts, self.threads)
+        return self._seeded[seed]
+
+    def stream(self, text: str, P: np.ndarray, X0: np.ndarray, chunk: int,
+               seeds: np.ndarray | None = None) -> Iterator[np.ndarray]:
         """The robustness of the rows, ``chunk`` rows at a time, in order (closing it stops the rest)."""
-        if self.local is not None:
+        if self.local is not None and seeds is None:
             yield from self.local.stream(text, P, X0, chunk)
             return
+        if self.local is not None:  # a chunk's rows grouped by seed, each group on its seed's loop
+            for i in range(0, len(P), chunk):
+                yield by_seed(self._local, text, P[i:i + chunk], X0[i:i + chunk], seeds[i:i + chunk])
+            return
         size = max(1, min(CHUNK, math.ceil(len(P) / self.workers)))
-        blocks = [(self.texts, self.threads, text, P[i:i + size], X0[i:i + size]) for i in range(0, len(P), size)]
+        blocks = [(self.texts, self.threads, text, P[i:i + size], X0[i:i + size],
+                   None if seeds is None else seeds[i:i + size]) for i in range(0, len(P), size)]
         if self.cluster is not None:
             parts = self.cluster.map(robustness_block, self.cfg, blocks, self.threads)
         else:

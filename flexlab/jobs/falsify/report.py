@@ -138,6 +138,8 @@ def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, rep
                       ("reference", "reference")):
         for name, (lo, hi) in sorted(getattr(f, key).items()):
             box.append(f"{key}.{name} in [{lo:g}, {hi:g}] ({what})")
+    if f.noise_seed:
+        box.append(f"noise.seed in {f.noise_seed[0]} .. {f.noise_seed[1]} (the measurement noise's seed)")
     lines += [f"- {b}" for b in box] + ["", f"Dimensions: {', '.join(dims)}."]
     cols = ["spec", "radius", "method", "repetitions", "falsification_rate", "mean_sims_to_falsify",
             "median_sims_to_falsify", "best_rho", "simulations"]

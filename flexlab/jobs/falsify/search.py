@@ -134,7 +134,7 @@ def search(engine: Engine, text: str, box: Box, method: str, seed: list[int], bu
     over = stop_first and any((v < 0).any() for v in rho)
     if not propose.adaptive and count < budget and not over:
         V, first = box.values(propose.ask(budget)[count:]), count
-        stream = engine.stream(text, *box.inputs(V, p), round_size * max(1, CHUNK // round_size))
+        stream = engine.stream(text, *box.inputs(V, p), round_size * max(1, CHUNK // round_size), box.seeds(V))
         for values in stream:
             hits = np.flatnonzero(values < 0) if stop_first else ()
             if len(hits):  # the end of the round of the first hit, counted from the search's start
@@ -148,7 +148,7 @@ def search(engine: Engine, text: str, box: Box, method: str, seed: list[int], bu
     while propose.adaptive and count < budget and not over:
         U = propose.ask(min(round_size, budget - count))
         V = box.values(U)
-        values = engine.robustness(text, *box.inputs(V, p))
+        values = engine.robustness(text, *box.inputs(V, p), box.seeds(V))
         propose.tell(U, values)
         _record(points, rho, V, values, on_round)
         count += len(V)

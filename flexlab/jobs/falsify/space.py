@@ -2,7 +2,8 @@
 
 A point is a vector of values, one per :class:`Dimension`: initial plant states (and observer states with
 ``falsify.box = plant_and_observer``) in the box of radius r around the configured start, true-parameter
-scales of the ``mismatch`` scenario, the ``disturbance`` scenario's and the reference's runtime parameters.
+scales of the ``mismatch`` scenario, the ``disturbance`` scenario's and the reference's runtime parameters,
+and the ``noise`` scenario's seed (an integer: each seed is a loop of its own, :meth:`Box.seeds`).
 :meth:`Box.inputs` gives the rows of runtime parameters and start states the batch engine runs;
 :meth:`Box.overrides` the config overrides under which a single run simulates the same loop from the same
 start (the replay of a counterexample).
@@ -10,6 +11,7 @@ start (the replay of a counterexample).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +19,7 @@ import numpy as np
 from flexlab.config.schema import FlexlabConfig
 from flexlab.jobs.montecarlo.runner import starts
 from flexlab.registry.rules import ConfigError
+from flexlab.sim import build_closed_loop
 from flexlab.sim.closed_loop import ClosedLoop
 
 
@@ -29,6 +32,16 @@ class Dimension:
     low: float
     high: float
     column: str | None = None
+    integer: bool = False  # the noise seed: the integers low .. high, each an equal share of [0, 1)
+
+
+SEED = "noise.seed"  # the dimension of the noise seed
+
+
+def with_seed(cfg: FlexlabConfig, seed: int) -> FlexlabConfig:
+    """``cfg`` with the measurement noise drawn from ``seed`` (a loop of its own: the noise is in its structure)."""
+    noise = dataclasses.replace(cfg.scenario.noise, seed=int(seed))
+    return dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, noise=noise))
 
 
 def number(x: float) -> str:
@@ -41,7 +54,7 @@ class Box:
 
     def __init__(self, cfg: FlexlabConfig, loop: ClosedLoop, radius: float | None, f=None):
         f = cfg.falsify if f is None else f  # the section declaring the box (a semiglobal job lends its own)
-        self.loop, self.radius = loop, radius
+        self.cfg, self.loop, self.radius, self._loops = cfg, loop, radius, {}
         self.x_centre, self.xhat_centre = (np.asarray(v, float) for v in starts(cfg))
         self.observer_box = radius is not None and f.box == "plant_and_observer" and self.xhat_centre.size > 0
         dims: list[Dimension] = []
@@ -59,6 +72,8 @@ class Box:
                     raise ConfigError(f"falsify.{key}.{name}", [low, high],
                                       f"must name a runtime parameter of the loop's {prefix}: one of {known}")
                 dims.append(Dimension(f"{key}.{name}", float(low), float(high), column))
+        if f.noise_seed:
+            dims.append(Dimension(SEED, float(f.noise_seed[0]), float(f.noise_seed[1]), integer=True))
         self.dims = dims
 
     @property
@@ -67,10 +82,22 @@ class Box:
         return [d.name for d in self.dims]
 
     def values(self, U: np.ndarray) -> np.ndarray:
-        """Points of the unit cube (rows) -> points of the box."""
+        """Points of the unit cube (rows) -> points of the box.  An integer dimension of n values cuts [0, 1]
+        into n equal parts, the k-th the k-th integer (1.0 the last): every sampler, continuous as it is,
+        proposes each seed with the same chance, and a CMA-ES or TPE step moves between neighbouring seeds."""
         low = np.array([d.low for d in self.dims])
         high = np.array([d.high for d in self.dims])
-        return low + np.asarray(U, float) * (high - low)
+        U = np.asarray(U, float)
+        V = low + U * (high - low)
+        for k, d in enumerate(self.dims):
+            if d.integer:
+                V[..., k] = np.minimum(d.low + np.floor(U[..., k] * (d.high - d.low + 1)), d.high)
+        return V
+
+    def seeds(self, V: np.ndarray) -> np.ndarray | None:
+        """The noise seed of each point (None: the box does not search it)."""
+        names = self.names
+        return None if SEED not in names else np.atleast_2d(V)[:, names.index(SEED)].astype(int)
 
     def _starts(self, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, nx = len(V), self.x_centre.size
@@ -97,8 +124,20 @@ class Box:
             else:
                 P[:, loop.param(d.column)] = V[:, k][:, None]
         x0, xhat0 = self._starts(V)
-        X0 = np.asarray(loop.start.map(len(V))(x0.T, xhat0.T, P.T)).reshape(-1, len(V)).T
+        seeds = self.seeds(V)
+        X0 = np.empty((len(V), loop.X.numel()))
+        for seed in [None] if seeds is None else np.unique(seeds):  # a start may read y_meas(0): its seed's
+            rows = slice(None) if seed is None else np.flatnonzero(seeds == seed)
+            start = loop.start if seed is None else self._seeded(int(seed)).start
+            n = len(V) if seed is None else len(rows)
+            X0[rows] = np.asarray(start.map(n)(x0[rows].T, xhat0[rows].T, P[rows].T)).reshape(-1, n).T
         return P, np.ascontiguousarray(X0)
+
+    def _seeded(self, seed: int) -> ClosedLoop:
+        """The loop with its measurement noise drawn from ``seed`` (built once)."""
+        if seed not in self._loops:
+            self._loops[seed] = build_closed_loop(with_seed(self.cfg, seed))
+        return self._loops[seed]
 
     def overrides(self, v: np.ndarray) -> list[str]:
         """The overrides under which a single run is the point ``v``'s simulation."""
@@ -110,7 +149,9 @@ class Box:
             if self.observer_box:
                 out.append(f"observer.xhat0=[{','.join(number(x) for x in xhat0[0])}]")
         for k, d in enumerate(self.dims):
-            if d.name.startswith("scale."):
+            if d.integer:
+                out.append(f"scenario.noise.seed={int(v[k])}")
+            elif d.name.startswith("scale."):
                 out.append(f"++scenario.{d.name}={number(v[k])}")
             elif d.column is not None:
                 out.append(f"{d.column}={number(v[k])}")

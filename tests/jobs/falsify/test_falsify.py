@@ -44,6 +44,8 @@ def typed(*overrides):
     ("falsify.stop=never", "falsify.stop"),
     ("falsify.backend=threads", "falsify.backend"),
     ("falsify.workers=-1", "falsify.workers"),
+    ("falsify.noise_seed=[0,4]", "falsify.noise_seed"),  # the scenario is nominal: no noise to seed
+    ("falsify.noise_seed=[4,4]", "falsify.noise_seed"),
 ])
 def test_bad_input_is_refused_by_the_config_check(override, key):
     with pytest.raises(ConfigError) as err:
@@ -265,3 +267,35 @@ def test_every_loop_that_composes_is_searched_and_its_counterexample_replays(loo
 def test_cmaes_and_tpe_draw_their_first_random_round_from_streams_of_their_own():
     cma, tpe = (samplers.sampler(m, 3, [0, 0], 4).ask(4) for m in ("cmaes", "tpe"))
     assert not np.allclose(cma, tpe)
+
+
+def test_the_noise_seed_dimension_gives_each_integer_an_equal_share_of_the_cube():
+    cfg = typed("scenario=noise", "falsify.radii=[]", "falsify.noise_seed=[3,6]")
+    box = Box(cfg, build_closed_loop(cfg), None)
+    assert box.names == ["noise.seed"]
+    V = box.values(np.array([[0.0], [0.2499], [0.25], [0.7], [0.9999], [1.0]]))
+    np.testing.assert_array_equal(box.seeds(V), [3, 3, 4, 5, 6, 6])
+    assert box.overrides(V[3]) == ["scenario.noise.seed=5"]
+
+
+@pytest.mark.slow
+def test_two_noise_seeds_give_two_robustness_values_that_replay():
+    """Each seed is a loop of its own (its noise drawn at build): the search runs each point on its seed's loop,
+    and the single run of the point's overrides has the search's robustness."""
+    from flexlab.jobs.run import simulate
+
+    overrides = [*TINY, "scenario=noise", "scenario.noise.std=0.05", "falsify.radii=[]", "falsify.noise_seed=[0,1]",
+                 "falsify.spec=[P4]", "falsify.method=[sobol]", "falsify.budget=4", "falsify.batch=2",
+                 "falsify.stop=budget"]
+    cfg = config.to_typed(config.compose(overrides))
+    loop = build_closed_loop(cfg)
+    box, engine = Box(cfg, loop, None), Engine(cfg, loop, ["P4"])
+    V = box.values(np.array([[0.2], [0.7]]))
+    rho = engine.robustness("P4", *box.inputs(V), box.seeds(V))
+    assert rho[0] != rho[1]
+    for k in range(2):
+        single = config.to_typed(config.compose([*overrides, "falsify=null", *box.overrides(V[k])]))
+        outcome = simulate.execute(single)
+        assert replay.agrees(Robustness(single, outcome.loop, "P4").of([outcome.result])[0], rho[k])
+    found = search.run(cfg).searches[0]
+    assert set(box.seeds(found.points)) == {0, 1} and len(set(found.rho)) == 2
