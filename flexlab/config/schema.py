@@ -233,8 +233,12 @@ class FalsifyConfig:
     workers: int = 0
     ray_address: Optional[str] = None
     # Counterexamples replayed as child runs (each a run folder with its report): the best of each
-    # (spec, radius, method), at most this many in all.
+    # (spec, radius), at most this many per loop.
     replays: int = 8
+    # The same searches on other loops, label -> overrides on top of the job's ({eso: [controller=eso]}),
+    # each compared with the configured loop (labelled by its controller's name): which scheme's claim is
+    # falsified first.  Empty: the configured loop only.
+    loops: Dict[str, List[str]] = field(default_factory=dict)
 
 
 @dataclass

@@ -148,6 +148,8 @@ _RULES: dict[type, list[Rule]] = {
         Rule("batch", lambda v, _: v >= 1, "must be >= 1"), Rule("threads", lambda v, _: v >= 1, "must be >= 1"),
         Rule("replays", lambda v, _: v >= 0, "must be >= 0"), one_of("backend", FALSIFY_BACKENDS),
         Rule("workers", lambda v, _: v >= 0, "must be >= 0 (0 = one per falsify.threads cores)"),
+        Rule("loops", lambda v, _: all(re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", k) and len(o) >= 1 for k, o in v.items()),
+             "each loop must be a label of letters, digits and _ with a list of at least one override"),
     ],
     S.SemiglobalConfig: [
         Rule("radii", lambda v, _: len(v) >= 1 and all(r > 0 for r in v) and len(set(v)) == len(v),

@@ -8,23 +8,44 @@ robustness, :mod:`~flexlab.jobs.falsify.replay` reruns the least-robust points a
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from flexlab.jobs.base import Job, JobKind, say
 from flexlab.runs import runfiles
 
 
+def loop_jobs(job: Job) -> dict[str, Job]:
+    """The job's loops, each as a job of its own: the configured one (labelled by its controller's name) and
+    every ``falsify.loops`` entry, its overrides after the job's; each composed and prepared (its specs and
+    box checked against its loop) before any simulation."""
+    from flexlab.jobs.falsify import search  # (as in run_falsify)
+
+    jobs = {job.cfg.controller.name: job}
+    for label, extra in job.cfg.falsify.loops.items():
+        overrides = [*job.overrides, *extra]
+        jobs[label] = dataclasses.replace(job, cfg=job.compose(overrides), overrides=overrides)
+    for each in jobs.values():
+        search.prepare(each.cfg)
+    return jobs
+
+
 def run_falsify(job: Job) -> str:
-    """Run every search, replay the counterexamples, write the job folder; its summary in one line."""
+    """Run every search on every loop, replay the counterexamples, write the job folder; its summary in one line."""
     from flexlab.jobs.falsify import replay, report, search  # matplotlib, optuna: only this job pays for them
     from flexlab.jobs.falsify.journal import Journal  # (as above: the search is imported with it)
 
-    journal = Journal(Path(job.folder), job.cfg)
-    try:
-        result = search.run(job.cfg, journal=journal)
-    finally:
-        journal.close()
-    replays = replay.run(job, result)
+    jobs = loop_jobs(job)
+    results, replays = {}, []
+    for k, (label, each) in enumerate(jobs.items()):
+        journal = Journal(Path(job.folder), each.cfg, "" if k == 0 else label)
+        try:
+            results[label] = search.run(each.cfg, journal=journal, label=label)
+        finally:
+            journal.close()
+    for label, each in jobs.items():
+        replays += replay.run(each, results[label], prefix="" if len(jobs) == 1 else f"{label}_")
+    result = search.Result.merged(results)
     report.write(job.cfg, result, replays, runfiles.RunFolder(Path(job.folder)), job.overrides)
     fragile = [r.folder for r in replays if r.fragile]
     say(f"{job.cfg.run.name}: {result.summary()}" + (f"; fragile: {', '.join(fragile)}" if fragile else ""))

@@ -1,6 +1,6 @@
 """A falsification job's record of its completed rounds, so a killed job resumes where it stopped.
 
-``rounds.jsonl`` in the job folder: a first line naming the search it records (a hash of the config
+``rounds.jsonl`` in the job folder (``rounds_<label>.jsonl`` for each of ``falsify.loops``): a first line naming the search it records (a hash of the config
 without the keys that do not change a search's points or robustness: where and on how many threads the
 simulations run, how many counterexamples are replayed, the run's name and folders), then one line per
 completed round of a search: its index in :func:`flexlab.jobs.falsify.search.cases`, its points, their
@@ -39,8 +39,9 @@ def search_key(cfg: FlexlabConfig) -> str:
 class Journal:
     """The rounds recorded in ``folder``'s journal (read when opened), and the file the next ones go to."""
 
-    def __init__(self, folder: Path, cfg: FlexlabConfig):
-        self.path, self.key = Path(folder) / NAME, search_key(cfg)
+    def __init__(self, folder: Path, cfg: FlexlabConfig, loop: str = ""):
+        self.path = Path(folder) / (NAME if not loop else NAME.replace(".", f"_{loop}.", 1))  # a loop's own file
+        self.key = search_key(cfg)
         self._rounds: dict[int, list[tuple[np.ndarray, np.ndarray, float]]] = {}
         whole = self._read()
         with self.path.open("r+b" if self.path.exists() else "wb") as f:

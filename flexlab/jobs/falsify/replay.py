@@ -81,12 +81,13 @@ def chosen(result: Result, limit: int) -> list[Search]:
     return list(best.values())[:limit]
 
 
-def run(job: Job, result: Result) -> list[Replay]:
-    """Replay the chosen searches' points as run folders under ``job.folder / replays``."""
+def run(job: Job, result: Result, prefix: str = "") -> list[Replay]:
+    """Replay the chosen searches' points as run folders under ``job.folder / replays`` (named ``prefix`` and
+    :func:`label`)."""
     specs = list(dict.fromkeys(s.spec for s in result.searches))
     replays = []
     for search in chosen(result, job.cfg.falsify.replays):
-        name = label(search, specs.index(search.spec))
+        name = prefix + label(search, specs.index(search.spec))
         overrides = replay_overrides(job.overrides, search, name)
         cfg = job.compose(overrides)
         outcome = simulate.execute(cfg)

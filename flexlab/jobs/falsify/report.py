@@ -30,7 +30,7 @@ def search_rows(result: Result) -> pd.DataFrame:
     """One row per search: what it searched, its simulations, when it falsified, its least robustness and where."""
     rows = []
     for s in result.searches:
-        rows.append({"spec": s.spec, "radius": np.nan if s.radius is None else s.radius, "method": s.method,
+        rows.append({"loop": s.loop, "spec": s.spec, "radius": np.nan if s.radius is None else s.radius, "method": s.method,
                      "repetition": s.repetition, "simulations": s.simulations,
                      "to_falsify": np.nan if s.to_falsify is None else s.to_falsify, "best_rho": s.best_rho,
                      **{f"at_{d}": float(v) for d, v in zip(s.dims, s.points[s.best])}, "wall_s": s.wall_s})
@@ -38,16 +38,39 @@ def search_rows(result: Result) -> pd.DataFrame:
 
 
 def arch_table(searches: pd.DataFrame) -> pd.DataFrame:
-    """Per (spec, radius, method): repetitions, falsification rate, mean and median simulations to falsify, least ρ."""
+    """Per (loop, spec, radius, method): repetitions, falsification rate, mean and median simulations to
+    falsify, least ρ."""
     rows = []
-    keys = ["spec", searches["radius"].fillna(-1.0), "method"]
-    for (spec, radius, method), g in searches.groupby(keys, sort=False):
+    keys = ["loop", "spec", searches["radius"].fillna(-1.0), "method"]
+    for (loop, spec, radius, method), g in searches.groupby(keys, sort=False):
         hit = g["to_falsify"].dropna()
-        rows.append({"spec": spec, "radius": np.nan if radius < 0 else radius, "method": method,
+        rows.append({"loop": loop, "spec": spec, "radius": np.nan if radius < 0 else radius, "method": method,
                      "repetitions": len(g), "falsification_rate": len(hit) / len(g),
                      "mean_sims_to_falsify": float(hit.mean()) if len(hit) else np.nan,
                      "median_sims_to_falsify": float(hit.median()) if len(hit) else np.nan,
                      "best_rho": float(g["best_rho"].min()), "simulations": int(g["simulations"].sum())})
+    return pd.DataFrame(rows)
+
+
+def first_falsified(table: pd.DataFrame) -> pd.DataFrame:
+    """Per (spec, radius), each loop's best method (the highest falsification rate, then the fewest mean
+    simulations to falsify) and the loop whose claim its best method falsified first: the highest rate,
+    then the fewest simulations (every loop tied with it; "none" when no loop's was falsified)."""
+    rows = []
+    keys = ["spec", table["radius"].fillna(-1.0)]
+    for (spec, radius), g in table.groupby(keys, sort=False):
+        best = g.assign(_miss=g["mean_sims_to_falsify"].fillna(np.inf)).sort_values(
+            ["falsification_rate", "_miss"], ascending=[False, True], kind="stable").drop_duplicates("loop")
+        row = {"spec": spec, "radius": np.nan if radius < 0 else radius}
+        for loop in dict.fromkeys(g["loop"]):
+            b = best[best["loop"] == loop].iloc[0]
+            row[loop] = (f"{b['falsification_rate']:.2g} in {_num(b['mean_sims_to_falsify'])} ({b['method']})"
+                         if b["falsification_rate"] > 0 else
+                         f"not falsified, least ρ {float(g.loc[g['loop'] == loop, 'best_rho'].min()):.4g}")
+        top = best.iloc[0]
+        tied = best[(best["falsification_rate"] == top["falsification_rate"]) & (best["_miss"] == top["_miss"])]
+        row["falsified first"] = ", ".join(tied["loop"]) if top["falsification_rate"] > 0 else "none"
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -59,27 +82,44 @@ def figure(result: Result):
     import matplotlib.pyplot as plt  # (as above)
 
     panels = list(dict.fromkeys((s.spec, s.radius) for s in result.searches))
+    loops = result.loops
     methods = list(dict.fromkeys(s.method for s in result.searches))
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
-    for ax, (spec, radius) in zip(axes[0], panels):
-        for k, method in enumerate(methods):
-            runs = [s.best_so_far() for s in result.searches if (s.spec, s.radius, s.method) == (spec, radius, method)]
-            colour = f"C{k}"
-            for r in runs:
-                ax.step(np.arange(1, len(r) + 1), np.maximum(r, -1e6), where="post", color=colour, alpha=0.25, lw=0.7)
-            n = max(len(r) for r in runs)
-            padded = np.array([np.pad(r, (0, n - len(r)), mode="edge") for r in runs])
-            ax.step(np.arange(1, n + 1), np.maximum(np.median(padded, axis=0), -1e6), where="post", color=colour,
-                    lw=1.6, label=method)
-        ax.axhline(0, color="k", lw=0.8)
-        ax.set_yscale("symlog", linthresh=1e-2)
-        title = spec if len(spec) <= 24 else spec[:21] + "..."
-        ax.set(xlabel="simulations", ylabel="least robustness so far",
-               title=title + ("" if radius is None else f", r = {radius:g}"))
-        ax.grid(alpha=0.3)
+    fig, axes = plt.subplots(len(loops), len(panels), figsize=(4.2 * len(panels), 3.4 * len(loops)), squeeze=False)
+    for row, loop in zip(axes, loops):
+        for ax, (spec, radius) in zip(row, panels):
+            for k, method in enumerate(methods):
+                runs = [s.best_so_far() for s in result.searches
+                        if (s.loop, s.spec, s.radius, s.method) == (loop, spec, radius, method)]
+                colour = f"C{k}"
+                for r in runs:
+                    ax.step(np.arange(1, len(r) + 1), np.maximum(r, -1e6), where="post", color=colour, alpha=0.25,
+                            lw=0.7)
+                n = max(len(r) for r in runs)
+                padded = np.array([np.pad(r, (0, n - len(r)), mode="edge") for r in runs])
+                ax.step(np.arange(1, n + 1), np.maximum(np.median(padded, axis=0), -1e6), where="post", color=colour,
+                        lw=1.6, label=method)
+            ax.axhline(0, color="k", lw=0.8)
+            ax.set_yscale("symlog", linthresh=1e-2)
+            title = spec if len(spec) <= 24 else spec[:21] + "..."
+            ax.set(xlabel="simulations", ylabel="least robustness so far",
+                   title=(f"{loop}: " if len(loops) > 1 else "") + title
+                   + ("" if radius is None else f", r = {radius:g}"))
+            ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     return fig, plt
+
+
+def _first_section(table: pd.DataFrame) -> list[str]:
+    first = first_falsified(table)
+    cols = list(first.columns)
+    return ["", "## Which scheme's claim is falsified first", "",
+            "The same searches (box, methods, budget, seeds) on every loop. Per spec and radius, each loop's best "
+            "method: its falsification rate in its mean simulations to falsify, or the least robustness any method "
+            "reached when none falsified; `falsified first`: the loop with the highest rate, then the fewest "
+            "simulations (several: a tie).", "",
+            md_table(cols, [tuple(_num(v) if isinstance(v, float) else v for v in r)
+                            for r in first.itertuples(index=False)])]
 
 
 def _num(x) -> str:
@@ -117,7 +157,10 @@ def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, rep
     dims = result.searches[0].dims if result.searches else []
     lines = [f"# flexlab falsification: {cfg.run.name}", "",
              f"`{cfg.controller.name}` on `{cfg.plant.name}`, scenario `{cfg.scenario.name}`, T = {cfg.sim.T:g} s "
-             f"on the {cfg.sim.dt:g}-s grid, simulated by `{result.engine}` (rtol {cfg.sim.rtol:g}).",
+             f"on the {cfg.sim.dt:g}-s grid, simulated by `{result.engine}` (rtol {cfg.sim.rtol:g})."
+             + ("" if not f.loops else " The same searches on the loops " + ", ".join(
+                 f"`{label}` ({' '.join(f'`{o}`' for o in extra)})" for label, extra in f.loops.items())
+                + " (section *Which scheme's claim is falsified first*)."),
              "", "Each search minimises a spec's robustness over the box below with at most "
              f"{f.budget} simulations ({f.batch} a round), {f.repetitions} repetitions per method "
              f"(repetition i seeded [{f.seed}, i]), stopping "
@@ -141,7 +184,8 @@ def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, rep
     if f.noise_seed:
         box.append(f"noise.seed in {f.noise_seed[0]} .. {f.noise_seed[1]} (the measurement noise's seed)")
     lines += [f"- {b}" for b in box] + ["", f"Dimensions: {', '.join(dims)}."]
-    cols = ["spec", "radius", "method", "repetitions", "falsification_rate", "mean_sims_to_falsify",
+    several = len(result.loops) > 1
+    cols = [*(["loop"] if several else []), "spec", "radius", "method", "repetitions", "falsification_rate", "mean_sims_to_falsify",
             "median_sims_to_falsify", "best_rho", "simulations"]
     lines += ["", "## Falsification per method", "",
               "Falsification rate: falsified repetitions / repetitions; simulations to falsify: up to and including "
@@ -150,6 +194,7 @@ def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, rep
               "box and budget.", "",
               md_table(cols, table[cols].itertuples(index=False)),
               "", f"Every search is a row of `{SEARCHES}` (with its least-robust point); this table is `{TABLE}`.",
+              *(_first_section(table) if several else []),
               "", f"![robustness]({runfiles.FIGURES}/{FIGURE})"]
     if replays:
         lines += ["", "## Counterexamples replayed", "",

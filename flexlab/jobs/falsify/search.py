@@ -43,6 +43,7 @@ class Search:
     rho: np.ndarray  # (simulations,)
     wall_s: float
     overrides: list[str] = field(default_factory=list)  # the least-robust point as a single run's overrides
+    loop: str = ""  # the loop searched (falsify.loops' label; the configured loop's controller name)
 
     @property
     def simulations(self) -> int:
@@ -86,6 +87,23 @@ class Result:
     def simulations(self) -> int:
         """Simulations over every search."""
         return sum(s.simulations for s in self.searches)
+
+    @property
+    def loops(self) -> list[str]:
+        """The loops searched, in the order they ran."""
+        return list(dict.fromkeys(s.loop for s in self.searches))
+
+    @classmethod
+    def merged(cls, results: dict[str, "Result"]) -> "Result":
+        """The results of several loops as one (formulas and starts keyed ``"<spec> (<loop>)"``)."""
+        if len(results) == 1:
+            return next(iter(results.values()))
+        keyed = lambda label, d: {f"{k} ({label})": v for k, v in d.items()}  # noqa: E731 - two uses below
+        return cls([s for r in results.values() for s in r.searches],
+                   {k: v for label, r in results.items() for k, v in keyed(label, r.formulas).items()},
+                   {k: v for label, r in results.items() for k, v in keyed(label, r.at_start).items()},
+                   next(iter(results.values())).engine, sum(r.build_s for r in results.values()),
+                   sum(r.wall_s for r in results.values()))
 
     def summary(self) -> str:
         """The job's console line: searches, simulations and their rate, how many falsified, the least robustness."""
@@ -173,9 +191,9 @@ def cases(cfg: FlexlabConfig) -> Iterable[tuple[str, float | None, str, int]]:
                     yield text, radius, method, rep
 
 
-def run(cfg: FlexlabConfig, progress=None, journal: Journal | None = None) -> Result:
-    """Every search of the job (``progress(search)`` after each); with a ``journal``, the rounds it holds are
-    not run again and every round run is added to it."""
+def run(cfg: FlexlabConfig, progress=None, journal: Journal | None = None, label: str = "") -> Result:
+    """Every search of the job (``progress(search)`` after each) on its loop (labelled ``label``); with a
+    ``journal``, the rounds it holds are not run again and every round run is added to it."""
     f = cfg.falsify
     start = time.perf_counter()
     loop, specs, boxes = prepare(cfg)
@@ -199,7 +217,7 @@ def run(cfg: FlexlabConfig, progress=None, journal: Journal | None = None) -> Re
             points, rho = search(engine, text, boxes[radius], method, seed, f.budget, f.batch, f.stop == "first",
                                  done=[(V, values) for V, values, _ in done], on_round=on_round)
             found = Search(text, radius, method, rep, seed, boxes[radius].names, points, rho,
-                           time.perf_counter() - began)
+                           time.perf_counter() - began, loop=label)
             found.overrides = boxes[radius].overrides(points[found.best])
             searches.append(found)
             if progress is not None:

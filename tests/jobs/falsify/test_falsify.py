@@ -13,7 +13,7 @@ import pytest
 
 from flexlab import config
 from flexlab.claims.run_claims import claim_specs, signal_names
-from flexlab.jobs.falsify import replay, samplers, search
+from flexlab.jobs.falsify import replay, report, samplers, search
 from flexlab.jobs.falsify.engine import Engine
 from flexlab.jobs.falsify.robustness import Robustness
 from flexlab.jobs.falsify.report import arch_table, search_rows
@@ -299,3 +299,18 @@ def test_two_noise_seeds_give_two_robustness_values_that_replay():
         assert replay.agrees(Robustness(single, outcome.loop, "P4").of([outcome.result])[0], rho[k])
     found = search.run(cfg).searches[0]
     assert set(box.seeds(found.points)) == {0, 1} and len(set(found.rho)) == 2
+
+
+def test_the_loop_whose_claim_is_falsified_first_has_the_highest_rate_then_the_fewest_simulations():
+    def found(loop, method, rep, rho):
+        return search.Search("P4", 0.2, method, rep, [0, rep], ["x0[1]"], np.zeros((len(rho), 1)), np.array(rho),
+                             0.0, loop=loop)
+
+    result = search.Result([found("nn_dsc", "uniform", 0, [0.5, 0.4, 0.3]), found("nn_dsc", "cmaes", 0, [0.2, 0.1]),
+                            found("eso", "uniform", 0, [0.3, -0.1]), found("eso", "cmaes", 0, [0.2, 0.1, -0.2]),
+                            found("backstepping", "uniform", 0, [0.1, -0.3]),
+                            found("backstepping", "cmaes", 0, [1.0])], {}, {}, "bdf", 0.0, 1.0)
+    first = report.first_falsified(arch_table(search_rows(result))).iloc[0]
+    assert list(first.index) == ["spec", "radius", "nn_dsc", "eso", "backstepping", "falsified first"]
+    assert first["nn_dsc"] == "not falsified, least ρ 0.1" and first["eso"] == "1 in 2 (uniform)"
+    assert first["falsified first"] == "eso, backstepping"  # both in 2 simulations: a tie
