@@ -23,7 +23,7 @@ for a in tau rbf nn gains adaptation observer controllers; do
   checked -m +experiment=ablate_$a                                               # reports/ablations/<a>
 done
 run +experiment=montecarlo                                                   # reports/montecarlo
-run +experiment=falsify sim.crosscheck=cvodes                                # reports/falsification (replays cross-checked by CVODES)
+run +experiment=falsify_schemes sim.crosscheck=cvodes                        # reports/falsification (NN-DSC, ESO, backstepping; replays cross-checked by CVODES)
 run +experiment=semiglobal                                                   # reports/semiglobal
 fair=$(mktemp -d)/fair_comparison
 checked +experiment=fair_comparison hydra.run.dir=$fair                      # reports/fair_comparison

@@ -36,6 +36,7 @@ SMALLER = {
     "montecarlo": ["montecarlo.samples=2", "montecarlo.workers=1"],
     "montecarlo_params": ["montecarlo.samples=2", "montecarlo.workers=1"],
     "tune": ["tune.trials=2", "tune.startup_trials=1"],
+    "falsify_schemes": ["falsify.repetitions=1", "falsify.method=[uniform,cmaes]", "falsify.budget=20"],
     "fair_comparison": ["fair.cases=[{label: paper, experiment: baselines, budgets: [15.5], "
                         "overrides: ['comparison.mismatch=[0.2]']}]", "fair.trials=2", "fair.startup_trials=1"],
 }

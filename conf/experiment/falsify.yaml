@@ -3,9 +3,7 @@
 # r = 0.2 and 0.5 of the configured start) for starts that violate the paper's P3 and P4, with every
 # sampler on the same budget, 10 seeded repetitions each.  The compiled BDF runs the simulations (the
 # batch engine's fastest route for this loop); as in montecarlo, a run the solver gives up on ends soon.
-# Each (spec, radius) has its least-robust point replayed as a single run in the job's folder.  The same
-# searches run on the ESO loop and on backstepping with the Luenberger observer (falsify.loops): the report
-# says which scheme's claim is falsified first.
+# Each (spec, radius) has its least-robust point replayed as a single run in the job's folder.
 #   python -m flexlab +experiment=falsify
 #   python -m flexlab +experiment=falsify falsify.spec=[P4] falsify.method=[cmaes] falsify.budget=50
 defaults:
@@ -31,6 +29,3 @@ falsify:
   radii: [0.2, 0.5]
   box: plant
   batch: 10        # simulations per round: CMA-ES and TPE adapt between rounds
-  loops:
-    eso: [controller=eso]
-    backstepping_observer: [controller=backstepping, controller.feedback=observer]
