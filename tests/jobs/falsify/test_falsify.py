@@ -314,3 +314,20 @@ def test_the_loop_whose_claim_is_falsified_first_has_the_highest_rate_then_the_f
     assert list(first.index) == ["spec", "radius", "nn_dsc", "eso", "backstepping", "falsified first"]
     assert first["nn_dsc"] == "not falsified, least ρ 0.1" and first["eso"] == "1 in 2 (uniform)"
     assert first["falsified first"] == "eso, backstepping"  # both in 2 simulations: a tie
+
+
+@pytest.mark.slow
+def test_the_same_searches_run_on_other_loops_and_their_counterexamples_replay(tmp_path):
+    done = run_flexlab(*TINY, "falsify.spec=[P4]", "falsify.method=[uniform]", "falsify.radii=[0.2]",
+                       '+falsify.loops={eso:["controller=eso"]}', run_dir=tmp_path / "job", timeout=600)
+    assert done.returncode == 0, done.stderr
+    job = tmp_path / "job"
+    table = pd.read_csv(job / "falsification.csv")
+    assert list(table["loop"]) == ["nn_dsc", "eso"]
+    metrics = json.loads((job / "metrics.json").read_text())
+    assert [r["folder"] for r in metrics["replays"]] == ["replays/nn_dsc_P4_r0.2", "replays/eso_P4_r0.2"]
+    for entry in metrics["replays"]:
+        assert replay.agrees(entry["rho"], entry["rho_search"])
+    assert "controller=eso" in metrics["replays"][1]["command"]
+    assert "## Which scheme's claim is falsified first" in (job / "report.md").read_text()
+    assert (job / "rounds_eso.jsonl").exists()
