@@ -47,6 +47,8 @@ def run_falsify(job: Job) -> str:
         replays += replay.run(each, results[label], prefix="" if len(jobs) == 1 else f"{label}_")
     result = search.Result.merged(results)
     report.write(job.cfg, result, replays, runfiles.RunFolder(Path(job.folder)), job.overrides)
+    for k, (label, each) in enumerate(jobs.items()):  # complete: searches.csv holds what a report needs
+        Journal.remove(Path(job.folder), "" if k == 0 else label)
     fragile = [r.folder for r in replays if r.fragile]
     say(f"{job.cfg.run.name}: {result.summary()}" + (f"; fragile: {', '.join(fragile)}" if fragile else ""))
     return "ok"

@@ -9,7 +9,8 @@ and flushed when its round completes; a job killed while writing one leaves a to
 dropped.  Rerun in the same folder, the job reads the rounds back (:meth:`Journal.rounds`) and the search
 continues from them (:func:`flexlab.jobs.falsify.search.search`): the samplers are seeded, the simulations
 deterministic, so the result is the uninterrupted job's.  A journal of another search is refused with one
-line naming it (exit 2), before any simulation.
+line naming it (exit 2), before any simulation.  A complete job removes its journals (``searches.csv`` has
+every search's result; the journal has every point, too many to publish).
 """
 
 from __future__ import annotations
@@ -40,8 +41,7 @@ class Journal:
     """The rounds recorded in ``folder``'s journal (read when opened), and the file the next ones go to."""
 
     def __init__(self, folder: Path, cfg: FlexlabConfig, loop: str = ""):
-        self.path = Path(folder) / (NAME if not loop else NAME.replace(".", f"_{loop}.", 1))  # a loop's own file
-        self.key = search_key(cfg)
+        self.path, self.key = self.file(folder, loop), search_key(cfg)
         self._rounds: dict[int, list[tuple[np.ndarray, np.ndarray, float]]] = {}
         whole = self._read()
         with self.path.open("r+b" if self.path.exists() else "wb") as f:
@@ -74,6 +74,16 @@ class Journal:
             whole += len(line) + 1
         return whole
 
+    @staticmethod
+    def file(folder: Path, loop: str = "") -> Path:
+        """The journal of the job in ``folder`` (of its loop ``loop``: a file of its own)."""
+        return Path(folder) / (NAME if not loop else NAME.replace(".", f"_{loop}.", 1))
+
+    @classmethod
+    def remove(cls, folder: Path, loop: str = "") -> None:
+        """Remove the journal once the job is complete (its every point would make a published report heavy)."""
+        cls.file(folder, loop).unlink(missing_ok=True)
+
     def rounds(self, index: int) -> list[tuple[np.ndarray, np.ndarray, float]]:
         """Search ``index``'s recorded rounds: (points, robustness, seconds) each, in the order they ran."""
         return list(self._rounds.get(index, []))
@@ -90,5 +100,5 @@ class Journal:
         self._file.flush()  # in the kernel's hands: a killed process loses nothing written
 
     def close(self) -> None:
-        """Close the file (the journal stays: the job folder keeps the record of its rounds)."""
+        """Close the file (the journal stays until the job is complete: :meth:`remove`)."""
         self._file.close()

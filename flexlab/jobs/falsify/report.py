@@ -202,12 +202,13 @@ def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, rep
                   "report) by the command below; `rho` is the replay's robustness, `rho_search` the search's."
                   + (f" `{replays[0].crosscheck}` replays each at tolerances 100 x tighter: *fragile* when the sign "
                      "changes." if replays[0].crosscheck else ""), ""]
-        rows = [(r.search.spec if len(r.search.spec) <= 24 else r.search.spec[:21] + "...",
+        rows = [(*([r.search.loop] if several else []),
+                 r.search.spec if len(r.search.spec) <= 24 else r.search.spec[:21] + "...",
                  _num(r.search.radius), r.search.method, _num(r.search.best_rho), _num(r.rho),
                  _num(r.rho_crosscheck), {None: "—", True: "**fragile**", False: "no"}[r.fragile],
                  f"[{r.folder}]({r.folder}/report.md)") for r in replays]
-        lines += [md_table(["spec", "radius", "method", "rho_search", "rho", "rho_crosscheck", "fragile", "folder"],
-                           rows)]
+        lines += [md_table([*(["loop"] if several else []), "spec", "radius", "method", "rho_search", "rho",
+                            "rho_crosscheck", "fragile", "folder"], rows)]
         for r in replays:
             lines += ["", f"`{r.folder}`:", "", "```", r.command, "```"]
     lines += ["", f"{result.simulations} simulations in {result.wall_s:.1f} s "

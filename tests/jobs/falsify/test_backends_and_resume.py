@@ -61,15 +61,15 @@ def test_a_job_killed_mid_search_resumes_to_the_uninterrupted_result(tmp_path):
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     done = run_flexlab(*TINY, run_dir=whole, timeout=600)
     assert done.returncode == 0, done.stderr
-    announce = tmp_path / "paused"
-    proc = start_paused([*TINY, f"hydra.run.dir={killed}"], ROOT, "round:1:4", announce)
-    wait_paused(proc, announce)
-    kill_group(proc)  # SIGKILL after the first round of the second search (the CMA-ES one)
-    lines = (killed / ROUNDS).read_text().splitlines()
-    assert [json.loads(line).get("index") for line in lines[1:]] == [0, 1]  # uniform's stream, cmaes' 1st round
+    assert not (whole / ROUNDS).exists()  # a complete job's journal goes
+    for k, stage in enumerate(["round:1:4", "round:1:8"]):  # SIGKILL after the CMA-ES search's 1st round, then 2nd
+        announce = tmp_path / f"paused{k}"
+        proc = start_paused([*TINY, f"hydra.run.dir={killed}"], ROOT, stage, announce)
+        wait_paused(proc, announce)
+        kill_group(proc)
+        indices = [json.loads(line).get("index") for line in (killed / ROUNDS).read_text().splitlines()[1:]]
+        assert indices == [0, 1] if k == 0 else [0, 1, 1]  # the rerun ran no round on record again
     done = run_flexlab(*TINY, run_dir=killed, timeout=600)
     assert done.returncode == 0, done.stderr
     a, b = (pd.read_csv(folder / "searches.csv").drop(columns="wall_s") for folder in (whole, killed))
     pd.testing.assert_frame_equal(a, b)
-    resumed = [json.loads(line).get("index") for line in (killed / ROUNDS).read_text().splitlines()[1:]]
-    assert resumed == [0, 1, 1, 2, 3, 3]  # nothing run twice: the rounds on record were not run again
