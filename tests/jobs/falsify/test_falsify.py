@@ -330,4 +330,4 @@ def test_the_same_searches_run_on_other_loops_and_their_counterexamples_replay(t
         assert replay.agrees(entry["rho"], entry["rho_search"])
     assert "controller=eso" in metrics["replays"][1]["command"]
     assert "## Which scheme's claim is falsified first" in (job / "report.md").read_text()
-    assert (job / "rounds_eso.jsonl").exists()
+    assert not (job / "rounds_eso.jsonl").exists()  # each loop had its journal, removed once complete
