@@ -1,9 +1,10 @@
 """The falsification job's samplers: each proposes points of the unit cube and is told their robustness.
 
 ``uniform`` draws independent uniform points (the Monte Carlo job's sampler), ``sobol`` a scrambled Sobol
-sequence (scipy.stats.qmc: fills the cube more evenly than random points), ``cmaes`` and ``tpe`` are
-Optuna's CMA-ES (through the ``cmaes`` package) and tree-structured Parzen estimator, which move towards
-the points of low robustness they have been told about.  The box maps the cube to the search space
+sequence (scipy.stats.qmc: fills the cube more evenly than random points), ``cmaes`` is CMA-ES (the
+``cmaes`` package Optuna's CMA-ES sampler runs, called directly: Optuna reads every trial back from its
+storage for each point it proposes, which cost more than a simulation) and ``tpe`` Optuna's
+tree-structured Parzen estimator; both move towards the points of low robustness they have been told about.  The box maps the cube to the search space
 (:class:`flexlab.jobs.falsify.space.Box`), so every sampler sees the same problem.
 """
 
@@ -17,7 +18,7 @@ import numpy as np
 # What an optimiser is told for a robustness of -inf (a run whose state became non-finite): the ranking
 # is what counts, and a finite number keeps CMA-ES's mean and step size finite.
 FLOOR = -1e12
-KINDS = ("cmaes", "tpe")  # the Optuna samplers
+KINDS = ("cmaes", "tpe")  # the adaptive samplers (each its own stream of seeds)
 
 
 class Uniform:
@@ -53,26 +54,50 @@ class Sobol(Uniform):
             return self.engine.random(n)
 
 
-class OptunaSampler:
-    """An Optuna sampler in ask-and-tell form over the unit cube (coordinates u0, u1, ...): a round's points
+class CmaEs:
+    """CMA-ES (the ``cmaes`` package, as Optuna's CMA-ES sampler runs it, without Optuna's per-trial storage):
+    a Gaussian search distribution started at the cube's centre with step 1/6 of its side, moved by every
+    ``population`` points told (``falsify.batch``, at least 2; a run without robustness told as the worst)."""
+
+    adaptive = True
+
+    def __init__(self, dim: int, seed, batch: int):
+        from cmaes import CMA  # only a CMA-ES search pays for the import
+
+        seed = int(np.random.default_rng([*np.atleast_1d(seed).tolist(), KINDS.index("cmaes")]).integers(2**31))
+        self.population = max(batch, 2)
+        self.cma = CMA(mean=np.full(dim, 0.5), sigma=1 / 6, bounds=np.tile([0.0, 1.0], (dim, 1)), seed=seed,
+                       population_size=self.population)
+        self.told: list[tuple[np.ndarray, float]] = []
+
+    def ask(self, n: int) -> np.ndarray:
+        """``n`` points of the current distribution, one a row."""
+        return np.array([self.cma.ask() for _ in range(n)])
+
+    def tell(self, U: np.ndarray, rho: np.ndarray) -> None:
+        """The points' robustness; every ``population`` told move the distribution."""
+        self.told += [(u, -FLOOR if math.isnan(v) else float(min(max(v, FLOOR), -FLOOR))) for u, v in zip(U, rho)]
+        while len(self.told) >= self.population:
+            self.cma.tell(self.told[:self.population])
+            self.told = self.told[self.population:]
+
+
+class Tpe:
+    """Optuna's TPE in ask-and-tell form over the unit cube (coordinates u0, u1, ...): a round's points
     depend on the robustness told of the rounds before (``adaptive``)."""
 
     adaptive = True
 
-    def __init__(self, dim: int, seed, batch: int, kind: str):
-        import optuna  # slow to import: only a CMA-ES or TPE search pays for it
+    def __init__(self, dim: int, seed, batch: int):
+        import optuna  # slow to import: only a TPE search pays for it
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)
-        # Each method's own stream: the first round of both is random, and must not be the same round.
-        seed = int(np.random.default_rng([*np.atleast_1d(seed).tolist(), KINDS.index(kind)]).integers(2**31))
+        # Each method's own stream (the first round of TPE is random, and must not be CMA-ES's points).
+        seed = int(np.random.default_rng([*np.atleast_1d(seed).tolist(), KINDS.index("tpe")]).integers(2**31))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            if kind == "cmaes":  # one generation per round: a round's points are its population
-                sampler = optuna.samplers.CmaEsSampler(seed=seed, popsize=max(batch, 2),
-                                                       warn_independent_sampling=False)
-            else:  # a round's points are asked before any is told: the liar keeps them apart
-                sampler = optuna.samplers.TPESampler(seed=seed, constant_liar=True,
-                                                     n_startup_trials=min(10, max(batch, 2)))
+            # a round's points are asked before any is told: the liar keeps them apart
+            sampler = optuna.samplers.TPESampler(seed=seed, constant_liar=True, n_startup_trials=min(10, max(batch, 2)))
         self.optuna, self.dim = optuna, dim
         self.study = optuna.create_study(sampler=sampler, direction="minimize")
         self.space = {f"u{i}": optuna.distributions.FloatDistribution(0.0, 1.0) for i in range(dim)}
@@ -101,4 +126,6 @@ def sampler(method: str, dim: int, seed, batch: int):
         return Uniform(dim, seed, batch)
     if method == "sobol":
         return Sobol(dim, seed, batch)
-    return OptunaSampler(dim, seed, batch, method)
+    if method == "cmaes":
+        return CmaEs(dim, seed, batch)
+    return Tpe(dim, seed, batch)
