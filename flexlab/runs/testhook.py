@@ -8,8 +8,8 @@ until it is killed, so the test kills it exactly at that point.  Stages:
 renamed, ``wrote:<file name>`` after it is renamed into place and
 ``row:<table name>`` after a row is streamed (:mod:`flexlab.runs.runfiles`), ``trial:<k>`` inside a tuning
 search's trial k, its gains drawn and not yet run (:mod:`flexlab.jobs.tune.search`), ``round:<i>:<n>`` after
-a falsification job recorded search i's rounds up to its n-th simulation (:mod:`flexlab.jobs.falsify.journal`).  With the variable unset
-(always, outside tests) :func:`reached` returns at once.
+a falsification job recorded search i's rounds up to its n-th simulation (:mod:`flexlab.jobs.falsify.journal`).
+With the variable unset (always, outside tests) :func:`reached` returns at once.
 """
 
 from __future__ import annotations

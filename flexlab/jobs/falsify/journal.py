@@ -1,11 +1,12 @@
 """A falsification job's record of its completed rounds, so a killed job resumes where it stopped.
 
-``rounds.jsonl`` in the job folder (``rounds_<label>.jsonl`` for each of ``falsify.loops``): a first line naming the search it records (a hash of the config
-without the keys that do not change a search's points or robustness: where and on how many threads the
-simulations run, how many counterexamples are replayed, the run's name and folders), then one line per
-completed round of a search: its index in :func:`flexlab.jobs.falsify.search.cases`, its points, their
-robustness (floats as JSON writes them, which read back to the same floats) and the seconds it took.  A line is written whole
-and flushed when its round completes; a job killed while writing one leaves a torn last line, which is
+``rounds.jsonl`` in the job folder (``rounds_<label>.jsonl`` for each of ``falsify.loops``): a first line
+naming the search it records (a hash of the config without the keys that do not change a search's points
+or robustness: where and on how many threads the simulations run, how many counterexamples are replayed,
+the run's name and folders), then one line per completed round of a search: its index in
+:func:`flexlab.jobs.falsify.search.cases`, its points, their robustness (floats as JSON writes them, which
+read back to the same floats) and the seconds it took.  A line is written whole and flushed when its round
+completes; a job killed while writing one leaves a torn last line, which is
 dropped.  Rerun in the same folder, the job reads the rounds back (:meth:`Journal.rounds`) and the search
 continues from them (:func:`flexlab.jobs.falsify.search.search`): the samplers are seeded, the simulations
 deterministic, so the result is the uninterrupted job's.  A journal of another search is refused with one

@@ -30,8 +30,8 @@ def search_rows(result: Result) -> pd.DataFrame:
     """One row per search: what it searched, its simulations, when it falsified, its least robustness and where."""
     rows = []
     for s in result.searches:
-        rows.append({"loop": s.loop, "spec": s.spec, "radius": np.nan if s.radius is None else s.radius, "method": s.method,
-                     "repetition": s.repetition, "simulations": s.simulations,
+        rows.append({"loop": s.loop, "spec": s.spec, "radius": np.nan if s.radius is None else s.radius,
+                     "method": s.method, "repetition": s.repetition, "simulations": s.simulations,
                      "to_falsify": np.nan if s.to_falsify is None else s.to_falsify, "best_rho": s.best_rho,
                      **{f"at_{d}": float(v) for d, v in zip(s.dims, s.points[s.best])}, "wall_s": s.wall_s})
     return pd.DataFrame(rows)
@@ -185,8 +185,8 @@ def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, rep
         box.append(f"noise.seed in {f.noise_seed[0]} .. {f.noise_seed[1]} (the measurement noise's seed)")
     lines += [f"- {b}" for b in box] + ["", f"Dimensions: {', '.join(dims)}."]
     several = len(result.loops) > 1
-    cols = [*(["loop"] if several else []), "spec", "radius", "method", "repetitions", "falsification_rate", "mean_sims_to_falsify",
-            "median_sims_to_falsify", "best_rho", "simulations"]
+    cols = [*(["loop"] if several else []), "spec", "radius", "method", "repetitions", "falsification_rate",
+            "mean_sims_to_falsify", "median_sims_to_falsify", "best_rho", "simulations"]
     lines += ["", "## Falsification per method", "",
               "Falsification rate: falsified repetitions / repetitions; simulations to falsify: up to and including "
               "the first with robustness < 0, over the falsified repetitions (— when none was); best_rho: the least "

@@ -4,8 +4,9 @@
 sequence (scipy.stats.qmc: fills the cube more evenly than random points), ``cmaes`` is CMA-ES (the
 ``cmaes`` package Optuna's CMA-ES sampler runs, called directly: Optuna reads every trial back from its
 storage for each point it proposes, which cost more than a simulation) and ``tpe`` Optuna's
-tree-structured Parzen estimator; both move towards the points of low robustness they have been told about.  The box maps the cube to the search space
-(:class:`flexlab.jobs.falsify.space.Box`), so every sampler sees the same problem.
+tree-structured Parzen estimator; both move towards the points of low robustness they have been told
+about.  The box maps the cube to the search space (:class:`flexlab.jobs.falsify.space.Box`), so every
+sampler sees the same problem.
 """
 
 from __future__ import annotations
