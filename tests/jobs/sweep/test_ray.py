@@ -1,4 +1,4 @@
-"""Sweeps and the Monte Carlo job on Ray: flexlab's Ray launcher on a local instance and on a cluster by address.
+"""Sweeps, the Monte Carlo job and a falsification search on Ray: flexlab's Ray launcher on a local instance and on a cluster by address.
 
 The cluster is one ``ray start --head`` on loopback for the module (tests/support/ray_head.py, ~15 s to
 start), reached by address as a user reaches theirs: ``hydra/launcher=ray_cluster
@@ -136,3 +136,14 @@ def test_a_cluster_address_where_nothing_answers_is_refused_at_once(tmp_path):
     address = f"127.0.0.1:{free_port()}"  # a loopback port nothing listens on
     line = refused(tmp_path, "hydra/launcher=ray_cluster", f"hydra.launcher.ray.init.address={address}", *TINY)
     assert f"hydra.launcher.ray.init.address = '{address}'" in line and "no Ray cluster could be reached" in line
+
+
+def test_a_falsification_search_on_the_cluster_is_the_serial_one(tmp_path, cluster):
+    job = ["+experiment=falsify", "sim.T=2", "metrics.final_window_s=1", "run.publish_dir=null", "falsify.budget=6",
+           "falsify.repetitions=1", "falsify.batch=3", "falsify.radii=[0.5]", "falsify.spec=[P4]",
+           "falsify.method=[sobol,cmaes]", "falsify.stop=budget", "falsify.replays=0", "run.figures=false"]
+    on_loopback(*job, f"hydra.run.dir={tmp_path / 'serial'}", cwd=tmp_path)
+    on_loopback(*job, "falsify.backend=ray", f"falsify.ray_address={cluster}", "falsify.threads=1",
+                f"hydra.run.dir={tmp_path / 'ray'}", cwd=tmp_path)
+    serial, ray = (pd.read_csv(tmp_path / name / runfiles.SEARCHES).drop(columns="wall_s") for name in ("serial", "ray"))
+    pd.testing.assert_frame_equal(serial, ray)
