@@ -1,4 +1,5 @@
-"""Sweeps, the Monte Carlo job and a falsification search on Ray: flexlab's Ray launcher on a local instance and on a cluster by address.
+"""On Ray: sweeps (flexlab's launcher, on a local instance and a cluster by address), the Monte Carlo job and a
+falsification search.
 
 The cluster is one ``ray start --head`` on loopback for the module (tests/support/ray_head.py, ~15 s to
 start), reached by address as a user reaches theirs: ``hydra/launcher=ray_cluster
