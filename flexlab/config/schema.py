@@ -220,12 +220,25 @@ class FalsifyConfig:
     # (needs scenario=disturbance), and of the reference's, {amplitude: [0.5, 1.5], omega: [0.5, 2]}.
     disturbance: Dict[str, List[float]] = field(default_factory=dict)
     reference: Dict[str, List[float]] = field(default_factory=dict)
+    # Seeds of the scenario's measurement noise, [low, high] (integers, both included; needs scenario=noise):
+    # each seed is a noise signal of its own.  Empty: the configured seed.
+    noise_seed: List[int] = field(default_factory=list)
     # Simulations per round: a sampler proposes this many, the batch engine runs them on `threads` threads.
     batch: int = 32
     threads: int = 2
+    # Where the simulations run: "serial" (this process), "processes" (local worker processes, each with
+    # `threads` threads) or "ray" (Ray tasks, at `ray_address` as montecarlo.ray_address); every backend
+    # gives the same search.  `workers`: processes or Ray tasks at once, 0 = one per `threads` cores.
+    backend: str = "serial"
+    workers: int = 0
+    ray_address: Optional[str] = None
     # Counterexamples replayed as child runs (each a run folder with its report): the best of each
-    # (spec, radius, method), at most this many in all.
+    # (spec, radius), at most this many per loop.
     replays: int = 8
+    # The same searches on other loops, label -> overrides on top of the job's ({eso: [controller=eso]}),
+    # each compared with the configured loop (labelled by its controller's name): which scheme's claim is
+    # falsified first.  Empty: the configured loop only.
+    loops: Dict[str, List[str]] = field(default_factory=dict)
 
 
 @dataclass

@@ -19,7 +19,8 @@ from typing import Sequence
 
 from flexlab.claims.crosscheck import crosscheck_sim
 from flexlab.jobs.base import Job
-from flexlab.jobs.falsify.search import USER_SPEC, Result, Robustness, Search
+from flexlab.jobs.falsify.robustness import USER_SPEC, Robustness
+from flexlab.jobs.falsify.search import Result, Search
 from flexlab.jobs.run import simulate
 from flexlab.runs import runfiles
 from flexlab.sim.integrate import Simulator
@@ -80,12 +81,13 @@ def chosen(result: Result, limit: int) -> list[Search]:
     return list(best.values())[:limit]
 
 
-def run(job: Job, result: Result) -> list[Replay]:
-    """Replay the chosen searches' points as run folders under ``job.folder / replays``."""
+def run(job: Job, result: Result, prefix: str = "") -> list[Replay]:
+    """Replay the chosen searches' points as run folders under ``job.folder / replays`` (named ``prefix`` and
+    :func:`label`)."""
     specs = list(dict.fromkeys(s.spec for s in result.searches))
     replays = []
     for search in chosen(result, job.cfg.falsify.replays):
-        name = label(search, specs.index(search.spec))
+        name = prefix + label(search, specs.index(search.spec))
         overrides = replay_overrides(job.overrides, search, name)
         cfg = job.compose(overrides)
         outcome = simulate.execute(cfg)

@@ -13,7 +13,9 @@ import pytest
 
 from flexlab import config
 from flexlab.claims.run_claims import claim_specs, signal_names
-from flexlab.jobs.falsify import replay, samplers, search
+from flexlab.jobs.falsify import replay, report, samplers, search
+from flexlab.jobs.falsify.engine import Engine
+from flexlab.jobs.falsify.robustness import Robustness
 from flexlab.jobs.falsify.report import arch_table, search_rows
 from flexlab.jobs.falsify.space import Box
 from flexlab.registry.rules import ConfigError
@@ -40,6 +42,10 @@ def typed(*overrides):
     ("+falsify.reference={amplitude:[1.0,1.0]}", "falsify.reference"),
     ("+falsify.scale={K:[0.8,1.2]}", "falsify.scale"),  # the scenario is nominal: no scales to vary
     ("falsify.stop=never", "falsify.stop"),
+    ("falsify.backend=threads", "falsify.backend"),
+    ("falsify.workers=-1", "falsify.workers"),
+    ("falsify.noise_seed=[0,4]", "falsify.noise_seed"),  # the scenario is nominal: no noise to seed
+    ("falsify.noise_seed=[4,4]", "falsify.noise_seed"),
 ])
 def test_bad_input_is_refused_by_the_config_check(override, key):
     with pytest.raises(ConfigError) as err:
@@ -123,21 +129,45 @@ def test_batched_robustness_is_each_runs_claim_robustness(paper_runs, spec):
     """One (trajectories, signals, samples) evaluation with ragged lengths = the claim's robustness run by run."""
     cfg, loop, results = paper_runs
     assert {r.status.value for r in results} == {"ok", "diverged"}
-    rho = search.Robustness(cfg, loop, spec).of(results)
+    rho = Robustness(cfg, loop, spec).of(results)
     one = claim_specs(cfg, loop.layout, signal_names(results[0]))[spec]
     np.testing.assert_array_equal(rho, [one.robustness(r) for r in results])
 
 
 def test_a_search_stops_at_the_first_falsifying_round_or_runs_its_budget(paper_runs):
     cfg, loop, _ = paper_runs
-    batch = Batch(loop, cfg, engine=cfg.sim.integrator, workers=2, block=4)
-    box, rho = Box(cfg, loop, 3.0), search.Robustness(cfg, loop, "P3")
-    points, first = search.search(batch, box, rho, "uniform", [0, 0], 12, 3, stop_first=True)
+    engine = Engine(cfg, loop, ["P3"])
+    assert engine.local.batch.loop.signal_names == ["u"]  # the one signal P3 reads that is no state
+    box = Box(cfg, loop, 3.0)
+    points, first = search.search(engine, "P3", box, "uniform", [0, 0], 12, 3, stop_first=True)
     assert (first[-3:] < 0).any() and not (first[:-3] < 0).any() and len(first) < 12
-    points_all, every = search.search(batch, box, rho, "uniform", [0, 0], 12, 3, stop_first=False)
+    points_all, every = search.search(engine, "P3", box, "uniform", [0, 0], 12, 3, stop_first=False)
     assert len(every) == 12
     np.testing.assert_array_equal(every[:len(first)], first)  # the same seed proposes the same points
-    np.testing.assert_array_equal(rho.of(list(batch.results(*box.inputs(points_all)))), every)
+    batch = Batch(loop, cfg, engine=cfg.sim.integrator, workers=2, block=4)  # every signal logged: the same ρ
+    np.testing.assert_array_equal(Robustness(cfg, loop, "P3").of(batch.results(*box.inputs(points_all))),
+                                  every)
+
+
+@pytest.mark.parametrize("stop_first", [True, False])
+def test_a_streamed_search_is_the_search_asked_round_by_round(paper_runs, monkeypatch, stop_first):
+    """Uniform points go to the engine as one stream; the search they make is the one asked a round at a time
+    (an adaptive sampler's way), cut after the round of the first falsification."""
+    cfg, loop, _ = paper_runs
+    engine, box = Engine(cfg, loop, ["P4"]), Box(cfg, loop, 0.5)
+    streamed = search.search(engine, "P4", box, "uniform", [0, 3], 14, 4, stop_first)
+    monkeypatch.setattr(samplers.Uniform, "adaptive", True)
+    rounds = search.search(engine, "P4", box, "uniform", [0, 3], 14, 4, stop_first)
+    for a, b in zip(streamed, rounds):
+        np.testing.assert_array_equal(a, b)
+    assert len(streamed[1]) == (14 if not stop_first else 4 * -(-(np.flatnonzero(streamed[1] < 0)[0] + 1) // 4))
+
+
+@pytest.mark.parametrize("method", ["uniform", "sobol"])
+def test_non_adaptive_samplers_propose_the_same_points_asked_at_once_or_in_rounds(method):
+    whole = samplers.sampler(method, 3, [0, 1], 4).ask(12)
+    s = samplers.sampler(method, 3, [0, 1], 4)
+    np.testing.assert_array_equal(whole, np.concatenate([s.ask(4), s.ask(5), s.ask(3)]))
 
 
 def test_the_arch_table_counts_falsified_repetitions_and_their_simulations():
@@ -230,10 +260,74 @@ def test_every_loop_that_composes_is_searched_and_its_counterexample_replays(loo
     for s in result.searches[::2]:
         single = config.to_typed(config.compose([*overrides, "falsify=null", *s.overrides]))
         outcome = simulate.execute(single)
-        rho = search.Robustness(single, outcome.loop, s.spec).of([outcome.result])[0]
+        rho = Robustness(single, outcome.loop, s.spec).of([outcome.result])[0]
         assert replay.agrees(rho, s.best_rho), (s.spec, rho, s.best_rho)
 
 
 def test_cmaes_and_tpe_draw_their_first_random_round_from_streams_of_their_own():
     cma, tpe = (samplers.sampler(m, 3, [0, 0], 4).ask(4) for m in ("cmaes", "tpe"))
     assert not np.allclose(cma, tpe)
+
+
+def test_the_noise_seed_dimension_gives_each_integer_an_equal_share_of_the_cube():
+    cfg = typed("scenario=noise", "falsify.radii=[]", "falsify.noise_seed=[3,6]")
+    box = Box(cfg, build_closed_loop(cfg), None)
+    assert box.names == ["noise.seed"]
+    V = box.values(np.array([[0.0], [0.2499], [0.25], [0.7], [0.9999], [1.0]]))
+    np.testing.assert_array_equal(box.seeds(V), [3, 3, 4, 5, 6, 6])
+    assert box.overrides(V[3]) == ["scenario.noise.seed=5"]
+
+
+@pytest.mark.slow
+def test_two_noise_seeds_give_two_robustness_values_that_replay():
+    """Each seed is a loop of its own (its noise drawn at build): the search runs each point on its seed's loop,
+    and the single run of the point's overrides has the search's robustness."""
+    from flexlab.jobs.run import simulate
+
+    overrides = [*TINY, "scenario=noise", "scenario.noise.std=0.05", "falsify.radii=[]", "falsify.noise_seed=[0,1]",
+                 "falsify.spec=[P4]", "falsify.method=[sobol]", "falsify.budget=4", "falsify.batch=2",
+                 "falsify.stop=budget"]
+    cfg = config.to_typed(config.compose(overrides))
+    loop = build_closed_loop(cfg)
+    box, engine = Box(cfg, loop, None), Engine(cfg, loop, ["P4"])
+    V = box.values(np.array([[0.2], [0.7]]))
+    rho = engine.robustness("P4", *box.inputs(V), box.seeds(V))
+    assert rho[0] != rho[1]
+    for k in range(2):
+        single = config.to_typed(config.compose([*overrides, "falsify=null", *box.overrides(V[k])]))
+        outcome = simulate.execute(single)
+        assert replay.agrees(Robustness(single, outcome.loop, "P4").of([outcome.result])[0], rho[k])
+    found = search.run(cfg).searches[0]
+    assert set(box.seeds(found.points)) == {0, 1} and len(set(found.rho)) == 2
+
+
+def test_the_loop_whose_claim_is_falsified_first_has_the_highest_rate_then_the_fewest_simulations():
+    def found(loop, method, rep, rho):
+        return search.Search("P4", 0.2, method, rep, [0, rep], ["x0[1]"], np.zeros((len(rho), 1)), np.array(rho),
+                             0.0, loop=loop)
+
+    result = search.Result([found("nn_dsc", "uniform", 0, [0.5, 0.4, 0.3]), found("nn_dsc", "cmaes", 0, [0.2, 0.1]),
+                            found("eso", "uniform", 0, [0.3, -0.1]), found("eso", "cmaes", 0, [0.2, 0.1, -0.2]),
+                            found("backstepping", "uniform", 0, [0.1, -0.3]),
+                            found("backstepping", "cmaes", 0, [1.0])], {}, {}, "bdf", 0.0, 1.0)
+    first = report.first_falsified(arch_table(search_rows(result))).iloc[0]
+    assert list(first.index) == ["spec", "radius", "nn_dsc", "eso", "backstepping", "falsified first"]
+    assert first["nn_dsc"] == "not falsified, least ρ 0.1" and first["eso"] == "1 in 2 (uniform)"
+    assert first["falsified first"] == "eso, backstepping"  # both in 2 simulations: a tie
+
+
+@pytest.mark.slow
+def test_the_same_searches_run_on_other_loops_and_their_counterexamples_replay(tmp_path):
+    done = run_flexlab(*TINY, "falsify.spec=[P4]", "falsify.method=[uniform]", "falsify.radii=[0.2]",
+                       '+falsify.loops={eso:["controller=eso"]}', run_dir=tmp_path / "job", timeout=600)
+    assert done.returncode == 0, done.stderr
+    job = tmp_path / "job"
+    table = pd.read_csv(job / "falsification.csv")
+    assert list(table["loop"]) == ["nn_dsc", "eso"]
+    metrics = json.loads((job / "metrics.json").read_text())
+    assert [r["folder"] for r in metrics["replays"]] == ["replays/nn_dsc_P4_r0.2", "replays/eso_P4_r0.2"]
+    for entry in metrics["replays"]:
+        assert replay.agrees(entry["rho"], entry["rho_search"])
+    assert "controller=eso" in metrics["replays"][1]["command"]
+    assert "## Which scheme's claim is falsified first" in (job / "report.md").read_text()
+    assert not (job / "rounds_eso.jsonl").exists()  # each loop had its journal, removed once complete
