@@ -54,7 +54,7 @@ def made(tmp_path_factory):
         done = subprocess.run([sys.executable, "-m", "flexlab", *args], cwd=ROOT, capture_output=True, text=True,
                               timeout=300)
         assert done.returncode == 0, done.stderr[-3000:]
-    return {"RUN_DIR": str(run_dir), "SWEEP_DIR": str(sweep_dir), "root": root}
+    return {"RUN_DIR": str(run_dir), "SWEEP_DIR": str(sweep_dir), "DIR": str(root / "out"), "root": root}
 
 
 @pytest.mark.slow
@@ -63,8 +63,8 @@ def made(tmp_path_factory):
 def test_the_doc_command_runs(made, doc, command):
     """From the repository's top folder (the docs' relative paths are relative to it), a run's folder under
     the test's own temporary folder, so nothing is written into the checkout."""
-    for placeholder in ("RUN_DIR", "SWEEP_DIR"):
-        command = command.replace(placeholder, made[placeholder])
+    for placeholder in ("RUN_DIR", "SWEEP_DIR", "DIR"):  # whole words: RUN_DIR is not DIR
+        command = re.sub(rf"\b{placeholder}\b", made[placeholder], command)
     words = shlex.split(command)[1:]
     args = shortened(command) if words[1] == "flexlab" else words  # flexlab.rerender takes a folder, no overrides
     assert args is not None, command

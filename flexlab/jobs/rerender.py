@@ -30,7 +30,7 @@ from flexlab.jobs.run.readback import KIND_WORDS, LoadError, load, write_csv
 from flexlab.jobs.sweep.aggregate import sweep_table
 from flexlab.jobs.sweep.report import PRIMARY_METRIC, write_sweep_report
 from flexlab.registry import PluginError
-from flexlab.runs import infolder, jobstate, provenance, publish, runfiles, runlock
+from flexlab.runs import infolder, jobstate, provenance, publish, runfiles, runguard, runlock
 
 RERENDERED = ("Re-rendered from this folder's files by `python -m flexlab.rerender`; the timing table holds what "
               "the files record (the simulation's and the whole job's wall time).")
@@ -156,6 +156,9 @@ def main(argv: list[str] | None = None) -> int:
         if kind == runfiles.RUN:
             if args.primary is not None or args.maximize or args.budget is not None:
                 raise Refused(f"{folder} is a run folder: --primary, --maximize and --budget rank the jobs of a sweep")
+            if args.out is not None and runguard.in_source_tree(args.out):  # as a run's folder is refused there
+                raise Refused(f"--out {args.out} is inside the source tree {provenance.SOURCE_ROOT} and not ignored "
+                              "by git: render into a folder of its own (e.g. under experiments/, which git ignores)")
             for path in rerender_run(folder, args.csv, args.out):
                 print(f"flexlab.rerender: {path}")
         elif kind == runfiles.SWEEP:

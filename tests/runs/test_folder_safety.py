@@ -196,6 +196,19 @@ def test_a_run_folder_in_the_source_tree_or_a_path_as_name_is_refused_before_any
 
 
 @pytest.mark.slow
+def test_a_rerender_into_the_source_tree_is_refused(run_copy):
+    if not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout: there is no source tree to protect")
+    before = subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True, text=True).stdout
+    for out_dir in ("DIR", "reports/paper"):  # a new folder beside the code, a tracked one
+        out = cli("flexlab.rerender", str(run_copy), "--out", out_dir)
+        assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+        assert out.stderr.startswith(f"flexlab.rerender: --out {out_dir} is inside the source tree ")
+    after = subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True, text=True).stdout
+    assert after == before and not (ROOT / "DIR").exists()
+
+
+@pytest.mark.slow
 def test_a_sweep_folder_in_the_source_tree_is_refused(tmp_path):
     if not (ROOT / ".git").exists():
         pytest.skip("not a git checkout: there is no source tree to protect")
