@@ -68,6 +68,7 @@ def test_load_accepts_what_write_returns(written):
     assert flexlab.load(str(folder)).metrics == outcome.metrics
 
 
+@pytest.mark.slow
 def test_load_reads_a_folder_written_by_the_command_line(tmp_path):
     run_dir = tmp_path / "cli"
     out = subprocess.run([sys.executable, "-m", "flexlab", *PAPER, "controller=eso", "run.figures=false",

@@ -82,6 +82,7 @@ def test_completion_offers_a_groups_options(group):
     assert all(name in options(group) or name.endswith(SCHEMA_SUFFIX) for name in offered), offered
 
 
+@pytest.mark.slow
 def test_completion_offers_the_launchers_and_the_keys_of_the_composed_config():
     assert {f"hydra/launcher={n}" for n in ("local", "ray_local", "ray_cluster", "slurm")} <= \
         set(query("flexlab -m hydra/launcher="))

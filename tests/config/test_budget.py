@@ -61,6 +61,7 @@ def test_the_montecarlo_budget_counts_every_radius():
         typed("montecarlo", f"montecarlo.samples={per_radius + 1}", "sim.memory_budget_mib=1e9")
 
 
+@pytest.mark.slow
 def test_the_default_experiments_keep_their_budgets():
     for experiment in ("paper", "montecarlo", "tune", "fair_comparison"):
         typed(experiment)  # raises if a shipped experiment were refused

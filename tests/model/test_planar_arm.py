@@ -139,6 +139,7 @@ def test_backstepping_on_the_exact_arm_decays_as_designed():
     assert out.metrics["max_abs_s1_1_final"] < 1e-6 and out.metrics["max_abs_s1_2_final"] < 1e-6
 
 
+@pytest.mark.slow
 def test_metrics_and_claims_are_per_joint_and_in_the_worst_joint():
     out = pipeline.execute(twolink_config("controller=eso_twolink", "run.figures=false"))
     m = out.metrics

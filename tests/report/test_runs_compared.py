@@ -41,6 +41,7 @@ def test_the_overlay_draws_each_runs_tracking_error(two):
     assert (lines[1].get_ydata() == (frame["y"] - frame["yr"]).to_numpy()).all()
 
 
+@pytest.mark.slow
 def test_runs_of_different_plants_are_compared_and_the_report_says_so(two, tmp_path):
     other = short_run(tmp_path / "rotflex", "plant=quanser_rotflex", "observer=luenberger_quanser",
                       "controller=nn_dsc_quanser")

@@ -162,7 +162,9 @@ OTHER_LOOPS = {"eso": ["+experiment=paper", "controller=eso"],
                "twolink_eso": ["+experiment=twolink", "controller=eso_twolink"]}
 
 
-@pytest.mark.parametrize("case", sorted(OTHER_LOOPS))
+# The two-link loop takes seconds per method: the slow part.
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c.startswith("twolink") else c
+                                  for c in sorted(OTHER_LOOPS)])
 @pytest.mark.parametrize("name", sorted(METHODS))
 def test_as_accurate_as_cvodes_with_the_same_method_beyond_the_paper_loop(name, case):
     """Every phase of the driver (prediction, corrector, error test, order and step selection) does what

@@ -87,7 +87,7 @@ def test_rows_are_streamed_in_order_and_match_a_direct_run(mc_job):
         assert metrics["max_abs_u"] == row["max_abs_u"]
 
 
-@pytest.mark.parametrize("integrator", ["cvodes", "bdf"])
+@pytest.mark.parametrize("integrator", ["cvodes", pytest.param("bdf", marks=pytest.mark.slow)])  # bdf: seconds
 def test_batch_rows_are_the_rows_of_one_simulator_run_per_sample(integrator, tmp_path):
     """The batch engine's rows (blocks of 2, threads) equal rows made from Simulator.run, sample by sample."""
     cfg = typed([*TINY_MC, f"sim.integrator={integrator}", "montecarlo.block=2", "montecarlo.threads=2",
