@@ -18,7 +18,15 @@ def paper_outcome():
     return simulate.execute(paper_config())
 
 
+# Files that take minutes, started first: the workers share the rest while these run, instead of one of
+# them ending the suite alone (the clean-clone test runs every README command).
+LONGEST_FIRST = ("test_clean_clone.py",)
 MAX_WORKERS = 4  # many tests start processes of their own (sweeps, a Ray head): more workers only contend
+
+
+def pytest_collection_modifyitems(config, items):
+    """Move :data:`LONGEST_FIRST` to the front (a stable sort: every other test keeps its order)."""
+    items.sort(key=lambda item: item.path.name not in LONGEST_FIRST)
 
 
 def pytest_xdist_auto_num_workers(config):

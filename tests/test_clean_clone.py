@@ -2,7 +2,8 @@
 
 The commands are read from README.md's ```bash blocks at test time, shortened where they allow it
 (2-s horizon, no per-job figures, tiny robustness grids and scenario lists, 2 Monte Carlo samples in the
-job's process, 2-trial tuning searches, a 100-run benchmark Monte Carlo), so a new command in the README is tested too.  Skipped,
+job's process, 2-trial tuning searches, one 20-simulation falsification repetition, a 2-setting semiglobal search at one radius, a
+100-run benchmark Monte Carlo), so a new command in the README is tested too.  Skipped,
 each for a reason: the Ray and SLURM launcher lines (a Ray instance is slow to start, the others need
 a cluster); the full benchmark (`python -m flexlab.bench`, minutes; its `--quick` form runs); the README's
 9-job example sweep, since the sweep that matters is one with a publish folder: the ablations,
@@ -36,6 +37,8 @@ SMALLER = {
     "montecarlo": ["montecarlo.samples=2", "montecarlo.workers=1"],
     "montecarlo_params": ["montecarlo.samples=2", "montecarlo.workers=1"],
     "tune": ["tune.trials=2", "tune.startup_trials=1"],
+    "falsify": ["falsify.repetitions=1", "falsify.budget=20"],
+    "semiglobal": ["semiglobal.radii=[0.5]", "semiglobal.outer_trials=2", "semiglobal.budget=10"],
     "falsify_schemes": ["falsify.repetitions=1", "falsify.method=[uniform,cmaes]", "falsify.budget=20"],
     "fair_comparison": ["fair.cases=[{label: paper, experiment: baselines, budgets: [15.5], "
                         "overrides: ['comparison.mismatch=[0.2]']}]", "fair.trials=2", "fair.startup_trials=1"],
