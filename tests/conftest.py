@@ -18,15 +18,19 @@ def paper_outcome():
     return simulate.execute(paper_config())
 
 
-# Files that take minutes, started first: the workers share the rest while these run, instead of one of
-# them ending the suite alone (the clean-clone test runs every README command).
-LONGEST_FIRST = ("test_clean_clone.py",)
+# The longest files, longest first (a file runs on one worker: --dist loadfile, and --no-loadscope-reorder
+# keeps this order): the workers share the short files while these run, instead of one of them ending the
+# suite alone.  The clean-clone test runs every README command, the composition test composes every
+# experiment with every option, the docs test runs every documented example; a minute or more each.
+LONGEST_FIRST = ("test_clean_clone.py", "test_composition.py", "test_docs_examples.py", "test_falsify.py",
+                 "test_ray.py", "test_cache.py")
 MAX_WORKERS = 4  # many tests start processes of their own (sweeps, a Ray head): more workers only contend
 
 
 def pytest_collection_modifyitems(config, items):
-    """Move :data:`LONGEST_FIRST` to the front (a stable sort: every other test keeps its order)."""
-    items.sort(key=lambda item: item.path.name not in LONGEST_FIRST)
+    """Move :data:`LONGEST_FIRST` to the front in its order (a stable sort: every other test keeps its order)."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
 
 
 def pytest_xdist_auto_num_workers(config):
