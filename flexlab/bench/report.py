@@ -147,7 +147,24 @@ def _falsify(fa: dict | None) -> list[str]:
             f"{fa['engine_after_s']:.1f} s; ratio {fa['ratio']:.2f}); {fa['wall_s']:.1f} s in all with the build "
             f"({fa['build_s']:.1f} s). Least robustness {fa['best_rho']:.4g}.{signals}{load} The 10 s target for "
             "10,000 simulations needs the engine alone at 1,000 per second on these starts; the engine's own rate "
-            "above bounds what the search can reach.", ""]
+            f"above bounds what the search can reach.{_falsify_cost(fa)}", ""]
+
+
+def _falsify_cost(fa: dict) -> str:
+    """Why box starts cost what they cost, and the search at looser tolerances."""
+    text = ""
+    if "steps" in fa:
+        st = fa["steps"]
+        text += (f" From the configured start the engine takes {st['configured']} steps; from the first "
+                 f"{st['box_starts']} starts of the box, median {st['box_median']:.0f} and 90th percentile "
+                 f"{st['box_p90']:.0f}.")
+    if "loose" in fa:
+        lo = fa["loose"]
+        text += (f" The same search at `sim.rtol={lo['rtol']:g} sim.atol={lo['atol']:g}`: {lo['wall_s']:.1f} s "
+                 f"({lo['sims_per_s']:.0f} per second); every point's robustness moved by at most "
+                 f"{lo['max_abs_rho_change']:.2g} and {lo['sign_changes']} changed sign (with `sim.crosscheck`, a "
+                 "second integrator replays each counterexample at tolerances 100 x tighter).")
+    return text
 
 
 def _twolink(t: dict | None) -> list[str]:

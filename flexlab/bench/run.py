@@ -42,6 +42,8 @@ from flexlab.sim.integrate import Simulator, output_grid
 ROOT = Path(__file__).resolve().parents[2]
 COMPILED_INTEGRATORS = tuple(INTEGRATORS.compiled())  # every compiled C driver with error control is measured
 ALT_RTOL, ALT_ATOL = 1e-7, 1e-9  # the alternatives' tolerances, and flexlab's like-for-like run
+LOOSE_RTOL, LOOSE_ATOL = 1e-6, 1e-8  # the falsification search again at tolerances 1000 x looser than the paper's
+STEPS_SAMPLE = 100  # box starts whose BDF steps are counted
 # Simulator.run routes: name -> (sim.integrator, tolerances "paper" | "alt", sim.compile).
 ROUTES = {"paper": ("cvodes", "paper", "auto"), "rtol1e-7": ("cvodes", "alt", "auto"),
           "paper_uncompiled": ("cvodes", "paper", "never"), "rtol1e-7_uncompiled": ("cvodes", "alt", "never"),
@@ -413,10 +415,10 @@ def falsification_search(n: int = 10_000, workers: int = 2, engine: str = "bdf")
     from flexlab.jobs.falsify.samplers import sampler  # (as above)
     from flexlab.jobs.falsify.space import Box  # (as above)
 
-    cfg = to_typed(compose(["+experiment=falsify", f"sim.integrator={engine}", "falsify.spec=[P3]",
-                            "falsify.method=[uniform]", "falsify.radii=[0.2]", "falsify.repetitions=1",
-                            f"falsify.budget={n}", "falsify.stop=budget", f"falsify.threads={workers}",
-                            "falsify.replays=0"]))
+    overrides = ["+experiment=falsify", f"sim.integrator={engine}", "falsify.spec=[P3]", "falsify.method=[uniform]",
+                 "falsify.radii=[0.2]", "falsify.repetitions=1", f"falsify.budget={n}", "falsify.stop=budget",
+                 f"falsify.threads={workers}", "falsify.replays=0"]
+    cfg = to_typed(compose(overrides))
     loop = build_closed_loop(cfg)
     box = Box(cfg, loop, 0.2)
     P, X0 = box.inputs(box.values(sampler("uniform", len(box.dims), [cfg.falsify.seed, 0], 1).ask(n)))
@@ -438,13 +440,36 @@ def falsification_search(n: int = 10_000, workers: int = 2, engine: str = "bdf")
     done = result.searches[0]
     rate = {k: 2 * n / (before[k] + after[k]) for k in batches}
     search_rate = done.simulations / done.wall_s
+    loose_cfg = to_typed(compose([*overrides, f"sim.rtol={LOOSE_RTOL:g}", f"sim.atol={LOOSE_ATOL:g}"]))
+    start = time.perf_counter()
+    loose = search.run(loose_cfg).searches[0]
+    loose_wall = time.perf_counter() - start
+    if not np.array_equal(loose.points, done.points):
+        raise RuntimeError("the search at looser tolerances proposed other points: its robustness is not comparable")
+    finite = np.isfinite(loose.rho) & np.isfinite(done.rho)  # a diverged run's robustness is -inf at both
+    moved = np.abs(loose.rho - done.rho)[finite]
     return {"runs": done.simulations, "integrator": result.engine, "workers": workers, "round": cfg.falsify.batch,
             "wall_s": wall, "build_s": result.build_s, "search_s": done.wall_s, "sims_per_s": search_rate,
             "engine_sims_per_s": rate["spec"], "engine_before_s": before["spec"], "engine_after_s": after["spec"],
             "engine_all_signals_sims_per_s": rate["all"], "signals_read": len(batches["spec"].loop.signal_names),
             "signals_logged": len(loop.signal_names), "ratio": search_rate / rate["spec"],
             "ratio_to_all_signals": search_rate / rate["all"], "falsified": done.to_falsify is not None,
-            "best_rho": done.best_rho, "load_average": os.getloadavg()[0]}
+            "best_rho": done.best_rho, "load_average": os.getloadavg()[0],
+            "steps": integrator_steps(loop, cfg, P[:STEPS_SAMPLE], X0[:STEPS_SAMPLE]),
+            "loose": {"rtol": LOOSE_RTOL, "atol": LOOSE_ATOL, "wall_s": loose_wall, "sims_per_s": loose.simulations
+                      / loose.wall_s, "max_abs_rho_change": float(moved.max(initial=0.0)),
+                      "sign_changes": int(np.sum((loose.rho < 0) != (done.rho < 0)))}}
+
+
+def integrator_steps(loop, cfg: FlexlabConfig, P: np.ndarray, X0: np.ndarray) -> dict:
+    """Accepted steps of the configured integrator from the configured start and from the starts ``X0`` (the
+    search's first points): what a box start costs the engine against the run it is a box around."""
+    sim = Simulator(loop, cfg.sim)
+    out = np.empty((len(sim.grid), loop.X.numel()))
+    steps = lambda p, x0: int(sim.solver.integrate(p, x0, out)[3][0])  # noqa: E731 - two uses below
+    box = np.array([steps(p, x0) for p, x0 in zip(P, X0)])
+    return {"configured": steps(loop.p0, loop.x0), "box_median": float(np.median(box)),
+            "box_p90": float(np.percentile(box, 90)), "box_starts": len(box)}
 
 
 SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "twolink", "batch", "monte_carlo",

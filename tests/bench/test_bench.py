@@ -1,4 +1,5 @@
-"""The benchmark's three routes agree, and its target verdicts follow the numbers."""
+"""The benchmark's three routes agree, its target verdicts follow the numbers, and its falsification section's
+two searches agree."""
 
 from __future__ import annotations
 
@@ -110,3 +111,18 @@ def test_each_section_is_announced_with_its_headline_number(capsys):
     assert section_summary({"rk4": {"sims_per_s": 3000.0}, "bdf": {"sims_per_s": 500.0}}) == \
         ": 2 routes; rk4: 3000 sims/s"
     assert section_summary({"note": "nothing measured"}) == ""
+
+
+@pytest.mark.slow
+def test_the_falsification_section_counts_steps_and_searches_again_at_looser_tolerances():
+    """The section's own cross-check: the same points searched at rtol 1e-6 move no robustness by more than
+    1e-3 (P3's margin on this box is about 0.14), and the rendered paragraph gives both searches."""
+    from flexlab.bench.report import _falsify
+    from flexlab.bench.run import LOOSE_RTOL, falsification_search
+
+    fa = falsification_search(n=40, workers=2)
+    assert fa["runs"] == 40 and fa["loose"]["rtol"] == LOOSE_RTOL
+    assert 0 < fa["steps"]["configured"] and 0 < fa["steps"]["box_median"] <= fa["steps"]["box_p90"]
+    assert 0 <= fa["loose"]["max_abs_rho_change"] < 1e-3 and fa["loose"]["sign_changes"] == 0
+    text = "\n".join(_falsify(fa))
+    assert f"`sim.rtol={LOOSE_RTOL:g}" in text and f"{fa['steps']['configured']} steps" in text
