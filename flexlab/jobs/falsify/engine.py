@@ -68,6 +68,21 @@ class Local:
             yield values
 
 
+class Locals:
+    """A :class:`Local` per noise seed (None: the configured loop, ``loop`` when given, built at once), each
+    built the first time it is asked for: a seed is a loop of its own."""
+
+    def __init__(self, cfg: FlexlabConfig, texts: Sequence[str], threads: int, loop: ClosedLoop | None = None):
+        self.cfg, self.texts, self.threads = cfg, tuple(texts), threads
+        self._built: dict[int | None, Local] = {} if loop is None else {None: Local(cfg, texts, threads, loop)}
+
+    def __call__(self, seed: int | None) -> Local:
+        if seed not in self._built:
+            self._built[seed] = Local(self.cfg if seed is None else with_seed(self.cfg, seed), self.texts,
+                                      self.threads)
+        return self._built[seed]
+
+
 def by_seed(local: Callable[[int | None], Local], text: str, P: np.ndarray, X0: np.ndarray,
             seeds: np.ndarray | None) -> np.ndarray:
     """The robustness of the rows, each on the loop of its noise seed (``local(seed)``; None: the configured)."""
@@ -80,7 +95,7 @@ def by_seed(local: Callable[[int | None], Local], text: str, P: np.ndarray, X0: 
     return rho
 
 
-_LOCAL = threading.local()  # per worker process: the Local of each (config, seed) it was given
+_LOCAL = threading.local()  # per worker process: the Locals of the (config, specs, threads) it was given
 
 
 def robustness_block(cfg: FlexlabConfig, block: tuple) -> np.ndarray:
@@ -89,14 +104,8 @@ def robustness_block(cfg: FlexlabConfig, block: tuple) -> np.ndarray:
     texts, threads, text, P, X0, seeds = block
     key = (config_hash(cfg), texts, threads)
     if getattr(_LOCAL, "key", None) != key:
-        _LOCAL.key, _LOCAL.locals = key, {}
-
-    def local(seed: int | None) -> Local:
-        if seed not in _LOCAL.locals:
-            _LOCAL.locals[seed] = Local(cfg if seed is None else with_seed(cfg, seed), texts, threads)
-        return _LOCAL.locals[seed]
-
-    return by_seed(local, text, P, X0, seeds)
+        _LOCAL.key, _LOCAL.locals = key, Locals(cfg, texts, threads)
+    return by_seed(_LOCAL.locals, text, P, X0, seeds)
 
 
 class Engine:
@@ -106,8 +115,7 @@ class Engine:
     def __init__(self, cfg: FlexlabConfig, loop: ClosedLoop, texts: Sequence[str], backend: str = "serial",
                  threads: int = 2, workers: int = 0, ray_address: str | None = None, section: str = "falsify"):
         self.cfg, self.texts, self.threads, self.cluster = cfg, tuple(texts), threads, None
-        self.local = Local(cfg, texts, threads, loop) if backend == "serial" else None
-        self._seeded: dict[int, Local] = {}
+        self.locals = Locals(cfg, texts, threads, loop) if backend == "serial" else None
         if backend == "ray":
             from flexlab.jobs.montecarlo.ray_backend import RayCluster  # Ray: only a job on it
 
@@ -125,28 +133,21 @@ class Engine:
     @property
     def engine(self) -> str:
         """The integrator that runs the simulations."""
-        return self.local.batch.engine if self.local is not None else self.cfg.sim.integrator
+        return self.locals(None).batch.engine if self.locals is not None else self.cfg.sim.integrator
 
     def robustness(self, text: str, P: np.ndarray, X0: np.ndarray, seeds: np.ndarray | None = None) -> np.ndarray:
         """The robustness of one round's rows (``seeds``: each row's noise seed, None: the configured one)."""
         return np.concatenate(list(self.stream(text, P, X0, len(P), seeds)))
 
-    def _local(self, seed: int | None) -> Local:
-        if seed is None:
-            return self.local
-        if seed not in self._seeded:
-            self._seeded[seed] = Local(with_seed(self.cfg, seed), self.texts, self.threads)
-        return self._seeded[seed]
-
     def stream(self, text: str, P: np.ndarray, X0: np.ndarray, chunk: int,
                seeds: np.ndarray | None = None) -> Iterator[np.ndarray]:
         """The robustness of the rows, ``chunk`` rows at a time, in order (closing it stops the rest)."""
-        if self.local is not None and seeds is None:
-            yield from self.local.stream(text, P, X0, chunk)
+        if self.locals is not None and seeds is None:
+            yield from self.locals(None).stream(text, P, X0, chunk)
             return
-        if self.local is not None:  # a chunk's rows grouped by seed, each group on its seed's loop
+        if self.locals is not None:  # a chunk's rows grouped by seed, each group on its seed's loop
             for i in range(0, len(P), chunk):
-                yield by_seed(self._local, text, P[i:i + chunk], X0[i:i + chunk], seeds[i:i + chunk])
+                yield by_seed(self.locals, text, P[i:i + chunk], X0[i:i + chunk], seeds[i:i + chunk])
             return
         size = max(1, min(CHUNK, math.ceil(len(P) / self.workers)))
         blocks = [(self.texts, self.threads, text, P[i:i + size], X0[i:i + size],

@@ -137,7 +137,7 @@ def test_batched_robustness_is_each_runs_claim_robustness(paper_runs, spec):
 def test_a_search_stops_at_the_first_falsifying_round_or_runs_its_budget(paper_runs):
     cfg, loop, _ = paper_runs
     engine = Engine(cfg, loop, ["P3"])
-    assert engine.local.batch.loop.signal_names == ["u"]  # the one signal P3 reads that is no state
+    assert engine.locals(None).batch.loop.signal_names == ["u"]  # the one signal P3 reads that is no state
     box = Box(cfg, loop, 3.0)
     points, first = search.search(engine, "P3", box, "uniform", [0, 0], 12, 3, stop_first=True)
     assert (first[-3:] < 0).any() and not (first[:-3] < 0).any() and len(first) < 12
