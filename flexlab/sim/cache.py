@@ -44,6 +44,12 @@ contraction of multiply-adds: compiled code gives the numbers of CasADi's evalua
 ``-fno-semantic-interposition`` lets the compiler call (and inline) a function of the same library
 directly instead of through the PLT (CasADi's helpers such as ``sq`` are not static); it changes no
 number (the trajectories are bit-identical with and without it), and saved ~5 % of a BDF run.
+:data:`NATIVE_TARGET` (``-march=native``, when the compiler accepts it) lets the compiler use this
+machine's vector instructions (AVX2 here, for the Nordsieck array's updates and the solves); with
+contraction off and no reassociation it changes no number either (tested: bit-identical trajectories),
+and made a BDF search of the paper loop ~15 % faster.  The machine it resolves to (the compiler's own
+expansion of the flag) is part of the key, so a cache shared by two kinds of machine holds a library for
+each and never loads one built for instructions the other lacks.
 
 Debug builds: with ``FLEXLAB_DEBUG_BUILD=1`` the libraries are built with ``-g -O0`` (their own cache
 entries), their sources and compiler commands (``commands.txt``) are kept in ``flexlab_<key>.src/``
@@ -85,6 +91,7 @@ MAX_MB_ENV, MAX_AGE_ENV = "FLEXLAB_CACHE_MAX_MB", "FLEXLAB_CACHE_MAX_AGE_DAYS"
 DEFAULT_MAX_MB, DEFAULT_MAX_AGE_DAYS = 256.0, 30.0
 COMMON_FLAGS = ("-fPIC", "-ffp-contract=off", "-fno-semantic-interposition")
 OPTIMISE, DEBUG = ("-O3",), ("-g", "-O0")
+NATIVE_TARGET = "-march=native"  # optimised builds only, where the compiler accepts it (_native_target)
 WARNINGS = ("-Wall", "-Wextra")
 STALE_BUILD_S = 86400.0  # a temporary build folder older than this is left from a crashed build
 KEY_FILE = Path(__file__).with_name("c") / "library_key.c"  # compiled into every library: its identity
@@ -122,7 +129,7 @@ class Source:
 
     def command(self, compiler: str) -> list[str]:
         """The compiler command that makes ``<name>.o`` in the build folder."""
-        return [compiler, *flags(self.ours), *(f"-D{k}={v}" for k, v in self.defines), "-c", self.name,
+        return [compiler, *flags(self.ours, compiler), *(f"-D{k}={v}" for k, v in self.defines), "-c", self.name,
                 "-o", f"{self.name}.o"]
 
 
@@ -223,17 +230,18 @@ def debug_build() -> bool:
     return os.environ.get(DEBUG_ENV, "") not in ("", "0")
 
 
-def flags(ours: bool) -> tuple[str, ...]:
+def flags(ours: bool, compiler: str) -> tuple[str, ...]:
     """Compiler flags of one source (the link adds ``-shared``)."""
-    return (*(DEBUG if debug_build() else OPTIMISE), *COMMON_FLAGS, *(WARNINGS if ours else ()))
+    target = () if debug_build() or not _native_target(compiler) else (NATIVE_TARGET,)
+    return (*(DEBUG if debug_build() else OPTIMISE), *target, *COMMON_FLAGS, *(WARNINGS if ours else ()))
 
 
 def library_key(sources: Sequence[Source], compiler: str) -> str:
-    """Hash of what determines the library: sources (with :data:`KEY_FILE`), compiler identity, flags,
-    CasADi version."""
+    """Hash of what determines the library: sources (with :data:`KEY_FILE`), compiler identity, flags, the
+    machine ``-march=native`` means, CasADi version."""
     digest = hashlib.sha256()
-    parts = [compiler, _compiler_version(compiler), " ".join(flags(True)), " ".join(flags(False)), ca.__version__,
-             _key_text()]
+    parts = [compiler, _compiler_version(compiler), " ".join(flags(True, compiler)), " ".join(flags(False, compiler)),
+             _native_target(compiler), ca.__version__, _key_text()]
     for source in sources:
         parts += [source.name, str(source.ours), source.text, *(f"{k}={v}" for k, v in source.defines)]
     for part in parts:
@@ -513,3 +521,15 @@ def _compiler_version(compiler: str) -> str:
         return subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=10).stdout
     except (OSError, subprocess.SubprocessError):
         return ""
+
+
+@functools.lru_cache(maxsize=None)
+def _native_target(compiler: str) -> str:
+    """What :data:`NATIVE_TARGET` means to ``compiler`` on this machine (its verbose preprocessing of an empty
+    file prints the flag expanded into the processor and its instruction sets), or "" if it refuses it."""
+    try:
+        run = subprocess.run([compiler, NATIVE_TARGET, "-v", "-E", "-x", "c", os.devnull], capture_output=True,
+                             text=True, timeout=10, cwd="/")
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return run.stdout + run.stderr if run.returncode == 0 else ""

@@ -290,7 +290,7 @@ def test_a_library_that_does_not_identify_itself_is_rebuilt_but_its_constructor_
 def test_the_identity_source_compiles_without_a_warning(tmp_path):
     source = key_source("0123456789abcdef0123")
     (tmp_path / source.name).write_text(source.text)
-    assert source.name == KEY_FILE.name and {"-Wall", "-Wextra"} <= set(flags(True))
+    assert source.name == KEY_FILE.name and {"-Wall", "-Wextra"} <= set(flags(True, find_compiler()))
     proc = subprocess.run(source.command(find_compiler()), cwd=tmp_path, capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stdout + proc.stderr == ""
     subprocess.run([find_compiler(), "-shared", f"{source.name}.o", "-o", "key.so"], cwd=tmp_path, check=True)
