@@ -158,6 +158,17 @@ def _falsify_cost(fa: dict) -> str:
         text += (f" From the configured start the engine takes {st['configured']} steps; from the first "
                  f"{st['box_starts']} starts of the box, median {st['box_median']:.0f} and 90th percentile "
                  f"{st['box_p90']:.0f}.")
+        if "rhs_us" in st:
+            text += (f" Those are {st['rhs_configured']} and a median {st['rhs_box_median']:.0f} right-hand-side "
+                     f"evaluations (DOPRI5 needs {st['dopri5_rhs_box_median']:.0f} from the same starts at the same "
+                     f"tolerances). One evaluation costs about {st['rhs_us']:.3f} µs (RK4's time per evaluation "
+                     f"on those starts): of the {fa['workers'] / fa['engine_sims_per_s'] * 1e3:.1f} ms per "
+                     f"simulation and core the engine takes, the evaluations are about {st['rhs_floor_ms']:.2f} ms "
+                     "and the rest is the integrator's own work per step (predicting, solving, testing the error). "
+                     f"Even with none of that, the evaluations alone would take "
+                     f"{st['rhs_floor_ms'] / st['budget_ms']:.0%} of the {st['budget_ms']:.1f} ms per simulation and "
+                     "core that 10,000 simulations in 10 s on these cores leave: the target needs fewer or cheaper "
+                     "evaluations, not a faster search.")
     if "loose" in fa:
         lo = fa["loose"]
         text += (f" The same search at `sim.rtol={lo['rtol']:g} sim.atol={lo['atol']:g}`: {lo['wall_s']:.1f} s "

@@ -44,6 +44,7 @@ COMPILED_INTEGRATORS = tuple(INTEGRATORS.compiled())  # every compiled C driver 
 ALT_RTOL, ALT_ATOL = 1e-7, 1e-9  # the alternatives' tolerances, and flexlab's like-for-like run
 LOOSE_RTOL, LOOSE_ATOL = 1e-6, 1e-8  # the falsification search again at tolerances 1000 x looser than the paper's
 STEPS_SAMPLE = 100  # box starts whose BDF steps are counted
+TARGET_N, TARGET_S = 10_000, 10.0  # the falsification target: this many simulations in this many seconds
 # Simulator.run routes: name -> (sim.integrator, tolerances "paper" | "alt", sim.compile).
 ROUTES = {"paper": ("cvodes", "paper", "auto"), "rtol1e-7": ("cvodes", "alt", "auto"),
           "paper_uncompiled": ("cvodes", "paper", "never"), "rtol1e-7_uncompiled": ("cvodes", "alt", "never"),
@@ -455,21 +456,37 @@ def falsification_search(n: int = 10_000, workers: int = 2, engine: str = "bdf")
             "signals_logged": len(loop.signal_names), "ratio": search_rate / rate["spec"],
             "ratio_to_all_signals": search_rate / rate["all"], "falsified": done.to_falsify is not None,
             "best_rho": done.best_rho, "load_average": os.getloadavg()[0],
-            "steps": integrator_steps(loop, cfg, P[:STEPS_SAMPLE], X0[:STEPS_SAMPLE]),
+            "steps": integrator_steps(loop, cfg, P[:STEPS_SAMPLE], X0[:STEPS_SAMPLE], workers),
             "loose": {"rtol": LOOSE_RTOL, "atol": LOOSE_ATOL, "wall_s": loose_wall, "sims_per_s": loose.simulations
                       / loose.wall_s, "max_abs_rho_change": float(moved.max(initial=0.0)),
                       "sign_changes": int(np.sum((loose.rho < 0) != (done.rho < 0)))}}
 
 
-def integrator_steps(loop, cfg: FlexlabConfig, P: np.ndarray, X0: np.ndarray) -> dict:
-    """Accepted steps of the configured integrator from the configured start and from the starts ``X0`` (the
-    search's first points): what a box start costs the engine against the run it is a box around."""
-    sim = Simulator(loop, cfg.sim)
-    out = np.empty((len(sim.grid), loop.X.numel()))
-    steps = lambda p, x0: int(sim.solver.integrate(p, x0, out)[3][0])  # noqa: E731 - two uses below
-    box = np.array([steps(p, x0) for p, x0 in zip(P, X0)])
-    return {"configured": steps(loop.p0, loop.x0), "box_median": float(np.median(box)),
-            "box_p90": float(np.percentile(box, 90)), "box_starts": len(box)}
+def integrator_steps(loop, cfg: FlexlabConfig, P: np.ndarray, X0: np.ndarray, workers: int) -> dict:
+    """What a box start costs the engine against the run it is a box around, and the least time its
+    right-hand sides alone take: the configured integrator's accepted steps and right-hand-side
+    evaluations from the configured start and from the starts ``X0`` (the search's first points), DOPRI5's
+    evaluations from the same starts at the same tolerances, and the cost of one evaluation, timed as RK4's
+    time per evaluation on those starts (four per step, around them only four vector updates).  Against it,
+    the time per simulation and core that :data:`TARGET_N` simulations in :data:`TARGET_S` on ``workers``
+    cores leave."""
+    out = np.empty((len(output_grid(cfg.sim)), loop.X.numel()))
+
+    def work(integrator: str) -> tuple[np.ndarray, np.ndarray, float]:
+        sim = Simulator(loop, dataclasses.replace(cfg.sim, integrator=integrator))
+        began, stats = time.perf_counter(), [sim.solver.integrate(p, x0, out)[3] for p, x0 in zip(P, X0)]
+        return np.array([s[0] for s in stats]), np.array([s[2] for s in stats]), time.perf_counter() - began
+
+    configured = Simulator(loop, cfg.sim).solver.integrate(loop.p0, loop.x0, out)[3]
+    steps, rhs, _ = work(cfg.sim.integrator)
+    _, dopri5_rhs, _ = work("dopri5")
+    _, rk4_rhs, rk4_s = work("rk4")
+    rhs_us = rk4_s / rk4_rhs.sum() * 1e6
+    return {"configured": int(configured[0]), "box_median": float(np.median(steps)),
+            "box_p90": float(np.percentile(steps, 90)), "box_starts": len(steps),
+            "rhs_configured": int(configured[2]), "rhs_box_median": float(np.median(rhs)),
+            "dopri5_rhs_box_median": float(np.median(dopri5_rhs)), "rhs_us": rhs_us,
+            "rhs_floor_ms": float(np.median(rhs)) * rhs_us / 1e3, "budget_ms": TARGET_S * workers / TARGET_N * 1e3}
 
 
 SECTIONS = ("build", "flexlab", "scipy_lsoda", "python_control", "twolink", "batch", "monte_carlo",

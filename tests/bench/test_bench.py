@@ -122,7 +122,13 @@ def test_the_falsification_section_counts_steps_and_searches_again_at_looser_tol
 
     fa = falsification_search(n=40, workers=2)
     assert fa["runs"] == 40 and fa["loose"]["rtol"] == LOOSE_RTOL
-    assert 0 < fa["steps"]["configured"] and 0 < fa["steps"]["box_median"] <= fa["steps"]["box_p90"]
+    st = fa["steps"]
+    assert 0 < st["configured"] and 0 < st["box_median"] <= st["box_p90"]
+    assert st["rhs_configured"] >= st["configured"] and st["rhs_box_median"] >= st["box_median"]  # >= 1 per step
+    assert st["dopri5_rhs_box_median"] > st["rhs_box_median"]  # an explicit method needs more, not fewer
+    assert st["rhs_floor_ms"] == pytest.approx(st["rhs_box_median"] * st["rhs_us"] / 1e3)
+    assert st["budget_ms"] == pytest.approx(2.0)  # 10 s x 2 cores / 10,000 simulations
     assert 0 <= fa["loose"]["max_abs_rho_change"] < 1e-3 and fa["loose"]["sign_changes"] == 0
     text = "\n".join(_falsify(fa))
-    assert f"`sim.rtol={LOOSE_RTOL:g}" in text and f"{fa['steps']['configured']} steps" in text
+    assert f"`sim.rtol={LOOSE_RTOL:g}" in text and f"{st['configured']} steps" in text
+    assert f"evaluations are about {st['rhs_floor_ms']:.2f} ms" in text
