@@ -15,19 +15,17 @@ from flexlab.jobs.base import Job, JobKind, say
 from flexlab.runs import runfiles
 
 
-def loop_jobs(job: Job) -> dict[str, Job]:
+def loop_jobs(job: Job) -> dict[str, tuple[Job, "search.Prepared"]]:
     """The job's loops, each as a job of its own: the configured one (labelled by its controller's name) and
     every ``falsify.loops`` entry, its overrides after the job's; each composed and prepared (its specs and
-    box checked against its loop) before any simulation."""
+    box checked against its loop, what the search then runs on) before any simulation."""
     from flexlab.jobs.falsify import search  # (as in run_falsify)
 
     jobs = {job.cfg.controller.name: job}
     for label, extra in job.cfg.falsify.loops.items():
         overrides = [*job.overrides, *extra]
         jobs[label] = dataclasses.replace(job, cfg=job.compose(overrides), overrides=overrides)
-    for each in jobs.values():
-        search.prepare(each.cfg)
-    return jobs
+    return {label: (each, search.prepare(each.cfg)) for label, each in jobs.items()}
 
 
 def run_falsify(job: Job) -> str:
@@ -35,12 +33,13 @@ def run_falsify(job: Job) -> str:
     from flexlab.jobs.falsify import replay, report, search  # matplotlib, optuna: only this job pays for them
     from flexlab.jobs.falsify.journal import Journal  # (as above: the search is imported with it)
 
-    jobs = loop_jobs(job)
+    prepared = loop_jobs(job)
+    jobs = {label: each for label, (each, _) in prepared.items()}
     results, replays = {}, []
-    for k, (label, each) in enumerate(jobs.items()):
+    for k, (label, (each, ready)) in enumerate(prepared.items()):
         journal = Journal(Path(job.folder), each.cfg, "" if k == 0 else label)
         try:
-            results[label] = search.run(each.cfg, journal=journal, label=label)
+            results[label] = search.run(each.cfg, journal=journal, label=label, prepared=ready)
         finally:
             journal.close()
     for label, each in jobs.items():

@@ -113,7 +113,10 @@ class Result:
                 f"{falsified} falsified; least robustness {best:.4g}")
 
 
-def prepare(cfg: FlexlabConfig) -> tuple[ClosedLoop, dict[str, Robustness], dict[float | None, Box]]:
+Prepared = tuple[ClosedLoop, dict[str, Robustness], dict[float | None, Box]]
+
+
+def prepare(cfg: FlexlabConfig) -> Prepared:
     """The loop, every spec's robustness and every radius's box: each refusal (an unknown signal, a range over
     a parameter the loop does not have) a ConfigError before any simulation."""
     loop = build_closed_loop(cfg)
@@ -191,12 +194,14 @@ def cases(cfg: FlexlabConfig) -> Iterable[tuple[str, float | None, str, int]]:
                     yield text, radius, method, rep
 
 
-def run(cfg: FlexlabConfig, progress=None, journal: Journal | None = None, label: str = "") -> Result:
+def run(cfg: FlexlabConfig, progress=None, journal: Journal | None = None, label: str = "",
+        prepared: Prepared | None = None) -> Result:
     """Every search of the job (``progress(search)`` after each) on its loop (labelled ``label``); with a
-    ``journal``, the rounds it holds are not run again and every round run is added to it."""
+    ``journal``, the rounds it holds are not run again and every round run is added to it.  ``prepared``:
+    what :func:`prepare` made of ``cfg`` when the caller has checked it already (else made here)."""
     f = cfg.falsify
     start = time.perf_counter()
-    loop, specs, boxes = prepare(cfg)
+    loop, specs, boxes = prepare(cfg) if prepared is None else prepared
     engine = Engine.of(cfg, loop)
     try:
         build_s = time.perf_counter() - start

@@ -316,6 +316,27 @@ def test_the_loop_whose_claim_is_falsified_first_has_the_highest_rate_then_the_f
     assert first["falsified first"] == "eso, backstepping"  # both in 2 simulations: a tie
 
 
+def test_each_loop_is_prepared_once_and_searched_as_prepared(tmp_path, monkeypatch):
+    """The job checks every loop's specs and box before any simulation, and the search then runs on what
+    that check built: no loop's symbolic model is built twice."""
+    from flexlab.jobs.base import Job
+    from flexlab.jobs.falsify import loop_jobs
+
+    prepared, real = [], search.prepare
+    monkeypatch.setattr(search, "prepare", lambda cfg: prepared.append(cfg.controller.name) or real(cfg))
+    extra = ["falsify.spec=[P4]", "falsify.method=[uniform]", "falsify.budget=4", "falsify.stop=budget"]
+    job = Job(typed(*extra, '+falsify.loops={eso:["controller=eso"]}'), [*TINY, *extra], tmp_path,
+              lambda overrides: typed(*overrides[len(TINY):]))
+    loops = loop_jobs(job)
+    assert prepared == ["nn_dsc", "eso"] and list(loops) == ["nn_dsc", "eso"]
+    each, ready = loops["eso"]
+    result = search.run(each.cfg, label="eso", prepared=ready)
+    assert prepared == ["nn_dsc", "eso"]  # the search built nothing again
+    again = search.run(each.cfg, label="eso")  # and what it searched is what a fresh preparation searches
+    assert prepared == ["nn_dsc", "eso", "eso"]
+    np.testing.assert_array_equal(result.searches[0].rho, again.searches[0].rho)
+
+
 @pytest.mark.slow
 def test_the_same_searches_run_on_other_loops_and_their_counterexamples_replay(tmp_path):
     done = run_flexlab(*TINY, "falsify.spec=[P4]", "falsify.method=[uniform]", "falsify.radii=[0.2]",
