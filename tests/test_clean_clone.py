@@ -37,7 +37,7 @@ SMALLER = {
     "montecarlo": ["montecarlo.samples=2", "montecarlo.workers=1"],
     "montecarlo_params": ["montecarlo.samples=2", "montecarlo.workers=1"],
     "tune": ["tune.trials=2", "tune.startup_trials=1"],
-    "falsify": ["falsify.repetitions=1", "falsify.budget=20"],
+    "falsify": ["falsify.repetitions=1", "falsify.budget=30"],  # 30: room for a documented falsify.refine=20
     "semiglobal": ["semiglobal.radii=[0.5]", "semiglobal.outer_trials=2", "semiglobal.budget=10"],
     "falsify_schemes": ["falsify.repetitions=1", "falsify.method=[uniform,cmaes]", "falsify.budget=20"],
     "fair_comparison": ["fair.cases=[{label: paper, experiment: baselines, budgets: [15.5], "

@@ -207,6 +207,11 @@ class FalsifyConfig:
     # Samplers: uniform (the Monte Carlo job's), sobol (scrambled quasi-random), cmaes and tpe (Optuna's).
     method: List[str] = field(default_factory=lambda: ["uniform", "sobol", "cmaes", "tpe"])
     budget: int = 100  # simulations per search
+    # The last `refine` simulations of each search's budget refine locally: CMA-ES started at the least
+    # robust point the method found, with step `refine_sigma` (a fraction of each side of the box).
+    # 0: none (the measurement behind the default: docs/falsification.md, "Local refinement").
+    refine: int = 0
+    refine_sigma: float = 0.05
     repetitions: int = 1  # searches per (spec, radius, method), each with its own seed
     seed: int = 0
     stop: str = "first"  # "first": a search ends at its first falsifying batch; "budget": runs it all

@@ -165,6 +165,8 @@ def report(cfg, result: Result, searches: pd.DataFrame, table: pd.DataFrame, rep
              f"{f.budget} simulations ({f.batch} a round), {f.repetitions} repetitions per method "
              f"(repetition i seeded [{f.seed}, i]), stopping "
              f"{'at the first round with robustness < 0' if f.stop == 'first' else 'at the budget'}. "
+             + (f"The last {f.refine} simulations of each budget refine locally: CMA-ES from the least robust "
+                f"point the method found, step {f.refine_sigma:g} of each side of the box. " if f.refine else "") +
              "A repetition is falsified when a simulation's robustness is < 0 (robustness on the output grid: "
              "a peak between two samples is not seen, so a grid value is optimistic by at most the signal's "
              "change over one step).",

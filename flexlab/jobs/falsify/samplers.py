@@ -6,7 +6,8 @@ sequence (scipy.stats.qmc: fills the cube more evenly than random points), ``cma
 storage for each point it proposes, which cost more than a simulation) and ``tpe`` Optuna's
 tree-structured Parzen estimator; both move towards the points of low robustness they have been told
 about.  The box maps the cube to the search space (:class:`flexlab.jobs.falsify.space.Box`), so every
-sampler sees the same problem.
+sampler sees the same problem.  :func:`refiner` is the local refinement a search may end with: CMA-ES
+again, started at the least robust point found, with a small step.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 # What an optimiser is told for a robustness of -inf (a run whose state became non-finite): the ranking
 # is what counts, and a finite number keeps CMA-ES's mean and step size finite.
 FLOOR = -1e12
-KINDS = ("cmaes", "tpe")  # the adaptive samplers (each its own stream of seeds)
+KINDS = ("cmaes", "tpe", "refine")  # the adaptive samplers and the refinement (each its own stream of seeds)
 
 
 class Uniform:
@@ -57,17 +58,20 @@ class Sobol(Uniform):
 
 class CmaEs:
     """CMA-ES (the ``cmaes`` package, as Optuna's CMA-ES sampler runs it, without Optuna's per-trial storage):
-    a Gaussian search distribution started at the cube's centre with step 1/6 of its side, moved by every
-    ``population`` points told (``falsify.batch``, at least 2; a run without robustness told as the worst)."""
+    a Gaussian search distribution started at the cube's centre with step 1/6 of its side (or at ``mean``
+    with step ``sigma``), moved by every ``population`` points told (``falsify.batch``, at least 2; a run
+    without robustness told as the worst)."""
 
     adaptive = True
 
-    def __init__(self, dim: int, seed, batch: int):
+    def __init__(self, dim: int, seed, batch: int, mean: np.ndarray | None = None, sigma: float = 1 / 6,
+                 kind: str = "cmaes"):
         from cmaes import CMA  # only a CMA-ES search pays for the import
 
-        seed = int(np.random.default_rng([*np.atleast_1d(seed).tolist(), KINDS.index("cmaes")]).integers(2**31))
+        seed = int(np.random.default_rng([*np.atleast_1d(seed).tolist(), KINDS.index(kind)]).integers(2**31))
         self.population = max(batch, 2)
-        self.cma = CMA(mean=np.full(dim, 0.5), sigma=1 / 6, bounds=np.tile([0.0, 1.0], (dim, 1)), seed=seed,
+        mean = np.full(dim, 0.5) if mean is None else np.clip(np.asarray(mean, float), 0.0, 1.0)
+        self.cma = CMA(mean=mean, sigma=sigma, bounds=np.tile([0.0, 1.0], (dim, 1)), seed=seed,
                        population_size=self.population)
         self.told: list[tuple[np.ndarray, float]] = []
 
@@ -130,3 +134,9 @@ def sampler(method: str, dim: int, seed, batch: int):
     if method == "cmaes":
         return CmaEs(dim, seed, batch)
     return Tpe(dim, seed, batch)
+
+
+def refiner(dim: int, seed, batch: int, centre: np.ndarray, sigma: float) -> CmaEs:
+    """The local refinement of a search seeded ``seed``: CMA-ES from ``centre`` (a point of the unit cube, the
+    least robust found) with step ``sigma``, on a stream of seeds of its own."""
+    return CmaEs(dim, seed, batch, mean=centre, sigma=sigma, kind="refine")

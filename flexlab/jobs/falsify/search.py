@@ -5,7 +5,8 @@ engine (:class:`flexlab.jobs.falsify.engine.Engine`, built once for the job, on 
 simulates them, the robustness of the runs is evaluated a few trajectories at a time on
 (trajectories, signals, samples) arrays (:class:`Robustness`), and the sampler is told.  Uniform and Sobol
 points do not depend on what the sampler is told: they go to the engine as one stream, so its threads
-never wait for a round's robustness.  A search ends at its budget, or (``falsify.stop = first``) after the
+never wait for a round's robustness.  The last ``falsify.refine`` simulations of a budget refine locally
+around the least robust point found.  A search ends at its budget, or (``falsify.stop = first``) after the
 round in which a point's robustness fell below 0.  With a :class:`~flexlab.jobs.falsify.journal.Journal`
 the rounds a killed job completed are not run again.  Plain values in (the config), a :class:`Result`
 out: no Hydra, no files but the journal's."""
@@ -23,7 +24,7 @@ from flexlab.config.schema import FlexlabConfig
 from flexlab.jobs.falsify.engine import CHUNK, Engine
 from flexlab.jobs.falsify.journal import Journal
 from flexlab.jobs.falsify.robustness import Robustness
-from flexlab.jobs.falsify.samplers import sampler
+from flexlab.jobs.falsify.samplers import refiner, sampler
 from flexlab.jobs.falsify.space import Box
 from flexlab.sim import build_closed_loop
 from flexlab.sim.closed_loop import ClosedLoop
@@ -131,17 +132,35 @@ Rounds = list  # [(points, robustness), ...]: a search's rounds in the order the
 
 def search(engine: Engine, text: str, box: Box, method: str, seed: list[int], budget: int, round_size: int,
            stop_first: bool, p: np.ndarray | None = None, done: Rounds = (),
-           on_round: Callable[[np.ndarray, np.ndarray], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+           on_round: Callable[[np.ndarray, np.ndarray], None] | None = None, refine: int = 0,
+           refine_sigma: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """One search of at most ``budget`` simulations of the spec ``text``: the points and their robustness in
     proposal order (``p``: the runtime parameters outside the box, default the configured ones).
 
-    ``done``: the rounds a killed run of the same search completed (they are not simulated again: the sampler
-    is told them as before, and proposes what it proposed then); ``on_round(points, rho)`` after every round
-    run here.  An adaptive sampler is asked a round at a time; the points of the others go to the engine as
-    one stream and are judged :data:`flexlab.jobs.falsify.engine.CHUNK` at a time, the search ending after
-    the round (``round_size`` points from its start) of the first robustness < 0 as if asked round by round.
+    The method proposes the first ``budget - refine`` points; the last ``refine`` refine locally
+    (:func:`~flexlab.jobs.falsify.samplers.refiner` from the least robust point of the first part, step
+    ``refine_sigma``), unless the first part ended the search.  ``done``: the rounds a killed run of the same
+    search completed (they are not simulated again: the samplers are told them as before, and propose what
+    they proposed then); ``on_round(points, rho)`` after every round run here.
     """
+    explored = budget - refine
+    split = int(np.searchsorted(np.cumsum([len(v) for _, v in done]), explored, side="right"))
     propose = sampler(method, len(box.dims), seed, round_size)
+    points, rho = _phase(engine, text, box, propose, explored, round_size, stop_first, p, done[:split], on_round)
+    if refine and not (stop_first and (rho < 0).any()):
+        centre = box.unit(points[int(np.argmin(np.where(np.isnan(rho), np.inf, rho)))])
+        local = refiner(len(box.dims), seed, round_size, centre, refine_sigma)
+        more, more_rho = _phase(engine, text, box, local, refine, round_size, stop_first, p, done[split:], on_round)
+        points, rho = np.concatenate([points, more]), np.concatenate([rho, more_rho])
+    return points, rho
+
+
+def _phase(engine: Engine, text: str, box: Box, propose, budget: int, round_size: int, stop_first: bool,
+           p: np.ndarray | None, done: Rounds, on_round) -> tuple[np.ndarray, np.ndarray]:
+    """``budget`` simulations proposed by ``propose`` (after the ``done`` rounds, told again).  An adaptive
+    sampler is asked a round at a time; the points of the others go to the engine as one stream and are
+    judged :data:`flexlab.jobs.falsify.engine.CHUNK` at a time, the phase ending after the round
+    (``round_size`` points from its start) of the first robustness < 0 as if asked round by round."""
     points, rho = [], []
     for V, values in done:
         if propose.adaptive:
@@ -220,7 +239,8 @@ def run(cfg: FlexlabConfig, progress=None, journal: Journal | None = None, label
                     mark[0] = now
 
             points, rho = search(engine, text, boxes[radius], method, seed, f.budget, f.batch, f.stop == "first",
-                                 done=[(V, values) for V, values, _ in done], on_round=on_round)
+                                 done=[(V, values) for V, values, _ in done], on_round=on_round, refine=f.refine,
+                                 refine_sigma=f.refine_sigma)
             found = Search(text, radius, method, rep, seed, boxes[radius].names, points, rho,
                            time.perf_counter() - began, loop=label)
             found.overrides = boxes[radius].overrides(points[found.best])

@@ -94,6 +94,18 @@ class Box:
                 V[..., k] = np.minimum(d.low + np.floor(U[..., k] * (d.high - d.low + 1)), d.high)
         return V
 
+    def unit(self, V: np.ndarray) -> np.ndarray:
+        """Points of the box -> the unit cube, the inverse of :meth:`values` (an integer dimension's value to
+        the middle of its part of [0, 1])."""
+        low = np.array([d.low for d in self.dims])
+        high = np.array([d.high for d in self.dims])
+        V = np.asarray(V, float)
+        U = (V - low) / (high - low)
+        for k, d in enumerate(self.dims):
+            if d.integer:
+                U[..., k] = (V[..., k] - d.low + 0.5) / (d.high - d.low + 1)
+        return U
+
     def seeds(self, V: np.ndarray) -> np.ndarray | None:
         """The noise seed of each point (None: the box does not search it)."""
         names = self.names

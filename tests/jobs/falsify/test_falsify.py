@@ -35,6 +35,10 @@ def typed(*overrides):
 @pytest.mark.parametrize("override, key", [
     ("falsify.spec=['always[0,2] (abs(s1) <= )']", "falsify.spec"),
     ("falsify.budget=0", "falsify.budget"),
+    ("falsify.refine=8", "falsify.refine"),  # the whole budget: nothing left for the method
+    ("falsify.refine=-1", "falsify.refine"),
+    ("falsify.refine_sigma=0", "falsify.refine_sigma"),
+    ("falsify.refine_sigma=0.6", "falsify.refine_sigma"),
     ("falsify.method=[uniform,annealing]", "falsify.method"),
     ("falsify.radii=[]", "falsify.radii"),
     ("falsify.radii=[-0.1]", "falsify.radii"),
@@ -314,6 +318,47 @@ def test_the_loop_whose_claim_is_falsified_first_has_the_highest_rate_then_the_f
     assert list(first.index) == ["spec", "radius", "nn_dsc", "eso", "backstepping", "falsified first"]
     assert first["nn_dsc"] == "not falsified, least ρ 0.1" and first["eso"] == "1 in 2 (uniform)"
     assert first["falsified first"] == "eso, backstepping"  # both in 2 simulations: a tie
+
+
+def refined_search(method: str, done=(), on_round=None, **kw):
+    """P3 on the r = 0.5 box: 8 simulations of ``method``, then 8 refining (stop at the budget)."""
+    cfg = typed(f"falsify.method=[{method}]", "falsify.budget=16", "falsify.refine=8", "falsify.stop=budget")
+    loop, specs, boxes = search.prepare(cfg)
+    engine = Engine.of(cfg, loop)
+    try:
+        return boxes[0.5], search.search(engine, "P3", boxes[0.5], method, [0, 0], 16, 4, False, done=done,
+                                         on_round=on_round, refine=8, refine_sigma=kw.get("sigma", 0.05))
+    finally:
+        engine.close()
+
+
+@pytest.mark.parametrize("method", ["uniform", "cmaes"])
+def test_a_refined_search_is_the_method_first_then_a_local_search_around_its_least_robust_point(method):
+    box, (points, rho) = refined_search(method)
+    cfg = typed(f"falsify.method=[{method}]", "falsify.stop=budget")  # the same method alone, budget 8
+    plain = search.run(cfg).searches[0]
+    np.testing.assert_array_equal(points[:8], plain.points)  # the method's part is the method's search
+    np.testing.assert_array_equal(rho[:8], plain.rho)
+    U = box.unit(points)
+    np.testing.assert_allclose(box.values(U), points)  # unit() inverts values()
+    centre = U[int(np.argmin(rho[:8]))]
+    local = np.abs(U[8:] - centre).max(axis=1)
+    assert local.max() < 4 * 0.05 < np.abs(U[:8] - centre).max(axis=1).mean()  # near the best, unlike the rest
+
+
+def test_a_resumed_refined_search_proposes_and_finds_what_the_whole_one_did():
+    """Rounds on record (the method's two and the refinement's first) are told again, not run: the resumed
+    search runs only the last round and ends with the whole search's points and robustness."""
+    rounds = []
+    _, (points, rho) = refined_search("cmaes", on_round=lambda V, v: rounds.append((V, v)))
+    assert [len(v) for _, v in rounds] == [4, 4, 4, 4]
+    ran = []
+    _, (again, again_rho) = refined_search("cmaes", done=rounds[:3], on_round=lambda V, v: ran.append(V))
+    assert len(ran) == 1
+    np.testing.assert_array_equal(again, points)
+    np.testing.assert_array_equal(again_rho, rho)
+    with pytest.raises(RuntimeError, match="proposed other points"):  # another step is another search
+        refined_search("cmaes", done=rounds[:3], sigma=0.1)
 
 
 def test_each_loop_is_prepared_once_and_searched_as_prepared(tmp_path, monkeypatch):
