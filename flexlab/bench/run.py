@@ -472,15 +472,18 @@ def integrator_steps(loop, cfg: FlexlabConfig, P: np.ndarray, X0: np.ndarray, wo
     cores leave."""
     out = np.empty((len(output_grid(cfg.sim)), loop.X.numel()))
 
-    def work(integrator: str) -> tuple[np.ndarray, np.ndarray, float]:
-        sim = Simulator(loop, dataclasses.replace(cfg.sim, integrator=integrator))
+    def work(sim: Simulator) -> tuple[np.ndarray, np.ndarray, float]:
         began, stats = time.perf_counter(), [sim.solver.integrate(p, x0, out)[3] for p, x0 in zip(P, X0)]
         return np.array([s[0] for s in stats]), np.array([s[2] for s in stats]), time.perf_counter() - began
 
-    configured = Simulator(loop, cfg.sim).solver.integrate(loop.p0, loop.x0, out)[3]
-    steps, rhs, _ = work(cfg.sim.integrator)
-    _, dopri5_rhs, _ = work("dopri5")
-    _, rk4_rhs, rk4_s = work("rk4")
+    def other(integrator: str) -> Simulator:
+        return Simulator(loop, dataclasses.replace(cfg.sim, integrator=integrator))
+
+    sim = Simulator(loop, cfg.sim)
+    configured = sim.solver.integrate(loop.p0, loop.x0, out)[3]
+    steps, rhs, _ = work(sim)
+    _, dopri5_rhs, _ = work(other("dopri5"))
+    _, rk4_rhs, rk4_s = work(other("rk4"))
     rhs_us = rk4_s / rk4_rhs.sum() * 1e6
     return {"configured": int(configured[0]), "box_median": float(np.median(steps)),
             "box_p90": float(np.percentile(steps, 90)), "box_starts": len(steps),

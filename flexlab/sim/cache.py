@@ -47,7 +47,7 @@ number (the trajectories are bit-identical with and without it), and saved ~5 % 
 :data:`NATIVE_TARGET` (``-march=native``, when the compiler accepts it) lets the compiler use this
 machine's vector instructions (AVX2 here, for the Nordsieck array's updates and the solves); with
 contraction off and no reassociation it changes no number either (tested: bit-identical trajectories),
-and made a BDF search of the paper loop ~15 % faster.  The machine it resolves to (the compiler's own
+and made a BDF search of the paper loop ~9 % faster on one core.  The machine it resolves to (the compiler's own
 expansion of the flag) is part of the key, so a cache shared by two kinds of machine holds a library for
 each and never loads one built for instructions the other lacks.
 

@@ -29,6 +29,11 @@ from flexlab.jobs.falsify.space import Box
 from flexlab.sim import build_closed_loop
 from flexlab.sim.closed_loop import ClosedLoop
 
+def least_robust(rho: np.ndarray) -> int:
+    """Index of the least robustness (NaN, a run with no robustness, never chosen unless every one is)."""
+    return int(np.argmin(np.where(np.isnan(rho), np.inf, rho)))
+
+
 @dataclass
 class Search:
     """One search: what it searched (spec, radius, method, repetition, seed) and every simulation's point
@@ -53,9 +58,8 @@ class Search:
 
     @property
     def best(self) -> int:
-        """Index of the least robustness (NaN, a run with no robustness, never chosen)."""
-        finite = np.where(np.isnan(self.rho), np.inf, self.rho)
-        return int(np.argmin(finite))
+        """Index of the least robustness (:func:`least_robust`)."""
+        return least_robust(self.rho)
 
     @property
     def best_rho(self) -> float:
@@ -148,7 +152,7 @@ def search(engine: Engine, text: str, box: Box, method: str, seed: list[int], bu
     propose = sampler(method, len(box.dims), seed, round_size)
     points, rho = _phase(engine, text, box, propose, explored, round_size, stop_first, p, done[:split], on_round)
     if refine and not (stop_first and (rho < 0).any()):
-        centre = box.unit(points[int(np.argmin(np.where(np.isnan(rho), np.inf, rho)))])
+        centre = box.unit(points[least_robust(rho)])
         local = refiner(len(box.dims), seed, round_size, centre, refine_sigma)
         more, more_rho = _phase(engine, text, box, local, refine, round_size, stop_first, p, done[split:], on_round)
         points, rho = np.concatenate([points, more]), np.concatenate([rho, more_rho])

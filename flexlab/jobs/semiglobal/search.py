@@ -21,7 +21,7 @@ import numpy as np
 from flexlab.config.schema import FalsifyConfig, FlexlabConfig, SearchRange
 from flexlab.jobs.falsify.engine import Engine
 from flexlab.jobs.falsify.robustness import Robustness
-from flexlab.jobs.falsify.search import search
+from flexlab.jobs.falsify.search import least_robust, search
 from flexlab.jobs.falsify.space import Box
 from flexlab.jobs.tune.search import gain_column, option_gains, search_space
 from flexlab.registry.rules import ConfigError
@@ -118,11 +118,11 @@ def run(cfg: FlexlabConfig, progress=None) -> Result:
             p = loop.with_params({gain_column(g): v for g, v in gains.items()})
             points, rho = search(engine, sg.spec, boxes[radius], sg.method, [sg.seed, k, n], sg.budget, sg.batch,
                                  stop_first=True, p=p)
-            finite = np.where(np.isnan(rho), np.inf, rho)
-            least = float(finite.min()) if finite.min() < math.inf else math.nan  # NaN: no run had a robustness
+            best = least_robust(rho)
+            least = float(rho[best]) if rho[best] < math.inf else math.nan  # NaN: no run had a robustness
             simulations += len(rho)
             done.trials.append(Trial(gains, least, len(rho), bool((rho < 0).any()),
-                                     boxes[radius].overrides(points[int(np.argmin(finite))])))
+                                     boxes[radius].overrides(points[best])))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 if math.isnan(least):
